@@ -1,0 +1,162 @@
+"""The IRB 1200 as a Pinocchio model: kinematics checks, rigid-body dynamics, payload.
+
+Built once from the generated URDF plus the armature; one `pinocchio.Data` is reused by
+every call (Pinocchio's (model, data) style). Method names follow Peter Corke's Robotics
+Toolbox: fkine, jacob0, ikine, inertia, coriolis, gravload, rne, accel.
+The public methods return fresh arrays; hot loops may call pinocchio on `model`/`data`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from . import params as params_mod
+from .kinematics import IKError, Kinematics
+from .urdf import generate
+
+__all__ = ["IKError", "Robot"]
+
+TOOL_FRAME = "tool0"
+PAYLOAD_JOINT = 6  # the payload rides on body 6 (Pinocchio joint index 6; 0 is the universe)
+
+
+class Robot:
+    def __init__(self, p: params_mod.Params | None = None):
+        self.params = p or params_mod.load()
+        r = self.params.robot
+        self.kin = Kinematics(r)
+        self.model = pin.buildModelFromXML(generate(self.params))
+        self.model.armature = np.array(r.armature, dtype=float)
+        self.model.gravity.linear = np.array(r.gravity, dtype=float)
+        self.data = self.model.createData()
+        self.n = self.model.nv
+        self.tool_id = self.model.getFrameId(TOOL_FRAME)
+        self.tool_in_link6 = self.model.frames[self.tool_id].placement.copy()
+        self._body6 = self.model.inertias[PAYLOAD_JOINT].copy()
+        self.payload_mass = 0.0
+
+    # -- payload -------------------------------------------------------------------
+    def payload_inertia(self, mass: float, com_in_tool=None, inertia_per_kg=None) -> pin.Inertia:
+        """The payload as a Pinocchio inertia in the link_6 frame (default: the workpiece)."""
+        pl = self.params.payload
+        com = pl.com_in_tool if com_in_tool is None else np.asarray(com_in_tool, dtype=float)
+        I_unit = pl.inertia_per_kg() if inertia_per_kg is None else np.asarray(inertia_per_kg, dtype=float)
+        in_tool = pin.Inertia(float(mass), com, float(mass) * I_unit)
+        return self.tool_in_link6.act(in_tool)
+
+    def attach_payload(self, mass: float, com_in_tool=None, inertia_per_kg=None) -> None:
+        """Add a payload to body 6 (replaces any payload attached before)."""
+        if not np.isfinite(mass) or mass < 0:
+            raise ValueError(f"payload mass must be finite and >= 0, got {mass}")
+        self.model.inertias[PAYLOAD_JOINT] = self._body6 + self.payload_inertia(mass, com_in_tool, inertia_per_kg)
+        self.payload_mass = float(mass)
+
+    def detach_payload(self) -> None:
+        self.model.inertias[PAYLOAD_JOINT] = self._body6.copy()
+        self.payload_mass = 0.0
+
+    # -- kinematics ----------------------------------------------------------------
+    def fkine(self, q: np.ndarray) -> np.ndarray:
+        """Tool pose (4x4) from Pinocchio; agrees with the DH product `kin.fkine`."""
+        pin.framesForwardKinematics(self.model, self.data, np.asarray(q, dtype=float))
+        return self.data.oMf[self.tool_id].homogeneous.copy()
+
+    def jacob0(self, q: np.ndarray) -> np.ndarray:
+        """Tool Jacobian in world axes at the tool origin, rows [v; omega]."""
+        return pin.computeFrameJacobian(
+            self.model, self.data, np.asarray(q, dtype=float), self.tool_id, pin.LOCAL_WORLD_ALIGNED
+        ).copy()
+
+    def ikine(self, T: np.ndarray, q_near: np.ndarray | None = None) -> np.ndarray:
+        """Closed-form IK: the solution nearest q_near within the limits (IKError if none)."""
+        return self.kin.ikine(np.asarray(T, dtype=float), q_near)
+
+    def ikine_dls(
+        self, T: np.ndarray, q0: np.ndarray, tol: float = 1e-12, damping: float = 1e-6, max_iter: int = 500
+    ) -> np.ndarray:
+        """Damped least-squares IK from q0 (for cross-checks; no limit handling)."""
+        target = pin.SE3(np.asarray(T[:3, :3], dtype=float), np.asarray(T[:3, 3], dtype=float))
+        q = np.array(q0, dtype=float)
+        for _ in range(max_iter):
+            pin.framesForwardKinematics(self.model, self.data, q)
+            current = self.data.oMf[self.tool_id]
+            err_local = pin.log6(current.actInv(target)).vector
+            if np.linalg.norm(err_local) < tol:
+                return q
+            J = pin.computeFrameJacobian(self.model, self.data, q, self.tool_id, pin.LOCAL)
+            J = pin.Jlog6(current.actInv(target)) @ J
+            dq = J.T @ np.linalg.solve(J @ J.T + damping * np.eye(6), err_local)
+            q = q + dq
+        raise IKError(f"ikine_dls did not converge to {tol} in {max_iter} iterations")
+
+    # -- dynamics ------------------------------------------------------------------
+    def inertia(self, q: np.ndarray) -> np.ndarray:
+        """Joint-space mass matrix M(q), armature included."""
+        M = pin.crba(self.model, self.data, np.asarray(q, dtype=float))
+        return np.triu(M) + np.triu(M, 1).T
+
+    def coriolis(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """C(q, qd) with Mdot - 2C skew-symmetric."""
+        return pin.computeCoriolisMatrix(self.model, self.data, np.asarray(q, float), np.asarray(qd, float)).copy()
+
+    def gravload(self, q: np.ndarray) -> np.ndarray:
+        return pin.computeGeneralizedGravity(self.model, self.data, np.asarray(q, dtype=float)).copy()
+
+    def rne(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, fext=None) -> np.ndarray:
+        """Inverse dynamics: tau = M qdd + C qd + g - J^T f_ext."""
+        args = (self.model, self.data, np.asarray(q, float), np.asarray(qd, float), np.asarray(qdd, float))
+        tau = pin.rnea(*args, fext) if fext is not None else pin.rnea(*args)
+        return tau.copy()
+
+    def accel(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, fext=None) -> np.ndarray:
+        """Forward dynamics (ABA): joint accelerations for the applied torques."""
+        args = (self.model, self.data, np.asarray(q, float), np.asarray(qd, float), np.asarray(tau, float))
+        qdd = pin.aba(*args, fext) if fext is not None else pin.aba(*args)
+        return qdd.copy()
+
+    def accel_prescribed(
+        self,
+        q: np.ndarray,
+        qd: np.ndarray,
+        tau: np.ndarray,
+        qdd_prescribed: np.ndarray,
+        effort: np.ndarray,
+        fext=None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Mixed forward dynamics: joints with `effort` True take `tau`, the others follow
+        `qdd_prescribed`. Solves M_ee qdd_e = tau_e - h_e - M_ek qdd_k; returns (qdd, tau_actual),
+        where tau_actual holds, for the prescribed joints, the torque their servos supply."""
+        effort = np.asarray(effort, dtype=bool)
+        kin = ~effort
+        q = np.asarray(q, float)
+        qd = np.asarray(qd, float)
+        h = pin.rnea(self.model, self.data, q, qd, np.zeros(self.n), fext) if fext is not None else (
+            pin.rnea(self.model, self.data, q, qd, np.zeros(self.n))
+        )
+        h = h.copy()
+        qdd = np.array(qdd_prescribed, dtype=float)
+        if effort.any():
+            M = self.inertia(q)
+            rhs = np.asarray(tau, float)[effort] - h[effort] - M[np.ix_(effort, kin)] @ qdd[kin]
+            qdd[effort] = np.linalg.solve(M[np.ix_(effort, effort)], rhs)
+        tau_actual = self.rne(q, qd, qdd, fext)
+        return qdd, tau_actual
+
+    def energy(self, q: np.ndarray, qd: np.ndarray) -> float:
+        """Total mechanical energy: 1/2 qd^T M qd (rotors included) + potential."""
+        qd = np.asarray(qd, float)
+        kinetic = 0.5 * qd @ self.inertia(q) @ qd
+        return float(kinetic + pin.computePotentialEnergy(self.model, self.data, np.asarray(q, float)))
+
+    def payload_regressor(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        """Columns of body 6 in Pinocchio's joint-torque regressor (6 x 10): tau_payload = Y pi,
+        pi = [m, m c (3), I_xx, I_xy, I_yy, I_xz, I_yz, I_zz] about the link_6 origin."""
+        Y = pin.computeJointTorqueRegressor(
+            self.model, self.data, np.asarray(q, float), np.asarray(qd, float), np.asarray(qdd, float)
+        )
+        return Y[:, 10 * (PAYLOAD_JOINT - 1) : 10 * PAYLOAD_JOINT].copy()
+
+    def payload_parameters(self, mass: float, com_in_tool=None, inertia_per_kg=None) -> np.ndarray:
+        """The payload's dynamic parameters pi (regressor column order) in the link_6 frame."""
+        return self.payload_inertia(mass, com_in_tool, inertia_per_kg).toDynamicParameters()

@@ -1,0 +1,163 @@
+"""Load the robot and cell parameter file (config/irb1200.yaml) into plain numpy values."""
+
+from __future__ import annotations
+
+import functools
+import logging
+import os
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+PACKAGE = "irb1200_description"
+
+
+def share_dir(package: str = PACKAGE, source_file: str | None = None) -> Path:
+    """The package's share directory: ament index, the venv prefix, or the source tree.
+
+    The ament index answers in a sourced colcon workspace; `sys.prefix/share` holds the
+    data files of a pip install; an editable install reads from the source checkout.
+    """
+    candidates = []
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        candidates.append(Path(get_package_share_directory(package)))
+    except Exception:  # noqa: BLE001 - no index or package not indexed: try the others
+        pass
+    candidates.append(Path(sys.prefix) / "share" / package)
+    here = Path(source_file or __file__).resolve().parents[1]
+    candidates.append(here)
+    for path in candidates:
+        if (path / "package.xml").is_file():
+            return path
+    raise FileNotFoundError(f"share directory of {package} not found (looked in {candidates})")
+
+
+def default_config_path() -> Path:
+    return Path(os.environ.get("IRB1200_CONFIG", share_dir() / "config" / "irb1200.yaml"))
+
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class RobotParams:
+    joint_names: tuple[str, ...]
+    alpha: np.ndarray
+    a: np.ndarray
+    d: np.ndarray
+    offset: np.ndarray
+    mass: np.ndarray
+    com: np.ndarray  # (6, 3) in DH frame i
+    inertia: np.ndarray  # (6, 3, 3) about the COM, DH frame i axes
+    armature: np.ndarray
+    q_min: np.ndarray
+    q_max: np.ndarray
+    v_max: np.ndarray
+    tau_max: np.ndarray
+    gravity: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return len(self.joint_names)
+
+
+@dataclass(frozen=True)
+class PayloadParams:
+    height: float
+    diameter: float
+    mass: float
+    com_in_tool: np.ndarray
+
+    def inertia_per_kg(self) -> np.ndarray:
+        """Rotational inertia of the solid cylinder about its COM, tool axes, per kg."""
+        r, h = 0.5 * self.diameter, self.height
+        lateral = (3.0 * r * r + h * h) / 12.0
+        return np.diag([lateral, lateral, 0.5 * r * r])
+
+
+@dataclass(frozen=True)
+class Params:
+    robot: RobotParams
+    payload: PayloadParams
+    cell: dict
+    tasks: dict
+    path: Path
+
+    def pose(self, name: str) -> np.ndarray:
+        """A task pose from the file as a 4x4 homogeneous matrix."""
+        T = np.eye(4)
+        T[:3, :] = np.asarray(self.tasks[name], dtype=float)
+        return T
+
+    def cell_vector(self, *keys: str) -> np.ndarray:
+        node = self.cell
+        for key in keys:
+            node = node[key]
+        return np.asarray(node, dtype=float)
+
+
+def check_inertia(I: np.ndarray, body: int) -> None:
+    """Warn when principal moments violate the triangle inequality (no real body has them)."""
+    moments = np.linalg.eigvalsh(I)
+    if np.all(moments == 0.0):
+        return
+    for k in range(3):
+        others = moments.sum() - moments[k]
+        if moments[k] > others + 1e-12:
+            log.warning(
+                "inertia of body %d breaks the triangle inequality (%.4f > %.4f); "
+                "kept as given for comparison with the report",
+                body,
+                moments[k],
+                others,
+            )
+            return
+
+
+def _robot(raw: dict) -> RobotParams:
+    arr = functools.partial(np.asarray, dtype=float)
+    limits = np.radians(arr(raw["position_limits_deg"]))
+    inertia = np.array([np.diag(diag) for diag in arr(raw["inertia_diag"])])
+    for i, I in enumerate(inertia, start=1):
+        check_inertia(I, i)
+    dh = raw["dh"]
+    return RobotParams(
+        joint_names=tuple(raw["joint_names"]),
+        alpha=arr(dh["alpha"]),
+        a=arr(dh["a"]),
+        d=arr(dh["d"]),
+        offset=arr(dh["offset"]),
+        mass=arr(raw["mass"]),
+        com=arr(raw["com"]),
+        inertia=inertia,
+        armature=arr(raw["armature"]),
+        q_min=limits[:, 0],
+        q_max=limits[:, 1],
+        v_max=np.radians(arr(raw["velocity_limits_deg_s"])),
+        tau_max=arr(raw["effort_limit"]),
+        gravity=arr(raw["gravity"]),
+    )
+
+
+@functools.lru_cache(maxsize=8)
+def _load_cached(path: str) -> Params:
+    with open(path, encoding="utf-8") as f:
+        raw = yaml.safe_load(f)
+    pl = raw["payload"]
+    payload = PayloadParams(
+        height=float(pl["height"]),
+        diameter=float(pl["diameter"]),
+        mass=float(pl["mass"]),
+        com_in_tool=np.asarray(pl["com_in_tool"], dtype=float),
+    )
+    return Params(_robot(raw["robot"]), payload, raw["cell"], raw["tasks"], Path(path))
+
+
+def load(path: str | os.PathLike | None = None) -> Params:
+    """Parse the parameter file once per path; the arrays are shared, treat them as read-only."""
+    return _load_cached(str(Path(path) if path else default_config_path()))

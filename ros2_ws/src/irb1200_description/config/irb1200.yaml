@@ -1,0 +1,84 @@
+# ABB IRB 1200-5/0.9 and its work cell: every number the project uses (SI units, rad).
+# DESIGN.md §2-§3 is the reference; the URDF and the Pinocchio model are generated from here.
+robot:
+  name: irb1200
+  joint_names: [joint_1, joint_2, joint_3, joint_4, joint_5, joint_6]
+  # Standard DH: g_i = Rot_z(theta_i + offset_i) Trans_z(d_i) Trans_x(a_i) Rot_x(alpha_i)
+  dh:
+    alpha: [1.5707963267948966, 0.0, 1.5707963267948966, -1.5707963267948966, 1.5707963267948966, 0.0]
+    a: [0.0, 0.448, 0.042, 0.0, 0.0, 0.0]
+    d: [0.399, 0.0, 0.0, 0.451, 0.0, 0.083]
+    offset: [0.0, 1.5707963267948966, 0.0, 0.0, 0.0, 0.0]
+  # Body i moves with joint i and is rigidly attached to DH frame i.
+  mass: [16.0, 15.0, 4.0, 16.0, 3.0, 0.0]
+  # Centre of mass of body i in DH frame i: the midpoint of the DH segment
+  # (r_i = 0.5*(-a, -d sin(alpha), -d cos(alpha))); body 5's housing runs along z_5.
+  com:
+    - [0.0, -0.1995, 0.0]
+    - [-0.224, 0.0, 0.0]
+    - [-0.021, 0.0, 0.0]
+    - [0.0, 0.2255, 0.0]
+    - [0.0, 0.0, 0.0415]
+    - [0.0, 0.0, 0.0]
+  # Rotational inertia about the COM, axes of DH frame i (diagonal). Bodies 4-6: not modelled.
+  inertia_diag:
+    - [0.2122, 0.2122, 0.1764]
+    - [0.2508, 0.0750, 0.1254]
+    - [0.0006, 0.0050, 0.0006]
+    - [0.0, 0.0, 0.0]
+    - [0.0, 0.0, 0.0]
+    - [0.0, 0.0, 0.0]
+  armature: [0.001, 0.001, 0.001, 0.001, 0.001, 0.001]   # reflected rotor inertia, kg m^2
+  # ABB working range of theta_i, deg (converted to rad on load)
+  position_limits_deg: [[-170, 170], [-100, 130], [-200, 70], [-270, 270], [-130, 130], [-400, 400]]
+  # Max joint speeds, deg/s (converted to rad/s on load)
+  velocity_limits_deg_s: [288, 240, 300, 400, 405, 600]
+  # Torque saturation of the simulated drives, N m
+  effort_limit: [600.0, 600.0, 300.0, 100.0, 100.0, 100.0]
+  gravity: [0.0, 0.0, -9.81]
+
+payload:
+  # The workpiece: a solid cylinder gripped with its axis on tool z.
+  shape: cylinder
+  height: 0.12
+  diameter: 0.06
+  mass: 2.0          # the simulator's true value; the estimator is never told it
+  com_in_tool: [0.0, 0.0, 0.06]
+
+cell:
+  desk:
+    top_z: 0.35
+    size: [0.30, 0.40]        # x, y extent of the desk top, for drawing
+    centre_xy: [0.45, 0.0]
+  workpiece_base: [0.45, 0.0, 0.35]   # base centre of the upright workpiece on the desk
+  laser:
+    position: [0.400, 0.400, 0.600]
+    direction: [-1.0, 0.0, 0.0]
+  pulley:
+    centre: [0.650, 0.200, 0.450]
+    axis: [1.0, 0.0, 0.0]
+    radius: 0.10
+    width: 0.10
+    contact_stiffness: 5000.0   # N/m
+    contact_damping: 50.0       # N s/m
+    friction: 0.3
+
+tasks:
+  # Tool (DH frame 6) target poses in the world, 4x4 rows.
+  pick_pose:
+    - [1.0, 0.0, 0.0, 0.45]
+    - [0.0, -1.0, 0.0, 0.0]
+    - [0.0, 0.0, -1.0, 0.47]
+  laser_pose:
+    - [0.0, 1.0, 0.0, 0.32]
+    - [0.0, 0.0, 1.0, 0.40]
+    - [1.0, 0.0, 0.0, 0.60]
+  polish_pose:
+    - [0.0, 0.0, 1.0, 0.59]
+    - [0.0, -1.0, 0.0, 0.07]
+    - [1.0, 0.0, 0.0, 0.45]
+  laser_stroke: 0.12        # m, along tool -z
+  polish_force: 5.0         # N along the contact normal
+  polish_arc: 0.7853981633974483   # rad, ±45° around the pulley axis
+  segment_duration: 1.0     # s, default duration of one motion segment
+  rate: 1000.0              # Hz, control and simulation rate

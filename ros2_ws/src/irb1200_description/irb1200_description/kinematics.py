@@ -1,0 +1,200 @@
+"""Kinematics of the IRB 1200 from its standard DH table: fkine and closed-form ikine.
+
+Pure numpy. The wrist is spherical (a_4 = a_5 = d_5 = 0), so the inverse kinematics splits
+into the wrist centre (joints 1-3: shoulder left/right x elbow up/down) and the wrist
+orientation (joints 4-6: flip/no flip) - up to 8 solutions.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .params import RobotParams
+
+
+class IKError(ValueError):
+    """A pose that has no joint solution (out of reach, or only outside the joint limits)."""
+
+
+def rotz(t: float) -> np.ndarray:
+    c, s = math.cos(t), math.sin(t)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def rotx(t: float) -> np.ndarray:
+    c, s = math.cos(t), math.sin(t)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def dh_fixed(alpha: float, a: float, d: float, offset: float) -> np.ndarray:
+    """Rot_z(offset) Trans_z(d) Trans_x(a) Rot_x(alpha): the joint-independent part of g_i."""
+    T = np.eye(4)
+    T[:3, :3] = rotz(offset) @ rotx(alpha)
+    T[:3, 3] = rotz(offset) @ np.array([a, 0.0, d])
+    return T
+
+
+def angle_axis(R: np.ndarray) -> tuple[float, np.ndarray]:
+    """Rotation angle in [0, pi] and unit axis of a rotation matrix (robust near pi)."""
+    cos_t = np.clip(0.5 * (np.trace(R) - 1.0), -1.0, 1.0)
+    angle = math.acos(cos_t)
+    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    if angle < 1e-9:
+        return 0.0, np.array([0.0, 0.0, 1.0])
+    if math.pi - angle < 1e-6:
+        # sin(angle) ~ 0: take the axis from the symmetric part, sign from w
+        B = 0.5 * (R + np.eye(3))
+        axis = B[np.argmax(np.diag(B))]
+        axis = axis / np.linalg.norm(axis)
+        if w @ axis < 0:
+            axis = -axis
+        return angle, axis
+    return angle, w / (2.0 * math.sin(angle))
+
+
+def rotation_error(R_a: np.ndarray, R_b: np.ndarray) -> float:
+    """Angle (rad) of the rotation taking R_b to R_a."""
+    return angle_axis(R_b.T @ R_a)[0]
+
+
+def wrap(angle: np.ndarray | float) -> np.ndarray | float:
+    """Wrap to (-pi, pi]."""
+    return -((-np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi)
+
+
+class Kinematics:
+    """DH forward kinematics and the closed-form inverse of the spherical-wrist arm."""
+
+    def __init__(self, robot: RobotParams):
+        self.p = robot
+        self.fixed = [dh_fixed(*args) for args in zip(robot.alpha, robot.a, robot.d, robot.offset)]
+        a2, a3, d4 = robot.a[1], robot.a[2], robot.d[3]
+        # joints 3-4 seen from joint 2: one link of length L3 at angle -beta to x_3
+        self.a2 = a2
+        self.L3 = math.hypot(a3, d4)
+        self.beta = math.atan2(d4, a3)
+        self.d1 = robot.d[0]
+        self.d6 = robot.d[5]
+        if not (robot.a[3] == robot.a[4] == robot.d[4] == 0.0):
+            raise ValueError("closed-form ikine needs a spherical wrist (a_4 = a_5 = d_5 = 0)")
+        if robot.d[1] != 0.0 or robot.d[2] != 0.0:
+            raise ValueError("closed-form ikine assumes no shoulder offset (d_2 = d_3 = 0)")
+
+    # -- forward -----------------------------------------------------------------------
+    def fkine_all(self, q: np.ndarray) -> list[np.ndarray]:
+        """World poses of DH frames 1..6."""
+        T = np.eye(4)
+        out = []
+        for theta, X in zip(q, self.fixed):
+            Rz = np.eye(4)
+            Rz[:3, :3] = rotz(theta)
+            T = T @ Rz @ X
+            out.append(T)
+        return out
+
+    def fkine(self, q: np.ndarray) -> np.ndarray:
+        """Tool (DH frame 6) pose g_EF = g_1 ... g_6."""
+        return self.fkine_all(q)[-1]
+
+    def within_limits(self, q: np.ndarray, tol: float = 1e-9) -> bool:
+        return bool(np.all(q >= self.p.q_min - tol) and np.all(q <= self.p.q_max + tol))
+
+    # -- inverse -----------------------------------------------------------------------
+    def _arm(self, pw: np.ndarray, q1_hint: float) -> list[tuple[float, float, float]]:
+        """Joints 1-3 placing the wrist centre at pw (world)."""
+        rho = math.hypot(pw[0], pw[1])
+        h = pw[2] - self.d1
+        q1_base = math.atan2(pw[1], pw[0]) if rho > 1e-12 else q1_hint
+        out = []
+        for q1, r in ((q1_base, rho), (wrap(q1_base + math.pi), -rho)):
+            c = (r * r + h * h - self.a2**2 - self.L3**2) / (2.0 * self.a2 * self.L3)
+            if c > 1.0 + 1e-12 or c < -1.0 - 1e-12:
+                continue
+            c = min(1.0, max(-1.0, c))
+            for psi in (math.acos(c), -math.acos(c)):
+                phi2 = math.atan2(h, r) - math.atan2(self.L3 * math.sin(psi), self.a2 + self.L3 * math.cos(psi))
+                out.append((float(q1), float(wrap(phi2 - math.pi / 2)), float(wrap(psi + self.beta))))
+        return out
+
+    def _wrist(self, R36: np.ndarray, q4_hint: float) -> list[tuple[float, float, float]]:
+        """Joints 4-6 for R_36 = Rz(q4) Rx(-pi/2) Rz(q5) Rx(pi/2) Rz(q6)."""
+        s5 = math.hypot(R36[0, 2], R36[1, 2])
+        c5 = R36[2, 2]
+        if s5 < 1e-10:
+            # wrist singular: only q4 + q6 (c5 = 1) or q4 - q6 (c5 = -1) is defined
+            q4 = q4_hint
+            if c5 > 0:
+                q6 = math.atan2(R36[1, 0], R36[0, 0]) - q4
+                return [(q4, 0.0, float(wrap(q6)))]
+            q6 = q4 - math.atan2(R36[1, 0], -R36[0, 0])
+            return [(q4, math.pi, float(wrap(q6)))]
+        out = []
+        for sign in (1.0, -1.0):
+            q4 = math.atan2(sign * R36[1, 2], sign * R36[0, 2])
+            q5 = math.atan2(sign * s5, c5)
+            q6 = math.atan2(sign * R36[2, 1], -sign * R36[2, 0])
+            out.append((q4, q5, q6))
+        return out
+
+    def ikine_all(self, T: np.ndarray, q_hint: np.ndarray | None = None) -> list[np.ndarray]:
+        """Every closed-form solution (angles wrapped to (-pi, pi]), limits not applied."""
+        hint = np.zeros(6) if q_hint is None else np.asarray(q_hint, dtype=float)
+        R, p = T[:3, :3], T[:3, 3]
+        pw = p - self.d6 * R[:, 2]
+        sols = []
+        for q1, q2, q3 in self._arm(pw, hint[0]):
+            R3 = self.fkine_all(np.array([q1, q2, q3, 0.0, 0.0, 0.0]))[2][:3, :3]
+            for q4, q5, q6 in self._wrist(R3.T @ R, hint[3]):
+                sols.append(np.array([q1, q2, q3, q4, q5, q6]))
+        return sols
+
+    def nearest_equivalent(self, q: np.ndarray, q_near: np.ndarray) -> np.ndarray | None:
+        """Shift each joint by multiples of 2 pi towards q_near within the limits (None if none fits)."""
+        out = np.empty(6)
+        for i in range(6):
+            k = np.round((q_near[i] - q[i]) / (2.0 * np.pi))
+            best = None
+            for kk in (k - 1, k, k + 1):
+                cand = q[i] + 2.0 * np.pi * kk
+                if self.p.q_min[i] - 1e-9 <= cand <= self.p.q_max[i] + 1e-9:
+                    if best is None or abs(cand - q_near[i]) < abs(best - q_near[i]):
+                        best = cand
+            if best is None:
+                return None
+            out[i] = best
+        return out
+
+    def ikine_solutions(self, T: np.ndarray, q_near: np.ndarray) -> list[np.ndarray]:
+        """All solutions within the joint limits, each the 2 pi-equivalent nearest q_near, nearest first."""
+        q_near = np.asarray(q_near, dtype=float)
+        sols = []
+        for q in self.ikine_all(T, q_near):
+            shifted = self.nearest_equivalent(q, q_near)
+            if shifted is not None:
+                sols.append(shifted)
+        sols.sort(key=lambda q: float(np.linalg.norm(q - q_near)))
+        return sols
+
+    def ikine(self, T: np.ndarray, q_near: np.ndarray | None = None, tol: float = 1e-9) -> np.ndarray:
+        """The solution nearest q_near within the joint limits; IKError if there is none."""
+        q_near = np.zeros(6) if q_near is None else np.asarray(q_near, dtype=float)
+        if not np.all(np.isfinite(T)) or T.shape != (4, 4):
+            raise IKError("target pose must be a finite 4x4 matrix")
+        R = T[:3, :3]
+        if np.abs(R.T @ R - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0:
+            raise IKError("target rotation is not a proper rotation matrix")
+        raw = self.ikine_all(T, q_near)
+        if not raw:
+            raise IKError(f"target position {np.round(T[:3, 3], 4).tolist()} is out of reach")
+        sols = [q for q in self.ikine_solutions(T, q_near) if self._reproduces(q, T, tol)]
+        if not sols:
+            raise IKError(
+                f"target {np.round(T[:3, 3], 4).tolist()} is reachable only outside the joint limits"
+            )
+        return sols[0]
+
+    def _reproduces(self, q: np.ndarray, T: np.ndarray, tol: float) -> bool:
+        E = self.fkine(q)
+        return bool(np.abs(E[:3, 3] - T[:3, 3]).max() < max(tol, 1e-9) * 10 and rotation_error(E[:3, :3], T[:3, :3]) < 1e-7)
