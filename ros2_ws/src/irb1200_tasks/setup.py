@@ -18,6 +18,7 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
+            "irb1200 = irb1200_tasks.cli:main",
         ],
     },
 )
