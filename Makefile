@@ -23,6 +23,7 @@ $(VENV)/.deps: requirements.txt
 
 $(VENV)/.pkgs: $(VENV)/.deps $(SRC)
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation --force-reinstall $(addprefix ./ros2_ws/src/,$(PKGS))
+	rm -rf ros2_ws/src/*/build ros2_ws/src/*/*.egg-info  # setuptools' leftovers would go stale
 	touch $@
 
 ros2_ws/install/.built: $(VENV)/.deps $(SRC)
@@ -37,7 +38,7 @@ test: setup lint
 	$(PY) -m pytest tests $(PYTEST_ARGS)
 
 demo: setup
-	$(VENV)/bin/irb1200 demo
+	$(VENV)/bin/irb1200 poses
 
 clean:
 	rm -rf $(VENV) ros2_ws/build ros2_ws/install ros2_ws/log

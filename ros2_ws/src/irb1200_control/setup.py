@@ -14,7 +14,7 @@ setup(
     zip_safe=True,
     maintainer="IRB 1200 cell maintainers",
     maintainer_email="maintainers@irb1200-cell.org",
-    description="IRB 1200 plant simulator, encoder quantizer, joint controllers and payload estimator (rclpy nodes on pure-Python cores).",
+    description="IRB 1200 plant simulator, encoder quantizer, joint controllers and payload estimator.",
     license="Apache-2.0",
     entry_points={
         "console_scripts": [

@@ -38,9 +38,9 @@ def dh_fixed(alpha: float, a: float, d: float, offset: float) -> np.ndarray:
 
 def angle_axis(R: np.ndarray) -> tuple[float, np.ndarray]:
     """Rotation angle in [0, pi] and unit axis of a rotation matrix (robust near pi)."""
-    cos_t = np.clip(0.5 * (np.trace(R) - 1.0), -1.0, 1.0)
-    angle = math.acos(cos_t)
     w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    # atan2 keeps full precision near 0, where acos(trace) loses half the digits
+    angle = math.atan2(0.5 * np.linalg.norm(w), 0.5 * (np.trace(R) - 1.0))
     if angle < 1e-9:
         return 0.0, np.array([0.0, 0.0, 1.0])
     if math.pi - angle < 1e-6:
@@ -69,7 +69,7 @@ class Kinematics:
 
     def __init__(self, robot: RobotParams):
         self.p = robot
-        self.fixed = [dh_fixed(*args) for args in zip(robot.alpha, robot.a, robot.d, robot.offset)]
+        self.fixed = [dh_fixed(*args) for args in zip(robot.alpha, robot.a, robot.d, robot.offset, strict=True)]
         a2, a3, d4 = robot.a[1], robot.a[2], robot.d[3]
         # joints 3-4 seen from joint 2: one link of length L3 at angle -beta to x_3
         self.a2 = a2
@@ -87,7 +87,7 @@ class Kinematics:
         """World poses of DH frames 1..6."""
         T = np.eye(4)
         out = []
-        for theta, X in zip(q, self.fixed):
+        for theta, X in zip(q, self.fixed, strict=True):
             Rz = np.eye(4)
             Rz[:3, :3] = rotz(theta)
             T = T @ Rz @ X
@@ -197,4 +197,4 @@ class Kinematics:
 
     def _reproduces(self, q: np.ndarray, T: np.ndarray, tol: float) -> bool:
         E = self.fkine(q)
-        return bool(np.abs(E[:3, 3] - T[:3, 3]).max() < max(tol, 1e-9) * 10 and rotation_error(E[:3, :3], T[:3, :3]) < 1e-7)
+        return bool(np.abs(E[:3, 3] - T[:3, 3]).max() < tol and rotation_error(E[:3, :3], T[:3, :3]) < tol)

@@ -24,7 +24,7 @@ class JointTrajectory:
     def __len__(self) -> int:
         return len(self.t)
 
-    def then(self, other: "JointTrajectory") -> "JointTrajectory":
+    def then(self, other: JointTrajectory) -> JointTrajectory:
         """Concatenate; `other` starts where this one ends (its first sample is dropped)."""
         t = np.concatenate([self.t, other.t[1:] - other.t[0] + self.t[-1]])
         return JointTrajectory(
@@ -67,7 +67,8 @@ def trapezoidal(duration: float, t: np.ndarray) -> tuple[np.ndarray, np.ndarray,
     tb = duration - 1.0 / V
     a = V / tb
     t = np.clip(t, 0.0, duration)
-    s = np.where(t <= tb, 0.5 * a * t**2, np.where(t <= duration - tb, V * t - 0.5 * V * tb, 1.0 - 0.5 * a * (duration - t) ** 2))
+    cruise_or_end = np.where(t <= duration - tb, V * t - 0.5 * V * tb, 1.0 - 0.5 * a * (duration - t) ** 2)
+    s = np.where(t <= tb, 0.5 * a * t**2, cruise_or_end)
     sd = np.where(t <= tb, a * t, np.where(t <= duration - tb, V, a * (duration - t)))
     sdd = np.where(t < tb, a, np.where(t < duration - tb, 0.0, -a))
     sdd = np.where(t >= duration, 0.0, sdd)

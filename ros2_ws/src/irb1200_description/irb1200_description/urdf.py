@@ -45,6 +45,9 @@ def _origin(T: np.ndarray, indent: str) -> str:
     return f'{indent}<origin xyz="{_vec(T[:3, 3])}" rpy="{_vec(rpy(T[:3, :3]))}"/>'
 
 
+INERTIA_ENTRIES = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
+
+
 def body_inertial_in_link(robot: params_mod.RobotParams, i: int) -> tuple[np.ndarray, np.ndarray]:
     """COM and COM inertia of body i (0-based) in the URDF link frame."""
     X = dh_fixed(robot.alpha[i], robot.a[i], robot.d[i], robot.offset[i])
@@ -73,7 +76,7 @@ def generate(p: params_mod.Params | None = None) -> str:
             f'      <origin xyz="{_vec(com)}" rpy="0 0 0"/>',
             f'      <mass value="{_num(r.mass[i])}"/>',
             '      <inertia ixx="{}" ixy="{}" ixz="{}" iyy="{}" iyz="{}" izz="{}"/>'.format(
-                *(_num(inertia[a, b]) for a, b in ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)))
+                *(_num(inertia[idx]) for idx in INERTIA_ENTRIES)
             ),
             "    </inertial>",
             "  </link>",
@@ -82,10 +85,9 @@ def generate(p: params_mod.Params | None = None) -> str:
             f'    <child link="{link}"/>',
             _origin(parent_X, "    "),
             '    <axis xyz="0 0 1"/>',
-            '    <limit lower="{}" upper="{}" velocity="{}" effort="{}"/>'.format(
-                _num(r.q_min[i]), _num(r.q_max[i]), _num(r.v_max[i]), _num(r.tau_max[i])
-            ),
-            f'    <dynamics damping="0" friction="0"/>',
+            f'    <limit lower="{_num(r.q_min[i])}" upper="{_num(r.q_max[i])}"'
+            f' velocity="{_num(r.v_max[i])}" effort="{_num(r.tau_max[i])}"/>',
+            '    <dynamics damping="0" friction="0"/>',
             "  </joint>",
         ]
         parent = link

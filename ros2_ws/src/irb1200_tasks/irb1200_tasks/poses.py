@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
-
-from irb1200_description.model import Robot
 from irb1200_description.kinematics import rotation_error
+from irb1200_description.model import Robot
 
 TASK_POSES = ("pick_pose", "laser_pose", "polish_pose")
 

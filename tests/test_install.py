@@ -1,0 +1,75 @@
+"""After `make`, every console script is where `ros2 run` looks and in .venv/bin, and runs."""
+
+from __future__ import annotations
+
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SRC = ROOT / "ros2_ws" / "src"
+INSTALL = ROOT / "ros2_ws" / "install"
+BIN = Path(sys.executable).parent
+PACKAGES = ("irb1200_description", "irb1200_control", "irb1200_tasks")
+# executables that are not ROS nodes answer --help and exit
+COMMANDS = {"irb1200", "irb1200_urdf"}
+
+
+def console_scripts() -> list[tuple[str, str]]:
+    out = []
+    for pkg in PACKAGES:
+        text = (SRC / pkg / "setup.py").read_text()
+        out += [(pkg, name) for name in re.findall(r'"\s*([A-Za-z0-9_]+)\s*=\s*[\w.]+:\w+\s*"', text)]
+    return out
+
+
+def test_package_manifests_are_ament_python():
+    from catkin_pkg.package import parse_package
+
+    for pkg in PACKAGES:
+        manifest = parse_package(str(SRC / pkg / "package.xml"))  # raises on an invalid e-mail
+        assert manifest.package_format == 3
+        assert manifest.get_build_type() == "ament_python"
+        assert (SRC / pkg / "resource" / pkg).is_file()
+        assert f"$base/lib/{pkg}" in (SRC / pkg / "setup.cfg").read_text()
+
+
+@pytest.mark.parametrize("pkg,exe", console_scripts())
+def test_executable_installed_for_ros2_run_and_venv(pkg, exe):
+    assert (INSTALL / pkg / "lib" / pkg / exe).is_file(), f"ros2 run {pkg} {exe} would not find it"
+    assert (BIN / exe).is_file()
+
+
+def test_commands_run():
+    for pkg, exe in console_scripts():
+        if exe in COMMANDS:
+            out = subprocess.run([str(INSTALL / pkg / "lib" / pkg / exe), "--help"], capture_output=True, text=True)
+            assert out.returncode == 0, out.stderr
+            assert "usage" in out.stdout.lower()
+
+
+def test_nodes_start_and_stop_cleanly(ros_env):
+    nodes = [(pkg, exe) for pkg, exe in console_scripts() if exe not in COMMANDS]
+    if not nodes:
+        pytest.skip("no node executables declared yet")
+    procs = {}
+    for pkg, exe in nodes:
+        args = [str(INSTALL / pkg / "lib" / pkg / exe)]
+        if exe == "bag_player":
+            continue  # needs a bag to play; covered by tests/test_bag.py
+        if exe == "bag_recorder":
+            args += ["--ros-args", "-p", f"output:={ros_env['TMP']}/install_bag"]
+        procs[exe] = subprocess.Popen(args, env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(3.0)
+    for exe, proc in procs.items():
+        assert proc.poll() is None, f"{exe} exited early: {proc.communicate()[1]}"
+        proc.send_signal(signal.SIGINT)
+    for exe, proc in procs.items():
+        out, err = proc.communicate(timeout=20)
+        assert proc.returncode == 0, f"{exe} exited {proc.returncode}: {err}"
+        assert "Traceback" not in err, f"{exe}: {err}"
