@@ -18,6 +18,9 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
+            "plant_simulator = irb1200_control.nodes.plant_simulator:main",
+            "encoder_quantizer = irb1200_control.nodes.encoder_quantizer:main",
+            "joint_controller = irb1200_control.nodes.joint_controller:main",
         ],
     },
 )

@@ -81,4 +81,8 @@ tasks:
   polish_force: 5.0         # N along the contact normal
   polish_arc: 0.7853981633974483   # rad, ±45° around the pulley axis
   segment_duration: 1.0     # s, default duration of one motion segment
+  settle_time: 0.1          # s, hold at a segment's end before checking the pose
+  grip_tolerance: {position: 0.001, angle_deg: 0.5}   # tool vs g_pick before closing
+  rate_gain: {pick: 60.0, laser: 100.0, home: 60.0}   # joint rate law k per task (the report's)
+  speed_margin: 0.95        # planned joint speeds stay below this share of the limits
   rate: 1000.0              # Hz, control and simulation rate

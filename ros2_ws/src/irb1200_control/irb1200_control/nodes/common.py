@@ -1,0 +1,114 @@
+"""What the nodes share: topic names, QoS profiles, sim-time stamps, the spin loop."""
+
+from __future__ import annotations
+
+import signal
+import threading
+
+import rclpy
+from builtin_interfaces.msg import Time
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+
+# Topics (DESIGN.md §5)
+CLOCK = "/clock"
+JOINT_STATES = "/joint_states"
+ENCODER_STATES = "/encoder/joint_states"
+JOINT_COMMANDS = "/joint_commands"
+GRIPPER_COMMAND = "/gripper/command"
+FT_WRENCH = "/ft_sensor/wrench"
+PLANT_STATUS = "/plant/status"
+TRAJECTORY = "/joint_controller/joint_trajectory"
+FORCE_REFERENCE = "/joint_controller/force_reference"
+PAYLOAD_ESTIMATE = "/payload/estimate"
+PAYLOAD_MASS = "/payload/mass"
+TASK_GOAL = "/task_goal"
+TASK_STATUS = "/task_status"
+
+# Lockstep state/command topics: reliable, and deep enough that a slow reader (a bag
+# recorder) never makes the writer drop a sample.
+STATE_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+# Goals, statuses, references: reliable, ordered, no late-joiner replay.
+EVENT_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+# The last value matters to whoever joins later (estimate, plant status).
+LATCHED_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+CLOCK_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
+
+def tick_stamp(tick: int, dt_ns: int, out: Time | None = None) -> Time:
+    """Sim time of a tick as builtin_interfaces/Time (exact integer nanoseconds)."""
+    ns = tick * dt_ns
+    out = out or Time()
+    out.sec, out.nanosec = divmod(ns, 1_000_000_000)
+    return out
+
+
+def stamp_tick(stamp: Time, dt_ns: int) -> int:
+    """The tick a stamp names (stamps are always on the tick grid)."""
+    return round((stamp.sec * 1_000_000_000 + stamp.nanosec) / dt_ns)
+
+
+def default_to_sim_time(node) -> None:
+    """Nodes run on sim time unless the user says otherwise (`-p use_sim_time:=false`)."""
+    if "use_sim_time" not in getattr(node, "_parameter_overrides", {}):
+        node.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, True)])
+
+
+def spin_nodes(nodes, stop: threading.Event | None = None, timeout_sec: float = 0.1) -> None:
+    """Spin until SIGINT/SIGTERM or `stop`.
+
+    EventsExecutor dispatches about 5x faster than SingleThreadedExecutor here; its spin()
+    busy-loops and ignores SIGINT in this rclpy, so spin_once with a timeout instead."""
+    executor = EventsExecutor()
+    for node in nodes:
+        executor.add_node(node)
+    stop = stop or threading.Event()
+    try:
+        while rclpy.ok() and not stop.is_set():
+            executor.spin_once(timeout_sec=timeout_sec)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        for node in nodes:
+            executor.remove_node(node)
+        executor.shutdown(timeout_sec=0.0)
+
+
+def run_node(node_class, args=None) -> int:
+    """`main()` of a node executable: init, spin, clean shutdown on SIGINT or SIGTERM."""
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    node = None
+    try:
+        node = node_class()
+        spin_nodes([node], stop)
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return 0
+
+
+def declare(node, name: str, default, description: str):
+    """Declare a parameter with its description; return its value."""
+    from rcl_interfaces.msg import ParameterDescriptor
+
+    return node.declare_parameter(name, default, ParameterDescriptor(description=description)).value

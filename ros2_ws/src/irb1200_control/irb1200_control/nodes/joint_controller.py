@@ -1,0 +1,155 @@
+"""joint_controller: answers every encoder state with the command for that tick.
+
+Feedback is /encoder/joint_states only. References arrive as JointTrajectory segments
+(header.stamp = sim time of the first point, one point per tick); the law and gains are
+this node's parameters, bound to each segment when it arrives (the sequencer sets them
+between segments). With no segment covering a tick it sends an empty command: hold.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from geometry_msgs.msg import WrenchStamped
+from irb1200_description import params as params_mod
+from irb1200_description.model import Robot
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
+
+from irb1200_control.laws import Gains, JointController, Reference
+from irb1200_control.nodes.common import (
+    ENCODER_STATES,
+    EVENT_QOS,
+    JOINT_COMMANDS,
+    LATCHED_QOS,
+    PAYLOAD_ESTIMATE,
+    STATE_QOS,
+    TRAJECTORY,
+    declare,
+    default_to_sim_time,
+    run_node,
+    stamp_tick,
+)
+from irb1200_control.plant import EFFORT, POSITION, VELOCITY
+
+GAIN_PARAMETERS = ("law", "rate_gain", "rate_feedforward", "kp", "kd", "torque_joints")
+
+
+class JointControllerNode(Node):
+    def __init__(self):
+        super().__init__("joint_controller")
+        default_to_sim_time(self)
+        p = params_mod.load()
+        rate = float(p.tasks["rate"])
+        d = Gains()
+        declare(self, "law", d.law, "control law: angle | rate | torque")
+        declare(self, "rate_gain", d.rate_gain, "joint rate law gain k, 1/s")
+        declare(self, "rate_feedforward", d.rate_feedforward, "add the reference velocity to the rate law")
+        declare(self, "kp", d.kp, "computed torque stiffness K_p, 1/s^2")
+        declare(self, "kd", d.kd, "computed torque damping K_d, 1/s")
+        declare(self, "torque_joints", d.torque_joints, "computed torque on joints 1-3 (wrist by position) or 1-6")
+        estimator = declare(self, "velocity_estimator", "observer", "observer | lowpass (report eq. 27)")
+        bandwidth = declare(self, "estimator_bandwidth", 150.0, "observer omega or low-pass 1/tau, rad/s")
+        self.gains = self.read_gains()
+        self.add_on_set_parameters_callback(self.on_set_parameters)
+
+        self.robot = Robot(p)
+        self.core = JointController(self.robot, 1.0 / rate, estimator, bandwidth)
+        self.dt_ns = round(1e9 / rate)
+        self.joint_names = list(p.robot.joint_names)
+
+        self.cmd_pub = self.create_publisher(JointState, JOINT_COMMANDS, STATE_QOS)
+        self.create_subscription(JointState, ENCODER_STATES, self.on_state, STATE_QOS)
+        self.create_subscription(JointTrajectory, TRAJECTORY, self.on_trajectory, EVENT_QOS)
+        self.create_subscription(WrenchStamped, PAYLOAD_ESTIMATE, self.on_payload, LATCHED_QOS)
+        self.cmd = JointState()
+        self.cmd.name = self.joint_names
+        self.latest_tick: int | None = None
+        self.latest_stamp = None
+        self.held_latest = False
+
+    # -- parameters ----------------------------------------------------------------
+    def read_gains(self, overrides: dict | None = None) -> Gains:
+        values = {name: self.get_parameter(name).value for name in GAIN_PARAMETERS}
+        values.update(overrides or {})
+        return Gains(**values).validated()
+
+    def on_set_parameters(self, parameters) -> SetParametersResult:
+        changes = {p.name: p.value for p in parameters if p.name in GAIN_PARAMETERS}
+        if not changes:
+            return SetParametersResult(successful=True)
+        try:
+            self.gains = self.read_gains(changes)
+        except (TypeError, ValueError) as err:
+            return SetParametersResult(successful=False, reason=str(err))
+        return SetParametersResult(successful=True)
+
+    # -- inputs --------------------------------------------------------------------
+    def on_state(self, msg: JointState) -> None:
+        if list(msg.name) != self.joint_names or len(msg.position) != len(self.joint_names):
+            self.get_logger().error(f"ignoring encoder state with joints {list(msg.name)[:8]}")
+            return
+        tick = stamp_tick(msg.header.stamp, self.dt_ns)
+        self.core.observe(tick, np.asarray(msg.position))
+        self.latest_tick = tick
+        self.latest_stamp = msg.header.stamp
+        self.answer()
+
+    def on_trajectory(self, msg: JointTrajectory) -> None:
+        try:
+            ref = self.to_reference(msg)
+        except ValueError as err:
+            self.get_logger().error(f"rejected trajectory: {err}")
+            return
+        if ref is None:
+            self.core.reference = None
+            return
+        self.core.set_reference(ref)
+        if self.held_latest and ref.covers(self.latest_tick):
+            self.answer()  # the plant is paused at the latest tick, waiting for this
+
+    def on_payload(self, msg: WrenchStamped) -> None:
+        f = msg.wrench.force
+        mass = float(np.linalg.norm([f.x, f.y, f.z]) / np.linalg.norm(self.robot.params.robot.gravity))
+        if not np.isfinite(mass) or mass < 0:
+            self.get_logger().error(f"ignoring payload estimate {mass} kg")
+            return
+        self.robot.attach_payload(mass)
+        self.get_logger().info(f"controller model now carries a {mass:.4f} kg payload")
+
+    def to_reference(self, msg: JointTrajectory) -> Reference | None:
+        if not msg.points:
+            return None
+        if list(msg.joint_names) != self.joint_names:
+            raise ValueError(f"joint names {list(msg.joint_names)[:8]} are not {self.joint_names}")
+        n = len(msg.points)
+        t = np.array([pt.time_from_start.sec + 1e-9 * pt.time_from_start.nanosec for pt in msg.points])
+        if not np.allclose(t, np.arange(n) * self.core.dt, atol=1e-7):
+            raise ValueError("points must be one per control tick from time_from_start = 0")
+        try:
+            q = np.array([pt.positions for pt in msg.points], dtype=float)
+            qd = np.array([pt.velocities for pt in msg.points], dtype=float)
+            qdd = np.array([pt.accelerations for pt in msg.points], dtype=float)
+        except ValueError as err:
+            raise ValueError("every point needs positions, velocities and accelerations for all joints") from err
+        if q.shape != (n, self.core.n) or qd.shape != q.shape or qdd.shape != q.shape:
+            raise ValueError("every point needs positions, velocities and accelerations for all joints")
+        return Reference(stamp_tick(msg.header.stamp, self.dt_ns), q, qd, qdd, self.gains)
+
+    # -- output --------------------------------------------------------------------
+    def answer(self) -> None:
+        cmd = self.core.command(self.latest_tick)
+        self.cmd.header.stamp = self.latest_stamp
+        if cmd is None:
+            self.cmd.position, self.cmd.velocity, self.cmd.effort = [], [], []
+            self.held_latest = True
+        else:
+            for field, iface in (("position", POSITION), ("velocity", VELOCITY), ("effort", EFFORT)):
+                setattr(self.cmd, field, np.where(cmd.interface == iface, cmd.value, np.nan).tolist())
+            self.held_latest = False
+        self.cmd_pub.publish(self.cmd)
+
+
+def main(args=None) -> int:
+    return run_node(JointControllerNode, args)

@@ -1,0 +1,193 @@
+"""plant_simulator: the arm's dynamics in lockstep with its controller.
+
+Each tick: publish the state of tick k (stamped k*dt), wait for the /joint_commands message
+stamped k, integrate to k+1. A command with empty arrays means "no reference: hold" and
+pauses the simulation at k (time stands still, nothing moves). No answer within
+`command_timeout` (wall seconds) and the plant brakes: joints stop, time runs at wall-clock
+pace, the state keeps being published; a command for the current stamp resumes lockstep.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from irb1200_description import params as params_mod
+from irb1200_description.model import Robot
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool
+
+from irb1200_control.nodes.common import (
+    CLOCK,
+    CLOCK_QOS,
+    EVENT_QOS,
+    GRIPPER_COMMAND,
+    JOINT_COMMANDS,
+    JOINT_STATES,
+    LATCHED_QOS,
+    PLANT_STATUS,
+    STATE_QOS,
+    declare,
+    run_node,
+    stamp_tick,
+    tick_stamp,
+)
+from irb1200_control.plant import Command, CommandError, Gripper, Plant
+
+STARTING, RUNNING, PAUSED, BRAKING = "starting", "running", "paused", "braking"
+
+
+class PlantSimulator(Node):
+    def __init__(self):
+        super().__init__("plant_simulator")
+        p = params_mod.load()
+        self.robot = Robot(p)
+        n = self.robot.n
+        rate = float(p.tasks["rate"])
+        substeps = declare(self, "substeps", 1, "integration sub-steps per 1 ms tick")
+        self.rtf = declare(self, "real_time_factor", 0.0, "sim seconds per wall second; 0 = as fast as possible")
+        self.timeout = declare(self, "command_timeout", 0.5, "wall seconds without a command before braking")
+        payload_mass = declare(self, "payload_mass", p.payload.mass, "true workpiece mass, kg (no other node reads it)")
+        q0 = declare(self, "initial_positions", [0.0] * n, "joint angles at start, rad")
+        self.min_subscribers = declare(
+            self, "wait_for_subscribers", 1, "start ticking once this many readers of /joint_states are matched"
+        )
+        reach = declare(self, "gripper_reach", 0.002, "grip succeeds within this distance of the workpiece top, m")
+        if self.rtf < 0:
+            raise ValueError("real_time_factor must be >= 0")
+
+        self.plant = Plant(self.robot, 1.0 / rate, substeps)
+        self.plant.reset(np.asarray(q0, dtype=float))
+        self.gripper = Gripper(self.robot, payload_mass, reach)
+        self.dt_ns = round(1e9 / rate)
+        self.joint_names = list(p.robot.joint_names)
+
+        self.state_pub = self.create_publisher(JointState, JOINT_STATES, STATE_QOS)
+        self.clock_pub = self.create_publisher(Clock, CLOCK, CLOCK_QOS)
+        self.status_pub = self.create_publisher(DiagnosticStatus, PLANT_STATUS, LATCHED_QOS)
+        self.create_subscription(JointState, JOINT_COMMANDS, self.on_command, STATE_QOS)
+        self.create_subscription(Bool, GRIPPER_COMMAND, self.on_gripper, EVENT_QOS)
+
+        self.state = JointState()
+        self.state.name = self.joint_names
+        self.clock = Clock()
+        self.phase = STARTING
+        self.problem = ""
+        self.limits = ""
+        self.last_publish_wall = self.waiting_since = time.monotonic()
+        self.pace_origin = (time.monotonic(), 0)
+        self.publish_status()
+        self.supervise_period = 0.02
+        self.last_supervise = time.monotonic()
+        self.create_timer(self.supervise_period, self.supervise)
+
+    # -- lockstep ------------------------------------------------------------------
+    def publish_state(self) -> None:
+        pl = self.plant
+        tick_stamp(pl.tick, self.dt_ns, self.state.header.stamp)
+        self.state.position = pl.q.tolist()
+        self.state.velocity = pl.v.tolist()
+        self.state.effort = pl.tau.tolist()
+        self.clock.clock = self.state.header.stamp
+        self.clock_pub.publish(self.clock)
+        self.state_pub.publish(self.state)
+        self.last_publish_wall = self.waiting_since = time.monotonic()
+
+    def pace(self) -> None:
+        if self.rtf <= 0.0:
+            return
+        wall0, tick0 = self.pace_origin
+        due = wall0 + (self.plant.tick - tick0) * self.plant.dt / self.rtf
+        delay = due - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+
+    def set_phase(self, phase: str, problem: str = "") -> None:
+        if phase == RUNNING and self.phase != RUNNING:
+            self.pace_origin = (time.monotonic(), self.plant.tick)
+        if phase != self.phase or problem != self.problem:
+            if phase == BRAKING:
+                self.get_logger().warning(f"{phase}: {problem}")
+            self.phase, self.problem = phase, problem
+            self.publish_status()
+
+    def on_command(self, msg: JointState) -> None:
+        if self.phase == STARTING or stamp_tick(msg.header.stamp, self.dt_ns) != self.plant.tick:
+            return  # not an answer to the state we published: never integrate it
+        n = self.plant.n
+        if list(msg.name) != self.joint_names:
+            self.set_phase(BRAKING, f"command names {list(msg.name)[:8]} are not {self.joint_names}")
+            return
+        if not (msg.position or msg.velocity or msg.effort):
+            self.set_phase(PAUSED, "no reference")
+            return
+        try:
+            cmd = Command.from_arrays(n, msg.position, msg.velocity, msg.effort)
+        except CommandError as err:
+            self.set_phase(BRAKING, f"rejected command: {err}")
+            return
+        report = self.plant.step(cmd)
+        limits = " ".join(report.limited)
+        if limits != self.limits:
+            self.limits = limits
+            if limits:
+                self.get_logger().warning(f"limits hit at tick {self.plant.tick}: {limits}")
+            self.publish_status()
+        self.set_phase(RUNNING)
+        self.pace()
+        self.publish_state()
+
+    def supervise(self) -> None:
+        now = time.monotonic()
+        # a late timer means this process was busy (e.g. a node sharing the executor was
+        # planning): the controller may be fine, its answer just not dispatched yet
+        on_time = now - self.last_supervise < 3 * self.supervise_period
+        self.last_supervise = now
+        if self.phase == STARTING:
+            if (
+                self.count_subscribers(JOINT_STATES) >= self.min_subscribers
+                and self.count_publishers(JOINT_COMMANDS) >= 1
+            ):
+                self.phase = RUNNING
+                self.pace_origin = (now, self.plant.tick)
+                self.publish_status()
+                self.publish_state()
+            return
+        if self.phase == RUNNING and not on_time:
+            self.waiting_since = now  # restart the time-out once the process is free again
+        if self.phase == RUNNING and now - self.waiting_since > self.timeout:
+            self.set_phase(BRAKING, f"no command for {self.timeout:.2f} s")
+        if self.phase == BRAKING:
+            # time runs at wall-clock pace with the joints held
+            due = int((now - self.last_publish_wall) / self.plant.dt)
+            for _ in range(due):
+                self.plant.hold()
+            if due:
+                self.publish_state()
+
+    def on_gripper(self, msg: Bool) -> None:
+        self.gripper.command(bool(msg.data), self.robot.kin.fkine(self.plant.q))
+        self.publish_status()
+
+    def publish_status(self) -> None:
+        status = DiagnosticStatus()
+        status.name = "plant_simulator"
+        status.hardware_id = "irb1200"
+        status.level = DiagnosticStatus.WARN if self.phase == BRAKING else DiagnosticStatus.OK
+        status.message = self.phase + (f": {self.problem}" if self.problem else "")
+        values = {
+            "tick": str(self.plant.tick),
+            "stamp": f"{self.plant.time:.3f}",
+            "gripper": "closed" if self.gripper.closed else "open",
+            "holding": str(self.gripper.holding).lower(),
+            "limits": self.limits,
+        }
+        status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+        self.status_pub.publish(status)
+
+
+def main(args=None) -> int:
+    return run_node(PlantSimulator, args)

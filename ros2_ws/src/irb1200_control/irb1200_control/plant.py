@@ -1,0 +1,179 @@
+"""The plant: 6-DOF rigid-body dynamics of the IRB 1200 with per-joint command interfaces.
+
+Pure numpy/Pinocchio, no ROS. Each joint takes one command per tick, on the interface the
+command names (ros2_control style):
+- position: the joint follows the command exactly (speed-limited),
+- velocity: q_{n+1} = q_n + v dt,
+- effort:   torque; accelerations from the dynamics with the other joints' motion prescribed
+            (M_ee qdd_e = tau_e - h_e - M_ek qdd_k), semi-implicit Euler over `substeps`.
+Joint limits stop a joint (velocity zeroed), speeds and torques saturate; each tick reports
+which limits were hit. `effort` in the state is the torque each joint actually exerts.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from irb1200_description.model import Robot
+
+POSITION, VELOCITY, EFFORT = 0, 1, 2
+INTERFACES = ("position", "velocity", "effort")
+
+
+class CommandError(ValueError):
+    """A command that must not reach the integrator."""
+
+
+@dataclass
+class Command:
+    """One tick's command: per joint an interface and its value."""
+
+    interface: np.ndarray  # (n,) int: POSITION | VELOCITY | EFFORT
+    value: np.ndarray  # (n,) float
+
+    @classmethod
+    def from_arrays(cls, n: int, position, velocity, effort) -> Command:
+        """Decode JointState-style arrays: each may be empty (unused) or length n; for every
+        joint exactly one of the three holds a finite number (NaN marks "not this interface")."""
+        arrays = []
+        for name, arr in zip(INTERFACES, (position, velocity, effort), strict=True):
+            a = np.asarray(arr, dtype=float)
+            if a.size == 0:
+                a = np.full(n, np.nan)
+            elif a.shape != (n,):
+                raise CommandError(f"{name} has {a.size} values for {n} joints")
+            if np.isinf(a).any():
+                raise CommandError(f"{name} holds an infinite value")
+            arrays.append(a)
+        stacked = np.vstack(arrays)
+        finite = np.isfinite(stacked)
+        count = finite.sum(axis=0)
+        if (count != 1).any():
+            j = int(np.argmax(count != 1))
+            what = "no finite value" if count[j] == 0 else "values on several interfaces"
+            raise CommandError(f"joint {j + 1} has {what}")
+        interface = np.argmax(finite, axis=0)
+        return cls(interface, stacked[interface, np.arange(n)])
+
+
+@dataclass
+class StepReport:
+    limited: list[str] = field(default_factory=list)  # limits hit during the tick
+
+
+class Plant:
+    def __init__(self, robot: Robot, dt: float, substeps: int = 1):
+        if substeps < 1:
+            raise ValueError("substeps must be >= 1")
+        self.robot = robot
+        r = robot.params.robot
+        self.n = robot.n
+        self.dt = dt
+        self.substeps = substeps
+        self.q_min, self.q_max = r.q_min, r.q_max
+        self.v_max, self.tau_max = r.v_max, r.tau_max
+        self.q = np.zeros(self.n)
+        self.v = np.zeros(self.n)
+        self.tau = robot.gravload(self.q)  # at rest the servos hold gravity
+        self.tick = 0
+        self.fext = None  # per-joint external forces (Pinocchio StdVec_Force), set by contact models
+
+    def reset(self, q: np.ndarray) -> None:
+        self.q = np.array(q, dtype=float)
+        self.v = np.zeros(self.n)
+        self.tau = self.robot.gravload(self.q)
+        self.tick = 0
+
+    @property
+    def time(self) -> float:
+        return self.tick * self.dt
+
+    def hold(self) -> None:
+        """Brake: joints stop where they are; time goes on."""
+        self.v[:] = 0.0
+        self.tau = self.robot.gravload(self.q)
+        self.tick += 1
+
+    def step(self, cmd: Command) -> StepReport:
+        """Integrate one tick under `cmd`; the state is untouched if the command is bad."""
+        if cmd.interface.shape != (self.n,) or not np.all(np.isfinite(cmd.value)):
+            raise CommandError("command must hold one finite value per joint")
+        report = StepReport()
+        dt = self.dt
+        effort = cmd.interface == EFFORT
+        pos = cmd.interface == POSITION
+        vel = cmd.interface == VELOCITY
+        # kinematic joints: the velocity they will have over this tick
+        v_kin = np.zeros(self.n)
+        v_kin[pos] = (cmd.value[pos] - self.q[pos]) / dt
+        v_kin[vel] = cmd.value[vel]
+        kin = ~effort
+        over = kin & (np.abs(v_kin) > self.v_max)
+        if over.any():
+            v_kin[over] = np.clip(v_kin[over], -self.v_max[over], self.v_max[over])
+            report.limited.append("speed:" + ",".join(str(j + 1) for j in np.flatnonzero(over)))
+        tau_cmd = np.zeros(self.n)
+        tau_cmd[effort] = cmd.value[effort]
+        sat = effort & (np.abs(tau_cmd) > self.tau_max)
+        if sat.any():
+            tau_cmd[sat] = np.clip(tau_cmd[sat], -self.tau_max[sat], self.tau_max[sat])
+            report.limited.append("torque:" + ",".join(str(j + 1) for j in np.flatnonzero(sat)))
+        h = dt / self.substeps
+        # kinematic joints move at v_kin through the tick (so a position command is met
+        # exactly); the dynamic joints feel the tick-average acceleration of that change
+        qdd_kin = np.where(kin, (v_kin - self.v) / dt, 0.0)
+        q, v = self.q.copy(), self.v.copy()
+        tau_sum = np.zeros(self.n)
+        for _ in range(self.substeps):
+            qdd, tau_act = self.robot.accel_prescribed(q, v, tau_cmd, qdd_kin, effort, self.fext)
+            tau_sum += tau_act
+            v = v + qdd * h
+            v[kin] = v_kin[kin]
+            q = q + v * h
+        self.tau = tau_sum / self.substeps
+        # speed and joint limits on the dynamic joints
+        fast = effort & (np.abs(v) > self.v_max)
+        if fast.any():
+            v[fast] = np.clip(v[fast], -self.v_max[fast], self.v_max[fast])
+            report.limited.append("speed:" + ",".join(str(j + 1) for j in np.flatnonzero(fast)))
+        out = (q < self.q_min) | (q > self.q_max)
+        if out.any():
+            q[out] = np.clip(q[out], self.q_min[out], self.q_max[out])
+            v[out] = 0.0
+            report.limited.append("position:" + ",".join(str(j + 1) for j in np.flatnonzero(out)))
+        self.q, self.v = q, v
+        self.tick += 1
+        return report
+
+
+class Gripper:
+    """Closes on the workpiece when the tool is within `reach` of its top face, else on air.
+
+    The workpiece stands on the desk until gripped; released, it stays where it was let go.
+    """
+
+    def __init__(self, robot: Robot, payload_mass: float, reach: float = 0.002):
+        if not np.isfinite(payload_mass) or payload_mass <= 0:
+            raise ValueError(f"payload_mass must be a positive number of kg, got {payload_mass}")
+        self.robot = robot
+        self.payload_mass = float(payload_mass)
+        self.reach = reach
+        p = robot.params
+        top = p.cell_vector("workpiece_base") + np.array([0.0, 0.0, p.payload.height])
+        self.workpiece_top = top  # world position of the top-face centre while not held
+        self.closed = False
+        self.holding = False
+
+    def command(self, close: bool, tool_pose: np.ndarray) -> None:
+        if close and not self.closed:
+            self.closed = True
+            self.holding = bool(np.linalg.norm(tool_pose[:3, 3] - self.workpiece_top) <= self.reach)
+            if self.holding:
+                self.robot.attach_payload(self.payload_mass)
+        elif not close and self.closed:
+            if self.holding:
+                self.workpiece_top = tool_pose[:3, 3].copy()
+                self.robot.detach_payload()
+            self.closed = False
+            self.holding = False

@@ -1,0 +1,266 @@
+"""task_sequencer: turns goals on /task_goal into controller references, one segment at a time.
+
+Each Move sets the controller's law and gains (its parameter service), then publishes the
+segment stamped with the tick the plant is paused at; the segment is done when a state
+past its last point arrives (the plant pauses again there). Grips wait for the plant's
+status to confirm. /task_status gets one JSON object per change of a goal's life.
+One goal at a time: a goal that arrives while another runs is rejected; `abort` stops the
+running goal and holds the arm where it is.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+from builtin_interfaces.msg import Duration
+from diagnostic_msgs.msg import DiagnosticStatus
+from irb1200_control.laws import Gains
+from irb1200_control.nodes.common import (
+    EVENT_QOS,
+    GRIPPER_COMMAND,
+    JOINT_STATES,
+    LATCHED_QOS,
+    PLANT_STATUS,
+    STATE_QOS,
+    TASK_GOAL,
+    TASK_STATUS,
+    TRAJECTORY,
+    declare,
+    default_to_sim_time,
+    run_node,
+    stamp_tick,
+    tick_stamp,
+)
+from irb1200_description import params as params_mod
+from irb1200_description.model import Robot
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool, String
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from irb1200_tasks.planning import PlanError, Planner
+from irb1200_tasks.tasks import (
+    Context,
+    GoalError,
+    Grip,
+    Move,
+    Observation,
+    Report,
+    TaskFailed,
+    dry_run,
+    parse_goal,
+    run_task,
+)
+
+GAIN_FIELDS = ("law", "rate_gain", "rate_feedforward", "kp", "kd", "torque_joints")
+
+
+def trajectory_msg(joint_names, start_tick: int, dt_ns: int, traj) -> JointTrajectory:
+    msg = JointTrajectory()
+    msg.joint_names = list(joint_names)
+    tick_stamp(start_tick, dt_ns, msg.header.stamp)
+    points = []
+    for k in range(len(traj.t)):
+        sec, ns = divmod(k * dt_ns, 1_000_000_000)
+        points.append(
+            JointTrajectoryPoint(
+                positions=traj.q[k].tolist(),
+                velocities=traj.qd[k].tolist(),
+                accelerations=traj.qdd[k].tolist(),
+                time_from_start=Duration(sec=sec, nanosec=ns),
+            )
+        )
+    msg.points = points
+    return msg
+
+
+class TaskSequencer(Node):
+    def __init__(self):
+        super().__init__("task_sequencer")
+        default_to_sim_time(self)
+        p = params_mod.load()
+        self.controller_name = declare(
+            self, "controller_node", "joint_controller", "node whose gains are set per segment"
+        )
+        self.stall_timeout = declare(self, "stall_timeout", 5.0, "wall seconds without progress before a task fails")
+        self.robot = Robot(p)
+        self.planner = Planner(self.robot)
+        self.joint_names = list(p.robot.joint_names)
+        self.dt_ns = round(1e9 / float(p.tasks["rate"]))
+
+        self.traj_pub = self.create_publisher(JointTrajectory, TRAJECTORY, EVENT_QOS)
+        self.grip_pub = self.create_publisher(Bool, GRIPPER_COMMAND, EVENT_QOS)
+        self.status_pub = self.create_publisher(String, TASK_STATUS, EVENT_QOS)
+        self.create_subscription(String, TASK_GOAL, self.on_goal, EVENT_QOS)
+        self.create_subscription(JointState, JOINT_STATES, self.on_state, STATE_QOS)
+        self.create_subscription(DiagnosticStatus, PLANT_STATUS, self.on_plant_status, LATCHED_QOS)
+        self.params = AsyncParameterClient(self, self.controller_name)
+        self.create_timer(0.2, self.watchdog)
+
+        self.state: JointState | None = None
+        self.tick = -1
+        self.holding = False
+        self.gripper_closed = False
+        self.goal = None  # the running goal's name
+        self.task = None  # its generator
+        self.waiting = None  # what the running action waits for: ("move", end_tick) | ("grip", bool) | ("params",)
+        self.pending_goals: list[str] = []
+        self.progress_wall = time.monotonic()
+
+    # -- inputs --------------------------------------------------------------------
+    def on_state(self, msg: JointState) -> None:
+        self.state = msg
+        self.tick = stamp_tick(msg.header.stamp, self.dt_ns)
+        self.progress_wall = time.monotonic()
+        if self.pending_goals:
+            goals, self.pending_goals = self.pending_goals, []
+            for text in goals:
+                self.start_goal(text)
+        if self.waiting and self.waiting[0] == "move" and self.tick > self.waiting[1]:
+            self.advance()
+
+    def on_plant_status(self, msg: DiagnosticStatus) -> None:
+        values = {kv.key: kv.value for kv in msg.values}
+        self.gripper_closed = values.get("gripper") == "closed"
+        self.holding = values.get("holding") == "true"
+        if self.waiting and self.waiting[0] == "grip" and self.gripper_closed == self.waiting[1]:
+            self.advance()
+
+    def on_goal(self, msg: String) -> None:
+        text = msg.data
+        try:
+            goal = parse_goal(text)
+        except GoalError as err:
+            self.publish_status(_goal_label(text), "rejected", str(err))
+            return
+        if goal.task == "abort":
+            self.abort()
+            return
+        if self.goal is not None:
+            self.publish_status(goal.task, "rejected", f"busy with {self.goal}")
+            return
+        if self.state is None:
+            self.pending_goals.append(text)  # no state yet: start when the plant's first tick arrives
+            self.publish_status(goal.task, "accepted", "waiting for the first joint state")
+            self.goal = goal.task
+            return
+        self.start_goal(text)
+
+    # -- goal life -----------------------------------------------------------------
+    def start_goal(self, text: str) -> None:
+        goal = parse_goal(text)
+        ctx = Context(self.planner, goal)
+        obs = self.observation()
+        try:
+            dry_run(ctx, obs)
+        except (PlanError, TaskFailed, ValueError) as err:
+            self.goal = None
+            self.publish_status(goal.task, "rejected", str(err))
+            return
+        self.goal = goal.task
+        self.publish_status(goal.task, "accepted")
+        self.task = run_task(ctx, obs)
+        self.waiting = None
+        self.step(None)
+
+    def observation(self) -> Observation:
+        return Observation(self.tick, np.asarray(self.state.position, dtype=float), self.holding)
+
+    def advance(self) -> None:
+        self.waiting = None
+        self.step(self.observation())
+
+    def step(self, obs: Observation | None) -> None:
+        """Run the task to its next action that has to wait."""
+        while self.task is not None:
+            try:
+                action = next(self.task) if obs is None else self.task.send(obs)
+            except StopIteration:
+                self.finish()
+                return
+            except (TaskFailed, PlanError, ValueError) as err:
+                self.finish(str(err))
+                return
+            obs = None
+            if isinstance(action, Report):
+                self.publish_status(action.task, action.state, action.reason)
+                obs = self.observation()
+                continue
+            if isinstance(action, Grip):
+                self.grip_pub.publish(Bool(data=action.close))
+                if self.gripper_closed == action.close:
+                    obs = self.observation()
+                    continue
+                self.waiting = ("grip", action.close)
+                return
+            if isinstance(action, Move):
+                self.start_move(action)
+                return
+
+    def start_move(self, move: Move) -> None:
+        self.waiting = ("params",)
+        values = [Parameter(name, value=getattr(move.gains, name)) for name in GAIN_FIELDS]
+        future = self.params.set_parameters(values)
+        future.add_done_callback(lambda f: self.on_gains_set(f, move))
+
+    def on_gains_set(self, future, move: Move) -> None:
+        if self.task is None:
+            return
+        results = future.result().results if future.result() is not None else []
+        failed = [r.reason for r in results if not r.successful]
+        if not results or failed:
+            self.finish(f"controller refused the gains: {failed or 'no answer'}")
+            return
+        start = self.tick
+        self.traj_pub.publish(trajectory_msg(self.joint_names, start, self.dt_ns, move.traj))
+        self.waiting = ("move", start + len(move.traj.t) - 1)
+        self.progress_wall = time.monotonic()
+
+    def finish(self, error: str = "") -> None:
+        name, self.goal, self.task, self.waiting = self.goal, None, None, None
+        self.publish_status(name, "failed" if error else "succeeded", error)
+
+    def abort(self) -> None:
+        if self.task is None:
+            self.publish_status("abort", "succeeded", "nothing to abort")
+            return
+        self.task.close()
+        self.task = None
+        q = np.asarray(self.state.position, dtype=float)
+        hold = self.planner.hold(q, self.planner.settle)
+        gains = Gains(law="angle")
+        self.params.set_parameters([Parameter(n, value=getattr(gains, n)) for n in GAIN_FIELDS])
+        self.traj_pub.publish(trajectory_msg(self.joint_names, self.tick, self.dt_ns, hold))
+        self.finish("aborted")
+        self.publish_status("abort", "succeeded")
+
+    def watchdog(self) -> None:
+        if self.task is not None and self.waiting and time.monotonic() - self.progress_wall > self.stall_timeout:
+            self.finish(f"no progress for {self.stall_timeout:.1f} s while waiting for {self.waiting[0]}")
+
+    def publish_status(self, task: str, state: str, reason: str = "") -> None:
+        stamp = self.tick * self.dt_ns * 1e-9 if self.tick >= 0 else 0.0
+        text = json.dumps({"task": task, "state": state, "reason": reason, "stamp": round(stamp, 6)})
+        self.status_pub.publish(String(data=text))
+        if state in ("failed", "rejected"):
+            self.get_logger().warning(text)
+        else:
+            self.get_logger().info(text)
+
+
+def _goal_label(text: str) -> str:
+    try:
+        obj = json.loads(text)
+        if isinstance(obj, dict) and isinstance(obj.get("task"), str):
+            return obj["task"][:40]
+    except (ValueError, RecursionError):
+        pass
+    return text.strip()[:40] if isinstance(text, str) else "?"
+
+
+def main(args=None) -> int:
+    return run_node(TaskSequencer, args)
