@@ -13,8 +13,8 @@ from irb1200_control.nodes.common import ENCODER_STATES, JOINT_STATES, STATE_QOS
 
 
 class EncoderQuantizer(Node):
-    def __init__(self):
-        super().__init__("encoder_quantizer")
+    def __init__(self, **node_options):
+        super().__init__("encoder_quantizer", **node_options)
         step = declare(self, "resolution_deg", 0.1, "encoder step in degrees (error within +-step/2)")
         self.quantize = Quantizer(math.radians(step))
         self.out = JointState()

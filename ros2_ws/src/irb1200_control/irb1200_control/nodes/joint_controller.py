@@ -37,8 +37,8 @@ GAIN_PARAMETERS = ("law", "rate_gain", "rate_feedforward", "kp", "kd", "torque_j
 
 
 class JointControllerNode(Node):
-    def __init__(self):
-        super().__init__("joint_controller")
+    def __init__(self, **node_options):
+        super().__init__("joint_controller", **node_options)
         default_to_sim_time(self)
         p = params_mod.load()
         rate = float(p.tasks["rate"])

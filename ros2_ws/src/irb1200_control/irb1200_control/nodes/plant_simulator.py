@@ -40,9 +40,19 @@ from irb1200_control.plant import Command, CommandError, Gripper, Plant
 STARTING, RUNNING, PAUSED, BRAKING = "starting", "running", "paused", "braking"
 
 
+def parse_gate(entries: list[str]) -> list[tuple[str, int]]:
+    gate = []
+    for entry in entries:
+        topic, sep, count = entry.rpartition("=")
+        if not sep or not topic.startswith("/") or not count.isdigit():
+            raise ValueError(f"wait_for_subscribers entry {entry!r} is not TOPIC=N")
+        gate.append((topic, int(count)))
+    return gate
+
+
 class PlantSimulator(Node):
-    def __init__(self):
-        super().__init__("plant_simulator")
+    def __init__(self, **node_options):
+        super().__init__("plant_simulator", **node_options)
         p = params_mod.load()
         self.robot = Robot(p)
         n = self.robot.n
@@ -52,9 +62,13 @@ class PlantSimulator(Node):
         self.timeout = declare(self, "command_timeout", 0.5, "wall seconds without a command before braking")
         payload_mass = declare(self, "payload_mass", p.payload.mass, "true workpiece mass, kg (no other node reads it)")
         q0 = declare(self, "initial_positions", [0.0] * n, "joint angles at start, rad")
-        self.min_subscribers = declare(
-            self, "wait_for_subscribers", 1, "start ticking once this many readers of /joint_states are matched"
+        gate = declare(
+            self,
+            "wait_for_subscribers",
+            [f"{JOINT_STATES}=1"],
+            "TOPIC=N entries: start ticking once each topic has N readers (e.g. a bag recorder among them)",
         )
+        self.start_gate = parse_gate(gate)
         reach = declare(self, "gripper_reach", 0.002, "grip succeeds within this distance of the workpiece top, m")
         if self.rtf < 0:
             raise ValueError("real_time_factor must be >= 0")
@@ -147,10 +161,8 @@ class PlantSimulator(Node):
         on_time = now - self.last_supervise < 3 * self.supervise_period
         self.last_supervise = now
         if self.phase == STARTING:
-            if (
-                self.count_subscribers(JOINT_STATES) >= self.min_subscribers
-                and self.count_publishers(JOINT_COMMANDS) >= 1
-            ):
+            ready = all(self.count_subscribers(topic) >= n for topic, n in self.start_gate)
+            if ready and self.count_publishers(JOINT_COMMANDS) >= 1:
                 self.phase = RUNNING
                 self.pace_origin = (now, self.plant.tick)
                 self.publish_status()

@@ -79,8 +79,8 @@ def trajectory_msg(joint_names, start_tick: int, dt_ns: int, traj) -> JointTraje
 
 
 class TaskSequencer(Node):
-    def __init__(self):
-        super().__init__("task_sequencer")
+    def __init__(self, **node_options):
+        super().__init__("task_sequencer", **node_options)
         default_to_sim_time(self)
         p = params_mod.load()
         self.controller_name = declare(
@@ -217,6 +217,7 @@ class TaskSequencer(Node):
             return
         start = self.tick
         self.traj_pub.publish(trajectory_msg(self.joint_names, start, self.dt_ns, move.traj))
+        self.publish_status(move.label.split("/")[0], "running", segment=move.label, law=move.gains.law)
         self.waiting = ("move", start + len(move.traj.t) - 1)
         self.progress_wall = time.monotonic()
 
@@ -242,9 +243,10 @@ class TaskSequencer(Node):
         if self.task is not None and self.waiting and time.monotonic() - self.progress_wall > self.stall_timeout:
             self.finish(f"no progress for {self.stall_timeout:.1f} s while waiting for {self.waiting[0]}")
 
-    def publish_status(self, task: str, state: str, reason: str = "") -> None:
+    def publish_status(self, task: str, state: str, reason: str = "", **extra) -> None:
+        """One JSON status; `running` updates of a motion name its segment and control law."""
         stamp = self.tick * self.dt_ns * 1e-9 if self.tick >= 0 else 0.0
-        text = json.dumps({"task": task, "state": state, "reason": reason, "stamp": round(stamp, 6)})
+        text = json.dumps({"task": task, "state": state, "reason": reason, "stamp": round(stamp, 6), **extra})
         self.status_pub.publish(String(data=text))
         if state in ("failed", "rejected"):
             self.get_logger().warning(text)

@@ -1,0 +1,284 @@
+"""`irb1200 mission`: start the whole graph, record it, run the mission, shut down.
+
+Every node runs as its own process (the executables `ros2 run` starts), or with
+--inprocess all in this process on one executor. The plant does not tick until every
+recorded topic has all its readers, the bag recorder among them, so a recording starts at
+tick 0 every time; the exit code is 0 only when the mission succeeded.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+EXECUTABLES = {
+    "plant_simulator": "irb1200_control",
+    "encoder_quantizer": "irb1200_control",
+    "joint_controller": "irb1200_control",
+    "task_sequencer": "irb1200_tasks",
+    "bag_recorder": "irb1200_tasks",
+}
+# Readers of each topic in the graph besides the bag recorder (the CLI reads /task_status).
+GRAPH_READERS = {
+    "/joint_states": 2,  # encoder_quantizer, task_sequencer
+    "/encoder/joint_states": 1,  # joint_controller
+    "/joint_commands": 1,  # plant_simulator
+    "/joint_controller/joint_trajectory": 1,
+    "/gripper/command": 1,
+    "/plant/status": 1,
+    "/task_goal": 1,
+    "/task_status": 1,
+}
+FINAL_STATES = ("succeeded", "failed", "rejected")
+EXIT_INTERRUPTED = 130
+
+
+@dataclass
+class MissionResult:
+    state: str = "unknown"
+    reason: str = ""
+    statuses: list[dict] = field(default_factory=list)
+    wall_time: float = 0.0
+    sim_time: float = 0.0
+
+
+def executable(name: str) -> str:
+    """The console script next to this Python (pip install), else the colcon install's."""
+    beside = Path(sys.executable).parent / name
+    if beside.is_file():
+        return str(beside)
+    pkg = EXECUTABLES[name]
+    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
+        candidate = Path(prefix) / "lib" / pkg / name
+        if prefix and candidate.is_file():
+            return str(candidate)
+    found = shutil.which(name)
+    if not found:
+        raise FileNotFoundError(f"executable {name} not found (is the workspace installed?)")
+    return found
+
+
+def node_parameters(args, bag: Path) -> dict[str, dict]:
+    gate = [f"{topic}={n + 1}" for topic, n in GRAPH_READERS.items()]
+    plant = {"real_time_factor": float(args.real_time_factor), "wait_for_subscribers": gate}
+    if args.payload_mass is not None:
+        plant["payload_mass"] = float(args.payload_mass)
+    return {
+        "plant_simulator": plant,
+        "encoder_quantizer": {},
+        "joint_controller": {},
+        "task_sequencer": {},
+        "bag_recorder": {"output": str(bag), "use_sim_time": True},
+    }
+
+
+def ros_args(params: dict) -> list[str]:
+    out = ["--ros-args"]
+    for key, value in params.items():
+        if isinstance(value, list):
+            value = "[" + ",".join(f"'{v}'" for v in value) + "]"
+        elif isinstance(value, bool):
+            value = str(value).lower()
+        out += ["-p", f"{key}:={value}"]
+    return out
+
+
+def goal_text(args) -> str:
+    return json.dumps({"task": "mission", "controller": args.controller})
+
+
+class Progress:
+    """Status lines on the terminal and the final result."""
+
+    def __init__(self, done: threading.Event, stream=sys.stdout):
+        self.stream = stream
+        self.result = MissionResult()
+        self.done = done
+        self.start = time.monotonic()
+
+    def on_status(self, status: dict) -> None:
+        self.result.statuses.append(status)
+        elapsed = time.monotonic() - self.start
+        stamp = float(status.get("stamp", 0.0))
+        reason = f" ({status['reason']})" if status.get("reason") else ""
+        rtf = stamp / elapsed if elapsed > 0 else 0.0
+        print(
+            f"[{elapsed:6.1f} s wall | sim {stamp:7.3f} s | x{rtf:4.2f}] "
+            f"{status.get('task')}: {status.get('state')}{reason}",
+            file=self.stream,
+            flush=True,
+        )
+        if status.get("task") == "mission" and status.get("state") in FINAL_STATES:
+            self.result.state = status["state"]
+            self.result.reason = status.get("reason", "")
+            self.result.sim_time = stamp
+            self.result.wall_time = elapsed
+            self.done.set()
+
+
+def make_client_node(progress: Progress, goal: str, **node_options):
+    """A node that sends the goal once the sequencer listens, and follows /task_status."""
+    from rclpy.node import Node
+    from std_msgs.msg import String
+
+    from irb1200_control.nodes.common import EVENT_QOS, TASK_GOAL, TASK_STATUS
+
+    class MissionClient(Node):
+        def __init__(self):
+            super().__init__("irb1200_mission", **node_options)
+            self.goal_pub = self.create_publisher(String, TASK_GOAL, EVENT_QOS)
+            self.create_subscription(String, TASK_STATUS, self.on_status, EVENT_QOS)
+            self.sent = False
+            self.create_timer(0.05, self.send_when_ready)
+
+        def send_when_ready(self) -> None:
+            if not self.sent and self.goal_pub.get_subscription_count() >= GRAPH_READERS["/task_goal"] + 1:
+                self.goal_pub.publish(String(data=goal))
+                self.sent = True
+
+        def on_status(self, msg: String) -> None:
+            try:
+                progress.on_status(json.loads(msg.data))
+            except (ValueError, TypeError):
+                self.get_logger().warning(f"unreadable status {msg.data[:80]!r}")
+
+    return MissionClient()
+
+
+def run_separate(args, bag: Path, progress: Progress, stop: threading.Event) -> int:
+    import rclpy
+
+    from irb1200_control.nodes.common import spin_nodes
+
+    params = node_parameters(args, bag)
+    procs: dict[str, subprocess.Popen] = {}
+    log_dir = Path(args.log_dir) if args.log_dir else None
+    try:
+        for name in EXECUTABLES:
+            out = open(log_dir / f"{name}.log", "w") if log_dir else subprocess.DEVNULL  # noqa: SIM115
+            procs[name] = subprocess.Popen([executable(name), *ros_args(params[name])], stdout=out, stderr=out)
+        rclpy.init(signal_handler_options=_no_signal_handlers())
+        client = make_client_node(progress, goal_text(args))
+        watcher = threading.Thread(target=_watch, args=(procs, progress, stop), daemon=True)
+        watcher.start()
+        spin_nodes([client], stop)
+        client.destroy_node()
+    finally:
+        # stop producers first so the recorder sees everything, the recorder last
+        for name in ("task_sequencer", "joint_controller", "encoder_quantizer", "plant_simulator", "bag_recorder"):
+            proc = procs.get(name)
+            if proc and proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+                try:
+                    proc.wait(timeout=20)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return 0
+
+
+def run_inprocess(args, bag: Path, progress: Progress, stop: threading.Event) -> int:
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from irb1200_control.nodes.common import spin_nodes
+    from irb1200_control.nodes.encoder_quantizer import EncoderQuantizer
+    from irb1200_control.nodes.joint_controller import JointControllerNode
+    from irb1200_control.nodes.plant_simulator import PlantSimulator
+    from irb1200_tasks.nodes.bag_recorder import BagRecorder
+    from irb1200_tasks.nodes.task_sequencer import TaskSequencer
+
+    classes = {
+        "plant_simulator": PlantSimulator,
+        "encoder_quantizer": EncoderQuantizer,
+        "joint_controller": JointControllerNode,
+        "task_sequencer": TaskSequencer,
+        "bag_recorder": BagRecorder,
+    }
+    params = node_parameters(args, bag)
+    rclpy.init(signal_handler_options=_no_signal_handlers())
+    nodes = []
+    try:
+        for name, cls in classes.items():
+            overrides = [Parameter(k, value=v) for k, v in params[name].items()]
+            nodes.append(cls(parameter_overrides=overrides))
+        nodes.append(make_client_node(progress, goal_text(args)))
+        spin_nodes(nodes, stop)
+    finally:
+        for node in reversed(nodes):  # the recorder finalizes its bag when destroyed
+            node.destroy_node()
+        rclpy.shutdown()
+    return 0
+
+
+def _no_signal_handlers():
+    from rclpy.signals import SignalHandlerOptions
+
+    return SignalHandlerOptions.NO
+
+
+def _watch(procs: dict, progress: Progress, stop: threading.Event) -> None:
+    """A node process that dies ends the mission."""
+    while not stop.is_set():
+        for name, proc in procs.items():
+            if proc.poll() is not None:
+                progress.result.state = "failed"
+                progress.result.reason = f"{name} exited with code {proc.returncode}"
+                stop.set()
+                return
+        time.sleep(0.1)
+
+
+def run(args) -> int:
+    bag = Path(args.bag)
+    if bag.exists():
+        print(f"irb1200 mission: bag directory {bag} already exists", file=sys.stderr)
+        return 2
+    bag.parent.mkdir(parents=True, exist_ok=True)
+    if args.log_dir:
+        Path(args.log_dir).mkdir(parents=True, exist_ok=True)
+    stop = threading.Event()  # set by the final status, a dying node, or a signal
+    progress = Progress(stop)
+    interrupted = threading.Event()
+
+    def on_signal(*_):
+        interrupted.set()
+        stop.set()
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, on_signal)
+    mode = "one process" if args.inprocess else "separate processes"
+    print(f"irb1200 mission: {args.controller} control, {mode}, recording to {bag}", flush=True)
+    runner = run_inprocess if args.inprocess else run_separate
+    runner(args, bag, progress, stop)
+    result = progress.result
+    if args.report:
+        from .report import write_report
+
+        write_report(bag, Path(args.report), result)
+    if interrupted.is_set():
+        print("irb1200 mission: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    print(f"irb1200 mission: {result.state}" + (f" ({result.reason})" if result.reason else ""))
+    return 0 if result.state == "succeeded" else 1
+
+
+def add_commands(commands) -> None:
+    parser = commands.add_parser("mission", help="run pick -> laser -> home on the whole graph, recording a bag")
+    parser.add_argument("--bag", required=True, help="bag directory to write (must not exist)")
+    parser.add_argument("--report", help="directory for the report (metrics.json, plots)")
+    parser.add_argument("--controller", choices=("angle", "rate", "torque"), default="torque")
+    parser.add_argument("--payload-mass", type=float, help="true workpiece mass on the plant, kg (default: config)")
+    parser.add_argument("--real-time-factor", type=float, default=0.0, help="0 = as fast as possible")
+    parser.add_argument("--inprocess", action="store_true", help="all nodes in this process on one executor")
+    parser.add_argument("--log-dir", help="write each node's output to DIR/<node>.log")
+    parser.set_defaults(func=run)

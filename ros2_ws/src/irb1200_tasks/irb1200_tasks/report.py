@@ -1,0 +1,168 @@
+"""Mission report from a recorded bag: metrics.json (and the figures of `plots`).
+
+`irb1200 report BAG --out DIR` regenerates it from any mission bag; `irb1200 mission
+--report DIR` calls the same code.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from irb1200_control.nodes.common import JOINT_STATES, PLANT_STATUS, TASK_STATUS, TRAJECTORY
+from irb1200_description import params as params_mod
+from irb1200_description.kinematics import Kinematics, rotation_error
+
+from . import bag as bag_mod
+
+
+@dataclass
+class Segment:
+    label: str
+    law: str
+    start: int  # tick of the first point
+    q: np.ndarray  # (N, 6) reference
+
+    @property
+    def end(self) -> int:
+        return self.start + len(self.q) - 1
+
+
+@dataclass
+class Run:
+    """What a mission bag holds, as arrays indexed by tick."""
+
+    dt: float
+    ticks: np.ndarray  # (T,) tick of each /joint_states message
+    q: np.ndarray  # (T, 6) true joints
+    segments: list[Segment] = field(default_factory=list)
+    statuses: list[dict] = field(default_factory=list)
+    grip_tick: int | None = None  # tick at which the gripper first held the workpiece
+
+    def states_between(self, start: int, end: int) -> tuple[np.ndarray, np.ndarray]:
+        sel = (self.ticks >= start) & (self.ticks <= end)
+        return self.ticks[sel], self.q[sel]
+
+
+def load_run(path: str | Path) -> Run:
+    from rclpy.serialization import deserialize_message
+
+    p = params_mod.load()
+    dt_ns = round(1e9 / float(p.tasks["rate"]))
+    bag = bag_mod.Bag(path)
+    types = {t.name: bag_mod.message_class(t.type) for t in bag.info.topics}
+    ticks, qs, trajectories, statuses, segment_info = [], [], [], [], []
+    grip_tick = None
+    wanted = [t for t in (JOINT_STATES, TRAJECTORY, TASK_STATUS, PLANT_STATUS) if t in types]
+    for topic, _, data in bag.messages(wanted):
+        msg = deserialize_message(data, types[topic])
+        if topic == JOINT_STATES:
+            st = msg.header.stamp
+            ticks.append(round((st.sec * 1_000_000_000 + st.nanosec) / dt_ns))
+            qs.append(msg.position)
+        elif topic == TRAJECTORY and msg.points:
+            st = msg.header.stamp
+            start = round((st.sec * 1_000_000_000 + st.nanosec) / dt_ns)
+            trajectories.append((start, np.array([pt.positions for pt in msg.points])))
+        elif topic == TASK_STATUS:
+            status = json.loads(msg.data)
+            statuses.append(status)
+            if status.get("segment"):
+                segment_info.append(status)
+        elif topic == PLANT_STATUS and grip_tick is None:
+            values = {kv.key: kv.value for kv in msg.values}
+            if values.get("holding") == "true":
+                grip_tick = int(values["tick"])
+    segments = []
+    for start, q in trajectories:
+        info = next((s for s in segment_info if round(s["stamp"] / (dt_ns * 1e-9)) == start), {})
+        segments.append(Segment(info.get("segment", "hold"), info.get("law", ""), start, q))
+    order = np.argsort(ticks, kind="stable")
+    return Run(
+        dt=dt_ns * 1e-9,
+        ticks=np.asarray(ticks, dtype=int)[order],
+        q=np.asarray(qs, dtype=float).reshape(-1, 6)[order],
+        segments=segments,
+        statuses=statuses,
+        grip_tick=grip_tick,
+    )
+
+
+def tracking(run: Run, seg: Segment, skip: float = 0.0) -> dict:
+    """Joint tracking error of one segment (deg), optionally after its first `skip` seconds."""
+    ticks, q = run.states_between(seg.start + int(round(skip / run.dt)), seg.end)
+    if len(ticks) == 0:
+        return {"samples": 0}
+    err = np.degrees(q - seg.q[ticks - seg.start])
+    return {
+        "samples": int(len(ticks)),
+        "rms_deg": [round(float(x), 5) for x in np.sqrt((err**2).mean(axis=0))],
+        "max_deg": [round(float(x), 5) for x in np.abs(err).max(axis=0)],
+    }
+
+
+def metrics(run: Run) -> dict:
+    p = params_mod.load()
+    kin = Kinematics(p.robot)
+    out: dict = {"segments": []}
+    for seg in run.segments:
+        out["segments"].append(
+            {
+                "label": seg.label,
+                "law": seg.law,
+                "start_s": round(seg.start * run.dt, 3),
+                "duration_s": round((seg.end - seg.start) * run.dt, 3),
+                "tracking": tracking(run, seg),
+                "tracking_after_50ms": tracking(run, seg, 0.05),
+            }
+        )
+    if run.grip_tick is not None:
+        ticks, q = run.states_between(run.grip_tick, run.grip_tick)
+        if len(ticks):
+            T = kin.fkine(q[0])
+            goal = p.pose("pick_pose")
+            out["grip"] = {
+                "tick": run.grip_tick,
+                "position_error_mm": round(1000 * float(np.linalg.norm(T[:3, 3] - goal[:3, 3])), 4),
+                "angle_error_deg": round(math.degrees(rotation_error(T[:3, :3], goal[:3, :3])), 4),
+            }
+    final = [s for s in run.statuses if s.get("task") == "mission" and s.get("state") in ("succeeded", "failed")]
+    if final:
+        out["mission"] = {"state": final[-1]["state"], "sim_time_s": final[-1]["stamp"]}
+    return out
+
+
+def write_report(bag: Path, out_dir: Path, result=None) -> dict:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    data = metrics(load_run(bag))
+    if result is not None:
+        data.setdefault("mission", {})
+        data["mission"].update(
+            {"state": result.state, "wall_time_s": round(result.wall_time, 3), "sim_time_s": result.sim_time}
+        )
+        if result.wall_time > 0:
+            data["mission"]["real_time_factor"] = round(result.sim_time / result.wall_time, 3)
+    (out_dir / "metrics.json").write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
+    return data
+
+
+def run(args) -> int:
+    try:
+        write_report(Path(args.bag), Path(args.out))
+    except bag_mod.BagError as err:
+        print(f"irb1200 report: {err}", file=sys.stderr)
+        return 2
+    print(f"report written to {args.out}")
+    return 0
+
+
+def add_commands(commands) -> None:
+    parser = commands.add_parser("report", help="metrics (and plots) from a mission bag")
+    parser.add_argument("bag", help="bag directory")
+    parser.add_argument("--out", required=True, help="output directory")
+    parser.set_defaults(func=run)
