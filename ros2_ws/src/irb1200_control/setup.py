@@ -21,6 +21,7 @@ setup(
             "plant_simulator = irb1200_control.nodes.plant_simulator:main",
             "encoder_quantizer = irb1200_control.nodes.encoder_quantizer:main",
             "joint_controller = irb1200_control.nodes.joint_controller:main",
+            "payload_estimator = irb1200_control.nodes.payload_estimator:main",
         ],
     },
 )

@@ -19,6 +19,9 @@ setup(
     entry_points={
         "console_scripts": [
             "irb1200 = irb1200_tasks.cli:main",
+            "bag_recorder = irb1200_tasks.nodes.bag_recorder:main",
+            "bag_player = irb1200_tasks.nodes.bag_player:main",
+            "task_sequencer = irb1200_tasks.nodes.task_sequencer:main",
         ],
     },
 )

@@ -84,5 +84,8 @@ tasks:
   settle_time: 0.1          # s, hold at a segment's end before checking the pose
   grip_tolerance: {position: 0.001, angle_deg: 0.5}   # tool vs g_pick before closing
   rate_gain: {pick: 60.0, laser: 100.0, home: 60.0}   # joint rate law k per task (the report's)
+  excitation:               # payload identification motion: [joint, amplitude rad, half-periods]
+    duration: 3.0
+    joints: [[2, -0.25, 1], [3, -0.30, 2], [5, 0.60, 3]]
   speed_margin: 0.95        # planned joint speeds stay below this share of the limits
   rate: 1000.0              # Hz, control and simulation rate

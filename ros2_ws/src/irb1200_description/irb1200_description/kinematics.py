@@ -83,14 +83,17 @@ class Kinematics:
             raise ValueError("closed-form ikine assumes no shoulder offset (d_2 = d_3 = 0)")
 
     # -- forward -----------------------------------------------------------------------
-    def fkine_all(self, q: np.ndarray) -> list[np.ndarray]:
-        """World poses of DH frames 1..6."""
+    def fkine_all(self, q: np.ndarray, upto: int = 6) -> list[np.ndarray]:
+        """World poses of DH frames 1..upto."""
         T = np.eye(4)
         out = []
-        for theta, X in zip(q, self.fixed, strict=True):
-            Rz = np.eye(4)
-            Rz[:3, :3] = rotz(theta)
-            T = T @ Rz @ X
+        for i in range(upto):
+            c, s = math.cos(q[i]), math.sin(q[i])
+            X = self.fixed[i]
+            G = X.copy()  # Rot_z(theta) X, by rows
+            G[0] = c * X[0] - s * X[1]
+            G[1] = s * X[0] + c * X[1]
+            T = T @ G
             out.append(T)
         return out
 
@@ -145,32 +148,27 @@ class Kinematics:
         pw = p - self.d6 * R[:, 2]
         sols = []
         for q1, q2, q3 in self._arm(pw, hint[0]):
-            R3 = self.fkine_all(np.array([q1, q2, q3, 0.0, 0.0, 0.0]))[2][:3, :3]
+            R3 = self.fkine_all((q1, q2, q3), upto=3)[2][:3, :3]
             for q4, q5, q6 in self._wrist(R3.T @ R, hint[3]):
                 sols.append(np.array([q1, q2, q3, q4, q5, q6]))
         return sols
 
     def nearest_equivalent(self, q: np.ndarray, q_near: np.ndarray) -> np.ndarray | None:
         """Shift each joint by multiples of 2 pi towards q_near within the limits (None if none fits)."""
-        out = np.empty(6)
-        for i in range(6):
-            k = np.round((q_near[i] - q[i]) / (2.0 * np.pi))
-            best = None
-            for kk in (k - 1, k, k + 1):
-                cand = q[i] + 2.0 * np.pi * kk
-                if self.p.q_min[i] - 1e-9 <= cand <= self.p.q_max[i] + 1e-9:
-                    if best is None or abs(cand - q_near[i]) < abs(best - q_near[i]):
-                        best = cand
-            if best is None:
-                return None
-            out[i] = best
-        return out
+        two_pi = 2.0 * np.pi
+        k = np.round((q_near - q) / two_pi)
+        cands = q + two_pi * (k + np.array([[-1.0], [0.0], [1.0]]))  # (3, 6)
+        ok = (cands >= self.p.q_min - 1e-9) & (cands <= self.p.q_max + 1e-9)
+        if not ok.any(axis=0).all():
+            return None
+        dist = np.where(ok, np.abs(cands - q_near), np.inf)
+        return cands[np.argmin(dist, axis=0), np.arange(len(q))]
 
-    def ikine_solutions(self, T: np.ndarray, q_near: np.ndarray) -> list[np.ndarray]:
+    def ikine_solutions(self, T: np.ndarray, q_near: np.ndarray, raw: list | None = None) -> list[np.ndarray]:
         """All solutions within the joint limits, each the 2 pi-equivalent nearest q_near, nearest first."""
         q_near = np.asarray(q_near, dtype=float)
         sols = []
-        for q in self.ikine_all(T, q_near):
+        for q in self.ikine_all(T, q_near) if raw is None else raw:
             shifted = self.nearest_equivalent(q, q_near)
             if shifted is not None:
                 sols.append(shifted)
@@ -188,12 +186,10 @@ class Kinematics:
         raw = self.ikine_all(T, q_near)
         if not raw:
             raise IKError(f"target position {np.round(T[:3, 3], 4).tolist()} is out of reach")
-        sols = [q for q in self.ikine_solutions(T, q_near) if self._reproduces(q, T, tol)]
-        if not sols:
-            raise IKError(
-                f"target {np.round(T[:3, 3], 4).tolist()} is reachable only outside the joint limits"
-            )
-        return sols[0]
+        for q in self.ikine_solutions(T, q_near, raw):  # nearest first
+            if self._reproduces(q, T, tol):
+                return q
+        raise IKError(f"target {np.round(T[:3, 3], 4).tolist()} is reachable only outside the joint limits")
 
     def _reproduces(self, q: np.ndarray, T: np.ndarray, tol: float) -> bool:
         E = self.fkine(q)

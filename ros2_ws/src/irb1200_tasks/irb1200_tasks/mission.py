@@ -23,19 +23,21 @@ EXECUTABLES = {
     "plant_simulator": "irb1200_control",
     "encoder_quantizer": "irb1200_control",
     "joint_controller": "irb1200_control",
+    "payload_estimator": "irb1200_control",
     "task_sequencer": "irb1200_tasks",
     "bag_recorder": "irb1200_tasks",
 }
 # Readers of each topic in the graph besides the bag recorder (the CLI reads /task_status).
 GRAPH_READERS = {
     "/joint_states": 2,  # encoder_quantizer, task_sequencer
-    "/encoder/joint_states": 1,  # joint_controller
-    "/joint_commands": 1,  # plant_simulator
+    "/encoder/joint_states": 2,  # joint_controller, payload_estimator
+    "/joint_commands": 2,  # plant_simulator, payload_estimator
     "/joint_controller/joint_trajectory": 1,
     "/gripper/command": 1,
     "/plant/status": 1,
     "/task_goal": 1,
-    "/task_status": 1,
+    "/task_status": 2,  # the mission CLI, payload_estimator
+    "/payload/status": 1,  # task_sequencer
 }
 FINAL_STATES = ("succeeded", "failed", "rejected")
 EXIT_INTERRUPTED = 130
@@ -75,6 +77,7 @@ def node_parameters(args, bag: Path) -> dict[str, dict]:
         "plant_simulator": plant,
         "encoder_quantizer": {},
         "joint_controller": {},
+        "payload_estimator": {},
         "task_sequencer": {},
         "bag_recorder": {"output": str(bag), "use_sim_time": True},
     }
@@ -92,7 +95,11 @@ def ros_args(params: dict) -> list[str]:
 
 
 def goal_text(args) -> str:
-    return json.dumps({"task": "mission", "controller": args.controller})
+    goal = {"task": "mission", "controller": args.controller}
+    model = args.payload_model
+    if model is not None:
+        goal["payload"] = model if model in ("estimate", "none") else float(model)
+    return json.dumps(goal)
 
 
 class Progress:
@@ -126,10 +133,9 @@ class Progress:
 
 def make_client_node(progress: Progress, goal: str, **node_options):
     """A node that sends the goal once the sequencer listens, and follows /task_status."""
+    from irb1200_control.nodes.common import EVENT_QOS, TASK_GOAL, TASK_STATUS
     from rclpy.node import Node
     from std_msgs.msg import String
-
-    from irb1200_control.nodes.common import EVENT_QOS, TASK_GOAL, TASK_STATUS
 
     class MissionClient(Node):
         def __init__(self):
@@ -155,7 +161,6 @@ def make_client_node(progress: Progress, goal: str, **node_options):
 
 def run_separate(args, bag: Path, progress: Progress, stop: threading.Event) -> int:
     import rclpy
-
     from irb1200_control.nodes.common import spin_nodes
 
     params = node_parameters(args, bag)
@@ -173,7 +178,8 @@ def run_separate(args, bag: Path, progress: Progress, stop: threading.Event) -> 
         client.destroy_node()
     finally:
         # stop producers first so the recorder sees everything, the recorder last
-        for name in ("task_sequencer", "joint_controller", "encoder_quantizer", "plant_simulator", "bag_recorder"):
+        for name in ("task_sequencer", "payload_estimator", "joint_controller", "encoder_quantizer", "plant_simulator",
+                     "bag_recorder"):
             proc = procs.get(name)
             if proc and proc.poll() is None:
                 proc.send_signal(signal.SIGINT)
@@ -188,12 +194,13 @@ def run_separate(args, bag: Path, progress: Progress, stop: threading.Event) -> 
 
 def run_inprocess(args, bag: Path, progress: Progress, stop: threading.Event) -> int:
     import rclpy
-    from rclpy.parameter import Parameter
-
     from irb1200_control.nodes.common import spin_nodes
     from irb1200_control.nodes.encoder_quantizer import EncoderQuantizer
     from irb1200_control.nodes.joint_controller import JointControllerNode
+    from irb1200_control.nodes.payload_estimator import PayloadEstimatorNode
     from irb1200_control.nodes.plant_simulator import PlantSimulator
+    from rclpy.parameter import Parameter
+
     from irb1200_tasks.nodes.bag_recorder import BagRecorder
     from irb1200_tasks.nodes.task_sequencer import TaskSequencer
 
@@ -201,6 +208,7 @@ def run_inprocess(args, bag: Path, progress: Progress, stop: threading.Event) ->
         "plant_simulator": PlantSimulator,
         "encoder_quantizer": EncoderQuantizer,
         "joint_controller": JointControllerNode,
+        "payload_estimator": PayloadEstimatorNode,
         "task_sequencer": TaskSequencer,
         "bag_recorder": BagRecorder,
     }
@@ -210,11 +218,14 @@ def run_inprocess(args, bag: Path, progress: Progress, stop: threading.Event) ->
     try:
         for name, cls in classes.items():
             overrides = [Parameter(k, value=v) for k, v in params[name].items()]
-            nodes.append(cls(parameter_overrides=overrides))
+            options = {"batch_timer": True} if cls is BagRecorder else {}
+            nodes.append(cls(parameter_overrides=overrides, **options))
         nodes.append(make_client_node(progress, goal_text(args)))
         spin_nodes(nodes, stop)
     finally:
-        for node in reversed(nodes):  # the recorder finalizes its bag when destroyed
+        for node in reversed(nodes):
+            if isinstance(node, BagRecorder):
+                node.close()  # finalize the bag
             node.destroy_node()
         rclpy.shutdown()
     return 0
@@ -273,11 +284,16 @@ def run(args) -> int:
 
 
 def add_commands(commands) -> None:
-    parser = commands.add_parser("mission", help="run pick -> laser -> home on the whole graph, recording a bag")
+    parser = commands.add_parser(
+        "mission", help="run pick -> estimate_payload -> laser -> home on the whole graph, recording a bag"
+    )
     parser.add_argument("--bag", required=True, help="bag directory to write (must not exist)")
     parser.add_argument("--report", help="directory for the report (metrics.json, plots)")
     parser.add_argument("--controller", choices=("angle", "rate", "torque"), default="torque")
     parser.add_argument("--payload-mass", type=float, help="true workpiece mass on the plant, kg (default: config)")
+    parser.add_argument(
+        "--payload-model", help="what the controller's model carries: estimate (default), none, or a mass in kg"
+    )
     parser.add_argument("--real-time-factor", type=float, default=0.0, help="0 = as fast as possible")
     parser.add_argument("--inprocess", action="store_true", help="all nodes in this process on one executor")
     parser.add_argument("--log-dir", help="write each node's output to DIR/<node>.log")

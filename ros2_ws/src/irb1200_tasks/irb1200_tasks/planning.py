@@ -36,6 +36,7 @@ class Planner:
         self.r = p.robot
         self.poses = {name: p.pose(name + "_pose") for name in ("pick", "laser", "polish")}
         self.stroke = float(p.tasks["laser_stroke"])
+        self.excite = p.tasks["excitation"]
 
     # -- checks --------------------------------------------------------------------
     def check(self, traj: tr.JointTrajectory, what: str) -> tr.JointTrajectory:
@@ -113,6 +114,20 @@ class Planner:
             traj.qdd[:, 5] += sign * turn * sdd
             strokes.append(self.check(traj, "laser stroke"))
         return strokes
+
+    def excitation(self, q: np.ndarray, duration: float | None = None) -> tr.JointTrajectory:
+        """Identification motion: joints 2, 3 and 5 swing A sin^2(pi k t / T) with k = 1, 2, 3
+        (rest to rest, distinct frequencies so the samples span the payload's effect), lifting
+        the workpiece away from the desk."""
+        T = duration or float(self.excite["duration"])
+        t = tr.sample_times(T, self.rate)
+        traj = self.hold(q, T)
+        for joint, amplitude, k in self.excite["joints"]:
+            w = np.pi * k / T
+            traj.q[:, joint - 1] += amplitude * np.sin(w * t) ** 2
+            traj.qd[:, joint - 1] = amplitude * w * np.sin(2 * w * t)
+            traj.qdd[:, joint - 1] = 2 * amplitude * w * w * np.cos(2 * w * t)
+        return self.check(traj, "payload excitation")
 
     def home(self, q: np.ndarray, duration: float | None = None) -> tr.JointTrajectory:
         return self.joint(q, np.zeros_like(q), duration, "home")

@@ -13,7 +13,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-
 from irb1200_control.nodes.common import JOINT_STATES, PLANT_STATUS, TASK_STATUS, TRAJECTORY
 from irb1200_description import params as params_mod
 from irb1200_description.kinematics import Kinematics, rotation_error

@@ -19,7 +19,7 @@ from irb1200_description import trajectory as tr
 
 from .planning import PlanError, Planner
 
-TASKS = ("pick", "laser", "home", "mission")
+TASKS = ("pick", "estimate_payload", "laser", "home", "mission")
 COMMANDS = ("abort",)
 MAX_GOAL_LENGTH = 4096
 # option name -> (type, lower bound, upper bound) for numbers
@@ -30,6 +30,8 @@ NUMBER_OPTIONS = {
     "kd": (1.0, 1e4),
 }
 BOOL_OPTIONS = ("rate_feedforward",)
+PAYLOAD_CHOICES = ("estimate", "none")  # or a known mass in kg
+MAX_PAYLOAD = 20.0
 DEFAULT_CONTROLLER = "torque"
 
 
@@ -80,6 +82,15 @@ def parse_goal(text: str) -> Goal:
             if not lo <= value <= hi:
                 raise GoalError(f"{key} = {value} is outside [{lo}, {hi}]")
             options[key] = float(value)
+        elif key == "payload":
+            if isinstance(value, str) and value in PAYLOAD_CHOICES:
+                options[key] = value
+            elif isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value):
+                if not 0.0 <= value <= MAX_PAYLOAD:
+                    raise GoalError(f"payload = {value} kg is outside [0, {MAX_PAYLOAD}]")
+                options[key] = float(value)
+            else:
+                raise GoalError(f"payload must be {' or '.join(PAYLOAD_CHOICES)} or a mass in kg")
         elif key in BOOL_OPTIONS:
             if not isinstance(value, bool):
                 raise GoalError(f"{key} must be true or false")
@@ -99,6 +110,7 @@ class Observation:
     tick: int
     q: np.ndarray
     holding: bool = False
+    payload: tuple[float, float] | None = None  # the last estimate: mass, standard error (kg)
 
 
 @dataclass
@@ -106,6 +118,7 @@ class Move:
     label: str  # task segment name, e.g. "pick", "laser/stroke"
     traj: tr.JointTrajectory
     gains: Gains
+    payload_mass: float  # what the controller's model carries during the segment
 
 
 @dataclass
@@ -114,21 +127,36 @@ class Grip:
 
 
 @dataclass
+class AwaitEstimate:
+    """Wait for the payload estimate of the identification segment that ended at `tick`."""
+
+    tick: int
+
+
+@dataclass
 class Report:
     task: str
     state: str  # running | succeeded | failed
     reason: str = ""
+    extra: dict = field(default_factory=dict)
 
 
-Task = Generator[Move | Grip | Report, Observation, None]
+Task = Generator[Move | Grip | AwaitEstimate | Report, Observation, None]
 
 
 class Context:
-    """What the tasks need: the planner, the goal's options, the tolerances."""
+    """What the tasks need: the planner, the goal's options, the tolerances, and where the
+    reference stands: each segment starts where the previous one's reference ended (the
+    controller takes up the tracking error), so a goal's plans do not depend on how well
+    the arm tracked, and the plans made by `dry_run` are the ones the run uses."""
 
-    def __init__(self, planner: Planner, goal: Goal):
+    def __init__(self, planner: Planner, goal: Goal, q: np.ndarray):
         self.planner = planner
         self.goal = goal
+        self.q_ref = np.array(q, dtype=float)
+        self._plans: dict = {}
+        payload = goal.options.get("payload", "estimate")
+        self.payload_mass = payload if isinstance(payload, float) else 0.0
         p = planner.robot.params
         self.rate_gains = p.tasks["rate_gain"]
         tol = p.tasks["grip_tolerance"]
@@ -138,6 +166,22 @@ class Context:
     @property
     def duration(self) -> float | None:
         return self.goal.options.get("duration")
+
+    def plan(self, method: str, *args) -> tr.JointTrajectory | list[tr.JointTrajectory]:
+        """planner.<method>(q_ref, *args), made once per start point."""
+        key = (method, self.q_ref.tobytes(), args)
+        if key not in self._plans:
+            self._plans[key] = getattr(self.planner, method)(self.q_ref.copy(), *args)
+        return self._plans[key]
+
+    @property
+    def estimate_payload(self) -> bool:
+        return self.goal.options.get("payload", "estimate") == "estimate"
+
+    def move(self, label: str, traj: tr.JointTrajectory, task: str, law: str | None = None) -> Move:
+        self.q_ref = traj.q[-1].copy()
+        gains = self.gains(task) if law is None else self.gains(task).with_(law=law)
+        return Move(label, traj, gains, self.payload_mass)
 
     def gains(self, task: str) -> Gains:
         o = self.goal.options
@@ -152,7 +196,7 @@ class Context:
 
 def pick(ctx: Context, obs: Observation) -> Task:
     obs = yield Grip(False)
-    obs = yield Move("pick", ctx.planner.pick(obs.q, ctx.duration), ctx.gains("pick"))
+    obs = yield ctx.move("pick", ctx.plan("pick", ctx.duration), "pick")
     dp, da = ctx.planner.pose_error(obs.q, ctx.planner.poses["pick"])
     if dp > ctx.grip_position or da > ctx.grip_angle:
         raise TaskFailed(
@@ -165,27 +209,39 @@ def pick(ctx: Context, obs: Observation) -> Task:
     return obs
 
 
+def estimate_payload(ctx: Context, obs: Observation) -> Task:
+    """Identification motion under computed torque (the controller's model as it stands),
+    then the estimator's answer; later segments carry the identified payload."""
+    excitation = ctx.plan("excitation")
+    obs = yield ctx.move("estimate_payload/excitation", excitation, "estimate_payload", law="torque")
+    obs = yield AwaitEstimate(obs.tick - 1)
+    mass, std = obs.payload
+    ctx.payload_mass = mass
+    return obs
+
+
 def laser(ctx: Context, obs: Observation) -> Task:
-    gains = ctx.gains("laser")
-    obs = yield Move("laser/approach", ctx.planner.laser_approach(obs.q, ctx.duration), gains)
-    out, back = ctx.planner.laser_strokes(obs.q, ctx.duration)
-    obs = yield Move("laser/stroke", out, gains)
-    obs = yield Move("laser/return", back, gains)
+    obs = yield ctx.move("laser/approach", ctx.plan("laser_approach", ctx.duration), "laser")
+    out, back = ctx.plan("laser_strokes", ctx.duration)
+    obs = yield ctx.move("laser/stroke", out, "laser")
+    obs = yield ctx.move("laser/return", back, "laser")
     return obs
 
 
 def home(ctx: Context, obs: Observation) -> Task:
-    obs = yield Move("home", ctx.planner.home(obs.q, ctx.duration), ctx.gains("home"))
+    obs = yield ctx.move("home", ctx.plan("home", ctx.duration), "home")
     return obs
 
 
-MISSION = ("pick", "laser", "home")
-TASK_FUNCTIONS = {"pick": pick, "laser": laser, "home": home}
+MISSION = ("pick", "estimate_payload", "laser", "home")
+TASK_FUNCTIONS = {"pick": pick, "estimate_payload": estimate_payload, "laser": laser, "home": home}
 
 
 def run_task(ctx: Context, obs: Observation) -> Task:
     """The goal's task, with a Report for it (and for each sub-task of a mission)."""
     names = MISSION if ctx.goal.task == "mission" else (ctx.goal.task,)
+    if not ctx.estimate_payload:
+        names = tuple(n for n in names if n != "estimate_payload")
     yield Report(ctx.goal.task, "running")
     for name in names:
         if len(names) > 1:
@@ -196,14 +252,19 @@ def run_task(ctx: Context, obs: Observation) -> Task:
             if len(names) > 1:
                 yield Report(name, "failed", str(err))
             raise
+        extra = {}
+        if name == "estimate_payload":
+            extra = {"mass": round(obs.payload[0], 6), "mass_std": round(obs.payload[1], 6)}
         if len(names) > 1:
-            yield Report(name, "succeeded")
-    yield Report(ctx.goal.task, "succeeded")
+            yield Report(name, "succeeded", extra=extra)
+    yield Report(ctx.goal.task, "succeeded", extra=extra if len(names) == 1 else {})
 
 
 def dry_run(ctx: Context, obs: Observation) -> None:
     """Play the task against its own plans (each Move ends exactly on its last sample, every
-    grip holds); raises PlanError or TaskFailed if the real run could not go through."""
+    grip holds); raises PlanError or TaskFailed if the real run could not go through.
+    Leaves ctx ready for the real run, its plans made."""
+    q_start = ctx.q_ref.copy()
     task = run_task(ctx, obs)
     action = next(task)
     tick, q = obs.tick, obs.q.copy()
@@ -215,6 +276,8 @@ def dry_run(ctx: Context, obs: Observation) -> None:
                 q = action.traj.q[-1].copy()
             elif isinstance(action, Grip):
                 holding = action.close
-            action = task.send(Observation(tick, q, holding))
+            payload = (0.0, 0.0) if isinstance(action, AwaitEstimate) else None
+            action = task.send(Observation(tick, q, holding, payload))
     except StopIteration:
-        return
+        pass
+    ctx.q_ref = q_start

@@ -25,6 +25,7 @@ TRAJECTORY = "/joint_controller/joint_trajectory"
 FORCE_REFERENCE = "/joint_controller/force_reference"
 PAYLOAD_ESTIMATE = "/payload/estimate"
 PAYLOAD_MASS = "/payload/mass"
+PAYLOAD_STATUS = "/payload/status"
 TASK_GOAL = "/task_goal"
 TASK_STATUS = "/task_status"
 

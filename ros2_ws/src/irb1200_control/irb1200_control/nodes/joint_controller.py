@@ -14,6 +14,7 @@ from irb1200_description import params as params_mod
 from irb1200_description.model import Robot
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
@@ -49,12 +50,13 @@ class JointControllerNode(Node):
         declare(self, "kp", d.kp, "computed torque stiffness K_p, 1/s^2")
         declare(self, "kd", d.kd, "computed torque damping K_d, 1/s")
         declare(self, "torque_joints", d.torque_joints, "computed torque on joints 1-3 (wrist by position) or 1-6")
+        declare(self, "payload_mass", 0.0, "payload in the controller's model, kg (set by /payload/estimate too)")
         estimator = declare(self, "velocity_estimator", "observer", "observer | lowpass (report eq. 27)")
         bandwidth = declare(self, "estimator_bandwidth", 150.0, "observer omega or low-pass 1/tau, rad/s")
         self.gains = self.read_gains()
+        self.robot = Robot(p)
         self.add_on_set_parameters_callback(self.on_set_parameters)
 
-        self.robot = Robot(p)
         self.core = JointController(self.robot, 1.0 / rate, estimator, bandwidth)
         self.dt_ns = round(1e9 / rate)
         self.joint_names = list(p.robot.joint_names)
@@ -76,13 +78,22 @@ class JointControllerNode(Node):
         return Gains(**values).validated()
 
     def on_set_parameters(self, parameters) -> SetParametersResult:
-        changes = {p.name: p.value for p in parameters if p.name in GAIN_PARAMETERS}
-        if not changes:
-            return SetParametersResult(successful=True)
-        try:
-            self.gains = self.read_gains(changes)
-        except (TypeError, ValueError) as err:
-            return SetParametersResult(successful=False, reason=str(err))
+        """Validate everything first: a refused change changes nothing."""
+        values = {p.name: p.value for p in parameters}
+        gains = self.gains
+        if any(name in GAIN_PARAMETERS for name in values):
+            try:
+                gains = self.read_gains({k: v for k, v in values.items() if k in GAIN_PARAMETERS})
+            except (TypeError, ValueError) as err:
+                return SetParametersResult(successful=False, reason=str(err))
+        mass = float(values.get("payload_mass", self.robot.payload_mass))
+        if not (np.isfinite(mass) and 0.0 <= mass <= 50.0):
+            return SetParametersResult(successful=False, reason=f"payload_mass {mass} is not in [0, 50] kg")
+        self.gains = gains
+        if mass > 0.0:
+            self.robot.attach_payload(mass)
+        else:
+            self.robot.detach_payload()
         return SetParametersResult(successful=True)
 
     # -- inputs --------------------------------------------------------------------
@@ -112,11 +123,11 @@ class JointControllerNode(Node):
     def on_payload(self, msg: WrenchStamped) -> None:
         f = msg.wrench.force
         mass = float(np.linalg.norm([f.x, f.y, f.z]) / np.linalg.norm(self.robot.params.robot.gravity))
-        if not np.isfinite(mass) or mass < 0:
-            self.get_logger().error(f"ignoring payload estimate {mass} kg")
-            return
-        self.robot.attach_payload(mass)
-        self.get_logger().info(f"controller model now carries a {mass:.4f} kg payload")
+        result = self.set_parameters([Parameter("payload_mass", Parameter.Type.DOUBLE, mass)])[0]
+        if result.successful:
+            self.get_logger().info(f"controller model now carries a {mass:.4f} kg payload")
+        else:
+            self.get_logger().error(f"ignoring payload estimate: {result.reason}")
 
     def to_reference(self, msg: JointTrajectory) -> Reference | None:
         if not msg.points:

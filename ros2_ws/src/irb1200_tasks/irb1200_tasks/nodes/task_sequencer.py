@@ -22,6 +22,7 @@ from irb1200_control.nodes.common import (
     GRIPPER_COMMAND,
     JOINT_STATES,
     LATCHED_QOS,
+    PAYLOAD_STATUS,
     PLANT_STATUS,
     STATE_QOS,
     TASK_GOAL,
@@ -44,6 +45,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from irb1200_tasks.planning import PlanError, Planner
 from irb1200_tasks.tasks import (
+    AwaitEstimate,
     Context,
     GoalError,
     Grip,
@@ -98,6 +100,7 @@ class TaskSequencer(Node):
         self.create_subscription(String, TASK_GOAL, self.on_goal, EVENT_QOS)
         self.create_subscription(JointState, JOINT_STATES, self.on_state, STATE_QOS)
         self.create_subscription(DiagnosticStatus, PLANT_STATUS, self.on_plant_status, LATCHED_QOS)
+        self.create_subscription(DiagnosticStatus, PAYLOAD_STATUS, self.on_payload_status, LATCHED_QOS)
         self.params = AsyncParameterClient(self, self.controller_name)
         self.create_timer(0.2, self.watchdog)
 
@@ -105,6 +108,8 @@ class TaskSequencer(Node):
         self.tick = -1
         self.holding = False
         self.gripper_closed = False
+        self.payload: tuple[float, float] | None = None
+        self.payload_tick = -1  # last tick of the batch behind self.payload
         self.goal = None  # the running goal's name
         self.task = None  # its generator
         self.waiting = None  # what the running action waits for: ("move", end_tick) | ("grip", bool) | ("params",)
@@ -130,6 +135,17 @@ class TaskSequencer(Node):
         if self.waiting and self.waiting[0] == "grip" and self.gripper_closed == self.waiting[1]:
             self.advance()
 
+    def on_payload_status(self, msg: DiagnosticStatus) -> None:
+        values = {kv.key: kv.value for kv in msg.values}
+        if msg.level != DiagnosticStatus.OK or "mass" not in values:
+            if self.waiting and self.waiting[0] == "estimate":
+                self.finish(f"payload estimator: {msg.message}")
+            return
+        self.payload = (float(values["mass"]), float(values["mass_std"]))
+        self.payload_tick = int(values["tick"])
+        if self.waiting and self.waiting[0] == "estimate" and self.payload_tick == self.waiting[1]:
+            self.advance()
+
     def on_goal(self, msg: String) -> None:
         text = msg.data
         try:
@@ -153,8 +169,8 @@ class TaskSequencer(Node):
     # -- goal life -----------------------------------------------------------------
     def start_goal(self, text: str) -> None:
         goal = parse_goal(text)
-        ctx = Context(self.planner, goal)
         obs = self.observation()
+        ctx = Context(self.planner, goal, obs.q)
         try:
             dry_run(ctx, obs)
         except (PlanError, TaskFailed, ValueError) as err:
@@ -168,7 +184,7 @@ class TaskSequencer(Node):
         self.step(None)
 
     def observation(self) -> Observation:
-        return Observation(self.tick, np.asarray(self.state.position, dtype=float), self.holding)
+        return Observation(self.tick, np.asarray(self.state.position, dtype=float), self.holding, self.payload)
 
     def advance(self) -> None:
         self.waiting = None
@@ -187,7 +203,7 @@ class TaskSequencer(Node):
                 return
             obs = None
             if isinstance(action, Report):
-                self.publish_status(action.task, action.state, action.reason)
+                self.publish_status(action.task, action.state, action.reason, **action.extra)
                 obs = self.observation()
                 continue
             if isinstance(action, Grip):
@@ -197,6 +213,12 @@ class TaskSequencer(Node):
                     continue
                 self.waiting = ("grip", action.close)
                 return
+            if isinstance(action, AwaitEstimate):
+                if self.payload_tick == action.tick:
+                    obs = self.observation()
+                    continue
+                self.waiting = ("estimate", action.tick)
+                return
             if isinstance(action, Move):
                 self.start_move(action)
                 return
@@ -204,6 +226,7 @@ class TaskSequencer(Node):
     def start_move(self, move: Move) -> None:
         self.waiting = ("params",)
         values = [Parameter(name, value=getattr(move.gains, name)) for name in GAIN_FIELDS]
+        values.append(Parameter("payload_mass", value=float(move.payload_mass)))
         future = self.params.set_parameters(values)
         future.add_done_callback(lambda f: self.on_gains_set(f, move))
 
@@ -216,8 +239,12 @@ class TaskSequencer(Node):
             self.finish(f"controller refused the gains: {failed or 'no answer'}")
             return
         start = self.tick
+        # announce first: whoever collects the segment (the payload estimator) must know
+        # before its ticks come
+        self.publish_status(
+            move.label.split("/")[0], "running", segment=move.label, law=move.gains.law, samples=len(move.traj.t)
+        )
         self.traj_pub.publish(trajectory_msg(self.joint_names, start, self.dt_ns, move.traj))
-        self.publish_status(move.label.split("/")[0], "running", segment=move.label, law=move.gains.law)
         self.waiting = ("move", start + len(move.traj.t) - 1)
         self.progress_wall = time.monotonic()
 
@@ -241,6 +268,7 @@ class TaskSequencer(Node):
 
     def watchdog(self) -> None:
         if self.task is not None and self.waiting and time.monotonic() - self.progress_wall > self.stall_timeout:
+            self.get_logger().error(f"stalled waiting for {self.waiting}")
             self.finish(f"no progress for {self.stall_timeout:.1f} s while waiting for {self.waiting[0]}")
 
     def publish_status(self, task: str, state: str, reason: str = "", **extra) -> None:

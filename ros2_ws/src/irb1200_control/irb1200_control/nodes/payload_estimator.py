@@ -1,0 +1,151 @@
+"""payload_estimator: identifies the gripped payload from encoder angles and applied torques.
+
+It buffers /encoder/joint_states and /joint_commands by tick. When the sequencer announces
+an identification segment on /task_status ({"segment": "estimate_payload/excitation",
+"stamp": start, "samples": N}), it waits for those N ticks, solves the least squares and
+publishes /payload/mass, /payload/estimate (the payload's gravity wrench at tool0 at the
+last sample) and /payload/status (mass, standard error, samples), all latched. It never
+reads the plant's `payload_mass`.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import deque
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from geometry_msgs.msg import WrenchStamped
+from irb1200_description import params as params_mod
+from irb1200_description.model import Robot
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, String
+
+from irb1200_control.nodes.common import (
+    ENCODER_STATES,
+    EVENT_QOS,
+    JOINT_COMMANDS,
+    LATCHED_QOS,
+    PAYLOAD_ESTIMATE,
+    PAYLOAD_MASS,
+    PAYLOAD_STATUS,
+    STATE_QOS,
+    TASK_STATUS,
+    declare,
+    default_to_sim_time,
+    run_node,
+    stamp_tick,
+)
+from irb1200_control.payload import EstimationError, PayloadEstimator
+
+EXCITATION_SEGMENT = "estimate_payload/excitation"
+
+
+class PayloadEstimatorNode(Node):
+    def __init__(self, **node_options):
+        super().__init__("payload_estimator", **node_options)
+        default_to_sim_time(self)
+        p = params_mod.load()
+        rate = float(p.tasks["rate"])
+        model = declare(self, "model", "mass", "mass (grip COM known) | mass_com (COM free)")
+        smoother = declare(self, "smoother", "savgol", "savgol (zero-phase fit) | lowpass (report eq. 27)")
+        window = declare(self, "window", 201, "Savitzky-Golay window, samples")
+        tau = declare(self, "lowpass_tau", 0.01, "low-pass time constant, s")
+        self.samples = declare(self, "samples", 0, "samples used in the regression (0: every tick)")
+        self.robot = Robot(p)
+        self.estimator = PayloadEstimator(self.robot, 1.0 / rate, model, smoother, window, tau)
+        self.dt_ns = round(1e9 / rate)
+        self.joint_names = list(p.robot.joint_names)
+        self.gravity = p.robot.gravity
+
+        self.mass_pub = self.create_publisher(Float64, PAYLOAD_MASS, LATCHED_QOS)
+        self.wrench_pub = self.create_publisher(WrenchStamped, PAYLOAD_ESTIMATE, LATCHED_QOS)
+        self.status_pub = self.create_publisher(DiagnosticStatus, PAYLOAD_STATUS, LATCHED_QOS)
+        self.create_subscription(JointState, ENCODER_STATES, self.on_state, STATE_QOS)
+        self.create_subscription(JointState, JOINT_COMMANDS, self.on_command, STATE_QOS)
+        self.create_subscription(String, TASK_STATUS, self.on_task_status, EVENT_QOS)
+        self.window: tuple[int, int] | None = None  # ticks [first, last] to collect
+        # the segment's first state arrives before its announcement (the plant paused on
+        # it), so the last few samples are kept at all times
+        self.recent_q: deque = deque(maxlen=16)
+        self.recent_cmd: deque = deque(maxlen=16)
+        self.q: dict[int, list] = {}
+        self.cmd: dict[int, tuple] = {}
+        self.stamp = None
+
+    def on_task_status(self, msg: String) -> None:
+        try:
+            status = json.loads(msg.data)
+        except ValueError:
+            return
+        if status.get("segment") == EXCITATION_SEGMENT and status.get("state") == "running":
+            start = round(float(status["stamp"]) * 1e9 / self.dt_ns)
+            self.window = (start, start + int(status["samples"]) - 1)
+            self.q = {t: v for t, v in self.recent_q if self.in_window(t)}
+            self.cmd = {t: v for t, v in self.recent_cmd if self.in_window(t)}
+            self.get_logger().info(f"collecting ticks {self.window[0]}..{self.window[1]}")
+
+    def in_window(self, tick: int) -> bool:
+        return self.window is not None and self.window[0] <= tick <= self.window[1]
+
+    def on_state(self, msg: JointState) -> None:
+        tick = stamp_tick(msg.header.stamp, self.dt_ns)
+        self.recent_q.append((tick, msg.position))
+        self.stamp = msg.header.stamp
+        if self.in_window(tick):
+            self.q[tick] = msg.position
+            self.try_estimate()
+
+    def on_command(self, msg: JointState) -> None:
+        tick = stamp_tick(msg.header.stamp, self.dt_ns)
+        if not msg.effort:
+            return  # a hold, or a segment without torque-driven joints
+        self.recent_cmd.append((tick, msg.effort))
+        if self.in_window(tick):
+            self.cmd[tick] = msg.effort
+            self.try_estimate()
+
+    def try_estimate(self) -> None:
+        first, last = self.window
+        if len(self.q) < last - first + 1 or len(self.cmd) < last - first + 1:
+            return
+        self.window = None
+        ticks = range(first, last + 1)
+        q = np.array([self.q[t] for t in ticks], dtype=float)
+        effort = np.array([self.cmd[t] for t in ticks], dtype=float)
+        driven = np.isfinite(effort).all(axis=0)
+        try:
+            est = self.estimator.estimate(q, effort, driven, self.samples or None)
+        except EstimationError as err:
+            self.publish_status(DiagnosticStatus.ERROR, f"no estimate: {err}", {})
+            return
+        self.mass_pub.publish(Float64(data=est.mass))
+        wrench = WrenchStamped()
+        wrench.header.stamp = self.stamp
+        wrench.header.frame_id = "tool0"
+        R = self.robot.kin.fkine(q[-1])[:3, :3]
+        force = R.T @ (est.mass * self.gravity)  # the payload's weight, in tool axes
+        torque = np.cross(est.com_in_tool, force)
+        wrench.wrench.force.x, wrench.wrench.force.y, wrench.wrench.force.z = force.tolist()
+        wrench.wrench.torque.x, wrench.wrench.torque.y, wrench.wrench.torque.z = torque.tolist()
+        self.wrench_pub.publish(wrench)
+        values = {
+            "mass": f"{est.mass:.6f}",
+            "mass_std": f"{est.mass_std:.6f}",
+            "samples": str(est.samples),
+            "rows": str(est.rows),
+            "residual_rms": f"{est.residual_rms:.6f}",
+            "tick": str(last),
+        }
+        self.publish_status(DiagnosticStatus.OK, f"{est.mass:.4f} +- {est.mass_std:.4f} kg", values)
+        self.get_logger().info(f"payload {est.mass:.4f} +- {est.mass_std:.4f} kg from {est.samples} samples")
+
+    def publish_status(self, level, message: str, values: dict) -> None:
+        status = DiagnosticStatus(level=level, name="payload_estimator", message=message)
+        status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+        self.status_pub.publish(status)
+
+
+def main(args=None) -> int:
+    return run_node(PayloadEstimatorNode, args)

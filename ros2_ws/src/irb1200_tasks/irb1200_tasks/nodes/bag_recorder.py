@@ -1,0 +1,175 @@
+"""bag_recorder: every (or the listed) topic -> a rosbag2-compatible MCAP bag (DESIGN.md §7).
+
+Subscribes raw (CDR bytes, no deserialization) with each topic's publishers' reliability and
+durability and keep-all history, so a reliable stream loses nothing. Topics appearing later
+are picked up by periodic discovery. SIGINT/SIGTERM finalize the bag; after a SIGKILL,
+`irb1200 bag recover` rebuilds it up to the last closed chunk.
+"""
+
+from __future__ import annotations
+
+import datetime
+import functools
+import heapq
+import signal
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import NameValidationException, ParameterException
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from rclpy.subscription import Subscription
+from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
+
+from irb1200_tasks.bag import CLOCK_TOPIC, BagError, BagWriter, LogClock, message_class, qos_profile, request_qos
+
+DISCOVERY_PERIOD_S = 0.1  # rosbag2's topic polling interval
+# One executor wake costs rclpy ~0.1-0.5 ms, more than taking a message, so the loop wakes at
+# this period and takes everything queued (keep-all readers hold it meanwhile).
+BATCH_PERIOD_S = 0.01
+
+
+@dataclass
+class Recording:
+    topic: str
+    subscription: Subscription
+    channel_id: int | None  # None: /clock taken only to know the sim time
+    taken: list = field(default_factory=list)  # (recording, CDR bytes, message info)
+
+
+class BagRecorder(Node):
+    def __init__(self, batch_timer: bool = False, **node_options):
+        """batch_timer: write batches from a timer (when sharing an executor with other nodes)
+        instead of main()'s loop."""
+        super().__init__("bag_recorder", **node_options)
+        output = self.declare_parameter("output", "", ParameterDescriptor(
+            description="bag directory to create (refused if it exists); empty: rosbag2_<date>-<time>")).value
+        topics = self.declare_parameter("topics", Parameter.Type.STRING_ARRAY, ParameterDescriptor(
+            description="topics to record; empty: every topic discovered, also those that appear later")).value
+        compression = self.declare_parameter("compression", "zstd", ParameterDescriptor(
+            description="MCAP chunk compression: zstd or none")).value
+        self.wanted = {self.resolve_topic_name(t) for t in topics or []}
+        self.bag = BagWriter(output or datetime.datetime.now().strftime("rosbag2_%Y_%m_%d-%H_%M_%S"), compression)
+        self.log_clock = LogClock(self.get_parameter("use_sim_time").value,
+                                  lambda: self.get_clock().now().nanoseconds)
+        self.recordings: dict[str, Recording] = {}
+        self.unrecordable: set[str] = set()
+        # wall-clock timer: sim time may stand still (lockstep start-up) while topics appear
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(DISCOVERY_PERIOD_S, self.on_discovery_timer, clock=steady)
+        if batch_timer:
+            self.create_timer(BATCH_PERIOD_S, self.write_taken, clock=steady)
+        self.discover()
+        self.get_logger().info(f"recording to {self.bag.path}")
+
+    def discover(self) -> None:
+        for topic, types in self.get_topic_names_and_types():
+            if topic in self.recordings or topic in self.unrecordable:
+                continue
+            record = topic in self.wanted if self.wanted else not topic_or_service_is_hidden(topic)
+            needed_for_time = topic == CLOCK_TOPIC and self.log_clock.sim_time
+            if not (record or needed_for_time):
+                continue
+            offers = [qos_profile(p.qos_profile) for p in self.get_publishers_info_by_topic(topic)]
+            if not offers:
+                continue  # no publisher yet, so nothing to match QoS to
+            if len(types) != 1:
+                self.unrecordable.add(topic)
+                self.get_logger().warning(f"not recording {topic}: published with several types {types}")
+                continue
+            try:
+                msg_type = message_class(types[0])
+                channel_id = self.bag.add_topic(topic, types[0], offers) if record else None
+            except (BagError, ImportError, AttributeError, ValueError) as err:
+                self.unrecordable.add(topic)
+                self.get_logger().warning(f"not recording {topic} ({types[0]}): {err}")
+                continue
+            self.subscribe(topic, msg_type, offers, channel_id)
+
+    def subscribe(self, topic: str, msg_type, offers: list[dict], channel_id: int | None) -> None:
+        reliability, durability = request_qos(offers)
+        qos = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1,
+                         reliability=ReliabilityPolicy[reliability.upper()],
+                         durability=DurabilityPolicy[durability.upper()])
+        subscription = self.create_subscription(msg_type, topic, functools.partial(self.on_message, topic), qos,
+                                                raw=True)
+        self.recordings[topic] = Recording(topic, subscription, channel_id)
+        self.get_logger().info(f"subscribed to {topic} ({reliability}, {durability})")
+
+    def on_message(self, topic: str, data: bytes) -> None:
+        """The executor takes a message now and then; it joins the next batch, stamped on
+        arrival here (EventsExecutor cannot hand a callback the message info)."""
+        recording = self.recordings[topic]
+        recording.taken.append((recording, data, {"received_timestamp": time.time_ns()}))
+
+    def write_taken(self) -> None:
+        """Take everything queued on every subscription and write it in reception order.
+
+        An EventsExecutor (a whole graph in one process) delivers every message to
+        on_message itself and must be the only one taking them."""
+        direct = isinstance(self.executor, Executor)  # rclpy's own, not the C++ EventsExecutor
+        for recording in self.recordings.values() if direct else ():
+            handle = recording.subscription.handle
+            with handle:
+                while (taken := handle.take_message(recording.subscription.msg_type, True)) is not None:
+                    recording.taken.append((recording, *taken))
+        batches = [r.taken for r in self.recordings.values() if r.taken]
+        # merge, not sort: each topic keeps its own order even if the wall clock steps back
+        for recording, data, info in heapq.merge(*batches, key=lambda m: m[2]["received_timestamp"]):
+            if recording.topic == CLOCK_TOPIC and self.log_clock.sim_time:
+                self.log_clock.on_clock(data)
+            if recording.channel_id is not None:
+                self.bag.write(recording.channel_id, self.log_clock.stamp(info["received_timestamp"]), data,
+                               info.get("source_timestamp") or 0, info.get("publication_sequence_number") or 0)
+        for batch in batches:
+            batch.clear()
+
+    def on_discovery_timer(self) -> None:
+        self.discover()
+        self.bag.maybe_flush()
+
+    def close(self) -> None:
+        self.write_taken()
+        info = self.bag.close()
+        self.get_logger().info(f"{self.bag.path}: {info.message_count} messages on {len(info.topics)} topics")
+
+
+def main(args=None) -> int:
+    # rclpy's own handlers would stop the context mid-write; ours just ask the loop to finish
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    try:
+        recorder = BagRecorder()
+    except (BagError, ParameterException, NameValidationException) as err:
+        print(f"bag_recorder: error: {err}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 1
+    executor = SingleThreadedExecutor()
+    executor.add_node(recorder)
+    try:
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0)
+            recorder.write_taken()
+            time.sleep(BATCH_PERIOD_S)
+    except ExternalShutdownException:
+        pass
+    finally:
+        recorder.close()
+        executor.shutdown(timeout_sec=0)
+        recorder.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

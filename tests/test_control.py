@@ -1,0 +1,182 @@
+"""Unit tests of the control cores: encoder, plant, command decoding, estimators, laws."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from irb1200_control.encoder import Quantizer
+from irb1200_control.laws import Gains, JointController, Reference
+from irb1200_control.plant import EFFORT, POSITION, VELOCITY, Command, CommandError, Gripper, Plant
+from irb1200_control.state_estimation import LowPassDifferentiator, VelocityObserver
+from irb1200_description import trajectory as tr
+from irb1200_description.model import Robot
+
+DT = 1e-3
+STEP = math.radians(0.1)
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return Robot()
+
+
+def test_quantizer_error_and_grid():
+    quantize = Quantizer(STEP)
+    q = np.random.default_rng(0).uniform(-7, 7, (10000, 6))
+    y = quantize(q)
+    assert np.abs(y - q).max() <= STEP / 2 + 1e-15
+    steps = y / STEP
+    np.testing.assert_allclose(steps, np.round(steps), atol=1e-9)
+    with pytest.raises(ValueError):
+        Quantizer(0.0)
+
+
+def test_command_decoding():
+    n = 6
+    nan = float("nan")
+    cmd = Command.from_arrays(n, [1, 2, 3, nan, nan, nan], [], [nan, nan, nan, 4, 5, 6])
+    assert cmd.interface.tolist() == [POSITION] * 3 + [EFFORT] * 3
+    assert cmd.value.tolist() == [1, 2, 3, 4, 5, 6]
+    bad = [
+        ([1] * 5, [], []),  # wrong length
+        ([1, 2, 3, 4, 5, float("inf")], [], []),  # infinite
+        ([nan] * 6, [], []),  # a joint with no value
+        ([1] * 6, [1] * 6, []),  # two interfaces for one joint
+        ([], [], []),  # nothing at all
+    ]
+    for arrays in bad:
+        with pytest.raises(CommandError):
+            Command.from_arrays(n, *arrays)
+
+
+def test_plant_position_and_velocity_interfaces(robot):
+    plant = Plant(robot, DT)
+    target = np.array([0.001, -0.002, 0.003, 0.0, 0.004, -0.001])
+    plant.step(Command(np.full(6, POSITION), target))
+    np.testing.assert_allclose(plant.q, target, atol=1e-15)  # the joint follows exactly
+    np.testing.assert_allclose(plant.v, target / DT)
+    v = np.full(6, 0.5)
+    q0 = plant.q.copy()
+    plant.step(Command(np.full(6, VELOCITY), v))
+    np.testing.assert_allclose(plant.q, q0 + v * DT)  # q_{n+1} = q_n + v dt
+    assert plant.tick == 2
+
+
+def test_plant_effort_interface_follows_the_dynamics(robot):
+    plant = Plant(robot, DT)
+    q = np.array([0.2, -0.3, -0.4, 0.1, -0.6, 0.2])
+    plant.reset(q)
+    tau = robot.gravload(q) + np.array([5.0, -3.0, 1.0, 0.0, 0.0, 0.0])
+    qdd = robot.accel(q, np.zeros(6), tau)
+    plant.step(Command(np.full(6, EFFORT), tau))
+    np.testing.assert_allclose(plant.v, qdd * DT, rtol=1e-12)
+    np.testing.assert_allclose(plant.q, q + qdd * DT * DT, rtol=1e-9)  # semi-implicit Euler
+    np.testing.assert_allclose(plant.tau, tau, atol=1e-9)
+
+
+def test_gravity_compensation_holds_the_arm(robot):
+    plant = Plant(robot, DT)
+    q = np.array([0.3, -0.5, -0.2, 0.4, -0.7, 0.1])
+    plant.reset(q)
+    for _ in range(500):
+        plant.step(Command(np.full(6, EFFORT), robot.gravload(plant.q)))
+    assert np.abs(plant.q - q).max() < 1e-9
+
+
+def test_plant_limits(robot):
+    plant = Plant(robot, DT)
+    p = robot.params.robot
+    report = plant.step(Command(np.full(6, VELOCITY), p.v_max * 2))
+    np.testing.assert_allclose(plant.v, p.v_max)
+    assert any(item.startswith("speed") for item in report.limited)
+    plant.reset(p.q_max - 1e-4)
+    report = plant.step(Command(np.full(6, VELOCITY), p.v_max * 0.5))
+    assert np.all(plant.q <= p.q_max)
+    assert any(item.startswith("position") for item in report.limited)
+    report = plant.step(Command(np.full(6, EFFORT), np.full(6, 1e6)))
+    assert any(item.startswith("torque") for item in report.limited)
+    np.testing.assert_array_less(np.abs(plant.tau[:3]), p.tau_max[:3] * 10)
+
+
+def test_gripper_closes_only_on_the_workpiece(robot):
+    r = Robot()
+    gripper = Gripper(r, 2.0)
+    T = r.params.pose("pick_pose")
+    far = T.copy()
+    far[2, 3] += 0.01
+    gripper.command(True, far)
+    assert gripper.closed and not gripper.holding and r.payload_mass == 0.0
+    gripper.command(False, far)
+    gripper.command(True, T)
+    assert gripper.holding and r.payload_mass == 2.0
+    gripper.command(False, T)
+    assert r.payload_mass == 0.0
+
+
+def _track(robot, law: str, estimator: str, traj, start_q=None):
+    plant = Plant(Robot(), DT)
+    if start_q is not None:
+        plant.reset(start_q)
+    quantize = Quantizer(STEP)
+    ctrl = JointController(Robot(), DT, estimator)
+    ref = Reference(0, traj.q, traj.qd, traj.qdd, Gains(law=law, rate_gain=60.0))
+    ctrl.set_reference(ref)
+    errors = []
+    while True:
+        ctrl.observe(plant.tick, quantize(plant.q))
+        cmd = ctrl.command(plant.tick)
+        if cmd is None:
+            break
+        errors.append(plant.q - ref.q[plant.tick])
+        plant.step(cmd)
+    return np.degrees(np.abs(np.array(errors)))
+
+
+@pytest.fixture(scope="module")
+def pick_traj(robot):
+    T0 = robot.kin.fkine(np.zeros(6))
+    return tr.cartesian_to_joint(robot, tr.ctraj(T0, robot.params.pose("pick_pose"), 1.0, 1000.0), np.zeros(6))
+
+
+def test_angle_law_tracks_exactly(robot, pick_traj):
+    assert _track(robot, "angle", "observer", pick_traj).max() < 1e-9
+
+
+def test_rate_law_converges_exponentially(robot, pick_traj):
+    err = _track(robot, "rate", "observer", pick_traj)
+    # v = -k (q - q_d) lags by qd_d / k while moving and closes in once the reference stops
+    assert err.max() < 2.0
+    assert err[-1].max() < err.max() / 2
+
+
+def test_computed_torque_with_quantized_feedback(robot, pick_traj):
+    err = _track(robot, "torque", "observer", pick_traj)
+    assert err[50:].max() < 0.2, f"max error after 50 ms: {err[50:].max():.3f} deg"
+    lowpass = _track(robot, "torque", "lowpass", pick_traj)
+    assert lowpass[50:].max() > err[50:].max()  # the observer beats the report's low-pass
+
+
+def test_velocity_estimators_on_a_quantized_sine():
+    t = np.arange(2000) * DT
+    q = 0.5 * np.sin(2 * np.pi * 1.0 * t)[:, None] * np.ones(6)
+    v = 0.5 * 2 * np.pi * np.cos(2 * np.pi * 1.0 * t)[:, None] * np.ones(6)
+    a = -0.5 * (2 * np.pi) ** 2 * np.sin(2 * np.pi * 1.0 * t)[:, None] * np.ones(6)
+    quantize = Quantizer(STEP)
+    obs = VelocityObserver(6, DT, 150.0)
+    low = LowPassDifferentiator(6, DT, 1 / 150.0)
+    obs.reset(q[0])
+    low.reset(q[0])
+    e_obs, e_low = [], []
+    for k in range(1, len(t)):
+        # the observer is told the acceleration applied over the last tick
+        q_pred = obs.q + obs.v * DT + 0.5 * DT * DT * a[k - 1]
+        v_pred = obs.v + a[k - 1] * DT
+        _, v_obs = obs.update(quantize(q[k]), q_pred, v_pred)
+        _, v_low = low.update(quantize(q[k]))
+        if k > 200:
+            e_obs.append(np.abs(v_obs - v[k]).max())
+            e_low.append(np.abs(v_low - v[k]).max())
+    assert max(e_obs) < 0.1
+    assert max(e_obs) < max(e_low)
