@@ -35,21 +35,29 @@ def run_mission(env, out: Path, *extra: str) -> Path:
     return bag
 
 
+MISSIONS = {
+    # separate processes: one per controller, and the torque run twice
+    "angle": ("--controller", "angle"),
+    "rate": ("--controller", "rate"),
+    "torque": ("--controller", "torque"),
+    "torque_again": ("--controller", "torque"),
+    # one process
+    "torque_inprocess": ("--controller", "torque", "--inprocess"),
+    "known_payload": ("--payload-model", "2.0", "--inprocess"),
+    "no_payload_model": ("--payload-model", "none", "--inprocess"),
+    "payload_0.5kg": ("--payload-mass", "0.5", "--inprocess"),
+    "payload_5kg": ("--payload-mass", "5.0", "--inprocess"),
+}
+
+
 @pytest.fixture(scope="module")
 def missions(tmp_path_factory):
-    """One mission per controller in separate processes, a second torque run, and one in-process."""
     import os
 
     from conftest import next_domain
 
     runs = {}
-    for name, extra in (
-        ("angle", ("--controller", "angle")),
-        ("rate", ("--controller", "rate")),
-        ("torque", ("--controller", "torque")),
-        ("torque_again", ("--controller", "torque")),
-        ("torque_inprocess", ("--controller", "torque", "--inprocess")),
-    ):
+    for name, extra in MISSIONS.items():
         env = dict(os.environ, ROS_DOMAIN_ID=str(next_domain()), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
         runs[name] = run_mission(env, tmp_path_factory.mktemp(name), *extra)
     return runs
@@ -119,11 +127,44 @@ def test_no_tick_skipped_or_doubled(missions):
     np.testing.assert_array_equal(run.ticks, np.arange(len(run.ticks)))
 
 
-def test_computed_torque_tracking_after_start_up(missions):
-    m = metrics(load_run(missions["torque"]))
-    print("\nsegment            law     max error after 50 ms (deg, joints 1-6)")
-    for seg in m["segments"]:
-        print(f"{seg['label']:18s} {seg['law']:7s} {seg['tracking_after_50ms']['max_deg']}")
-    # without a payload model the gripped 2 kg shows after the pick; the pick itself is clean
-    pick = next(s for s in m["segments"] if s["label"] == "pick")
-    assert max(pick["tracking_after_50ms"]["max_deg"]) <= 0.2
+def test_tracking_table(missions):
+    """The analogue of the report's Fig. 6, 10, 13 (printed with -s), and the start-up figure."""
+    print("\ncontroller segment                       RMS / max error after 50 ms (deg, joints 1-3)")
+    for controller in ("angle", "rate", "torque"):
+        for seg in metrics(load_run(missions[controller]))["segments"]:
+            t = seg["tracking_after_50ms"]
+            rms, worst = np.round(t["rms_deg"][:3], 3), np.round(t["max_deg"][:3], 3)
+            print(f"{controller:10s} {seg['label']:30s} {rms} {worst}")
+    # pick, laser, home: <= 0.2 deg; the identification motion runs on the payload-free model
+    # by design (its error is what carries the payload's signature), so it is not held to it
+    for seg in metrics(load_run(missions["torque"]))["segments"]:
+        if not seg["label"].startswith("estimate_payload"):
+            assert max(seg["tracking_after_50ms"]["max_deg"]) <= 0.2, seg
+
+
+def payload_status(bag: Path) -> dict:
+    statuses = load_run(bag).statuses
+    return next(s for s in statuses if s["task"] == "estimate_payload" and s["state"] == "succeeded")
+
+
+@pytest.mark.parametrize("name,mass", [("torque", 2.0), ("payload_0.5kg", 0.5), ("payload_5kg", 5.0)])
+def test_payload_estimate_within_one_percent(missions, name, mass):
+    status = payload_status(missions[name])
+    print(f"\n{name}: estimate {status['mass']:.4f} +- {status['mass_std']:.4f} kg (true {mass} kg)")
+    assert abs(status["mass"] - mass) <= 0.01 * mass
+    assert 0 < status["mass_std"] < 0.01 * mass
+
+
+def laser_rms(bag: Path) -> float:
+    m = metrics(load_run(bag))
+    rms = [np.array(s["tracking"]["rms_deg"][:3]) for s in m["segments"] if s["label"].startswith("laser")]
+    return float(np.sqrt(np.mean(np.square(rms))))
+
+
+def test_identified_payload_tracks_like_the_true_one(missions):
+    identified = laser_rms(missions["torque_inprocess"])
+    true = laser_rms(missions["known_payload"])
+    none = laser_rms(missions["no_payload_model"])
+    print(f"\nlaser RMS error (deg, joints 1-3): identified {identified:.5f}, true {true:.5f}, none {none:.5f}")
+    assert abs(identified - true) <= 0.10 * true
+    assert none > 2 * identified

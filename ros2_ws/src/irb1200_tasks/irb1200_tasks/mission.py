@@ -218,7 +218,7 @@ def run_inprocess(args, bag: Path, progress: Progress, stop: threading.Event) ->
     try:
         for name, cls in classes.items():
             overrides = [Parameter(k, value=v) for k, v in params[name].items()]
-            options = {"batch_timer": True} if cls is BagRecorder else {}
+            options = {"events_executor": True} if cls is BagRecorder else {}
             nodes.append(cls(parameter_overrides=overrides, **options))
         nodes.append(make_client_node(progress, goal_text(args)))
         spin_nodes(nodes, stop)

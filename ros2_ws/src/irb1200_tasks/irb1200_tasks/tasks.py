@@ -8,6 +8,7 @@ that cannot be planned is rejected before anything moves.
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 from collections.abc import Generator
@@ -155,8 +156,11 @@ class Context:
         self.goal = goal
         self.q_ref = np.array(q, dtype=float)
         self._plans: dict = {}
-        payload = goal.options.get("payload", "estimate")
-        self.payload_mass = payload if isinstance(payload, float) else 0.0
+        # what the controller's model carries: a goal may name a mass (or "none"); a mission
+        # always identifies the payload, then carries the estimate unless told otherwise
+        self.payload_choice = goal.options.get("payload", "estimate")
+        known = self.payload_choice if isinstance(self.payload_choice, float) else 0.0
+        self.payload_mass = 0.0 if goal.task == "mission" else known
         p = planner.robot.params
         self.rate_gains = p.tasks["rate_gain"]
         tol = p.tasks["grip_tolerance"]
@@ -173,10 +177,6 @@ class Context:
         if key not in self._plans:
             self._plans[key] = getattr(self.planner, method)(self.q_ref.copy(), *args)
         return self._plans[key]
-
-    @property
-    def estimate_payload(self) -> bool:
-        return self.goal.options.get("payload", "estimate") == "estimate"
 
     def move(self, label: str, traj: tr.JointTrajectory, task: str, law: str | None = None) -> Move:
         self.q_ref = traj.q[-1].copy()
@@ -215,8 +215,9 @@ def estimate_payload(ctx: Context, obs: Observation) -> Task:
     excitation = ctx.plan("excitation")
     obs = yield ctx.move("estimate_payload/excitation", excitation, "estimate_payload", law="torque")
     obs = yield AwaitEstimate(obs.tick - 1)
-    mass, std = obs.payload
-    ctx.payload_mass = mass
+    mass, _ = obs.payload
+    choice = ctx.payload_choice
+    ctx.payload_mass = mass if choice == "estimate" else (0.0 if choice == "none" else choice)
     return obs
 
 
@@ -240,8 +241,6 @@ TASK_FUNCTIONS = {"pick": pick, "estimate_payload": estimate_payload, "laser": l
 def run_task(ctx: Context, obs: Observation) -> Task:
     """The goal's task, with a Report for it (and for each sub-task of a mission)."""
     names = MISSION if ctx.goal.task == "mission" else (ctx.goal.task,)
-    if not ctx.estimate_payload:
-        names = tuple(n for n in names if n != "estimate_payload")
     yield Report(ctx.goal.task, "running")
     for name in names:
         if len(names) > 1:
@@ -263,8 +262,8 @@ def run_task(ctx: Context, obs: Observation) -> Task:
 def dry_run(ctx: Context, obs: Observation) -> None:
     """Play the task against its own plans (each Move ends exactly on its last sample, every
     grip holds); raises PlanError or TaskFailed if the real run could not go through.
-    Leaves ctx ready for the real run, its plans made."""
-    q_start = ctx.q_ref.copy()
+    Plays on a copy of ctx that shares its plan cache: ctx is left as it was, its plans made."""
+    ctx = copy.copy(ctx)
     task = run_task(ctx, obs)
     action = next(task)
     tick, q = obs.tick, obs.q.copy()
@@ -280,4 +279,3 @@ def dry_run(ctx: Context, obs: Observation) -> None:
             action = task.send(Observation(tick, q, holding, payload))
     except StopIteration:
         pass
-    ctx.q_ref = q_start

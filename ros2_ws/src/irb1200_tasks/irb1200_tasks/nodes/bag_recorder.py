@@ -21,7 +21,7 @@ import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import NameValidationException, ParameterException
-from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -46,10 +46,12 @@ class Recording:
 
 
 class BagRecorder(Node):
-    def __init__(self, batch_timer: bool = False, **node_options):
-        """batch_timer: write batches from a timer (when sharing an executor with other nodes)
-        instead of main()'s loop."""
+    def __init__(self, events_executor: bool = False, **node_options):
+        """events_executor: the node will spin on an EventsExecutor shared with other nodes (a
+        whole graph in one process). That executor hands every message to the callbacks,
+        without its MessageInfo, and the batches are written from a timer instead of main()."""
         super().__init__("bag_recorder", **node_options)
+        self.events_executor = events_executor
         output = self.declare_parameter("output", "", ParameterDescriptor(
             description="bag directory to create (refused if it exists); empty: rosbag2_<date>-<time>")).value
         topics = self.declare_parameter("topics", Parameter.Type.STRING_ARRAY, ParameterDescriptor(
@@ -65,7 +67,7 @@ class BagRecorder(Node):
         # wall-clock timer: sim time may stand still (lockstep start-up) while topics appear
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(DISCOVERY_PERIOD_S, self.on_discovery_timer, clock=steady)
-        if batch_timer:
+        if events_executor:
             self.create_timer(BATCH_PERIOD_S, self.write_taken, clock=steady)
         self.discover()
         self.get_logger().info(f"recording to {self.bag.path}")
@@ -99,24 +101,27 @@ class BagRecorder(Node):
         qos = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1,
                          reliability=ReliabilityPolicy[reliability.upper()],
                          durability=DurabilityPolicy[durability.upper()])
-        subscription = self.create_subscription(msg_type, topic, functools.partial(self.on_message, topic), qos,
-                                                raw=True)
+        callback = self.on_event if self.events_executor else self.on_message
+        subscription = self.create_subscription(msg_type, topic, functools.partial(callback, topic), qos, raw=True)
         self.recordings[topic] = Recording(topic, subscription, channel_id)
         self.get_logger().info(f"subscribed to {topic} ({reliability}, {durability})")
 
-    def on_message(self, topic: str, data: bytes) -> None:
-        """The executor takes a message now and then; it joins the next batch, stamped on
-        arrival here (EventsExecutor cannot hand a callback the message info)."""
+    def on_message(self, topic: str, data: bytes, info: dict) -> None:
+        """The executor takes a message now and then; it joins the next batch."""
+        recording = self.recordings[topic]
+        recording.taken.append((recording, data, info))
+
+    def on_event(self, topic: str, data: bytes) -> None:
+        """On an EventsExecutor every message comes here, in arrival order: stamp it now."""
         recording = self.recordings[topic]
         recording.taken.append((recording, data, {"received_timestamp": time.time_ns()}))
 
     def write_taken(self) -> None:
         """Take everything queued on every subscription and write it in reception order.
 
-        An EventsExecutor (a whole graph in one process) delivers every message to
-        on_message itself and must be the only one taking them."""
-        direct = isinstance(self.executor, Executor)  # rclpy's own, not the C++ EventsExecutor
-        for recording in self.recordings.values() if direct else ():
+        An EventsExecutor delivers every message to on_event itself and must be the only
+        one taking them."""
+        for recording in () if self.events_executor else self.recordings.values():
             handle = recording.subscription.handle
             with handle:
                 while (taken := handle.take_message(recording.subscription.msg_type, True)) is not None:
