@@ -6,12 +6,24 @@ Laws (DESIGN.md §5), chosen per trajectory segment:
 - torque: computed torque tau = M(q)(qdd_d - K_d (qd - qd_d) - K_p (q - q_d)) + C qd + g on the
           first `torque_joints` joints, the rest position-driven; evaluated as one RNEA call
           with the wrist's reference acceleration, so the coupling of the driven joints is in.
-Feedback is the quantized angle only; velocity comes from `state_estimation`.
+- hybrid: position/force control of the workpiece centre against the pulley (report eq. 39 in
+          operational-space form). Joints 1-3 by torque, the wrist position-driven on its
+          reference (it holds the tool orientation; the tiny wrist inertias make torque
+          control there all noise and no benefit). Along the contact normal n (from the
+          pulley axis, known from the cell, to the workpiece centre): approach at
+          `approach_speed` until the measured force passes `contact_threshold`, then force
+          control, f = F_d + force_kp e_F + force_ki int e_F, with damping; the reference
+          force ramps from contact to `force_reference` over `force_ramp` and back to zero
+          over the segment's last `force_ramp`. In the tangent plane: Cartesian computed
+          torque (kp, kd) on the reference path; the measured tangential (friction) force
+          is cancelled. Feedback: quantized angles and the wrist F/T wrench.
+Feedback is the quantized angle only (and the F/T wrench for hybrid); velocity comes from
+`state_estimation`.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 import pinocchio as pin
@@ -20,7 +32,7 @@ from irb1200_description.model import Robot
 from .plant import EFFORT, POSITION, VELOCITY, Command
 from .state_estimation import make_estimator
 
-LAWS = ("angle", "rate", "torque")
+LAWS = ("angle", "rate", "torque", "hybrid")
 
 
 @dataclass(frozen=True)
@@ -31,20 +43,33 @@ class Gains:
     kp: float = 2500.0  # 1/s^2
     kd: float = 100.0  # 1/s (kd^2 = 4 kp: critically damped)
     torque_joints: int = 3
+    force_reference: float = 0.0  # N pressing along the contact normal (hybrid law)
+    force_ramp: float = 0.2  # s
+    force_kp: float = 0.5
+    force_ki: float = 30.0  # 1/s
+    normal_damping: float = 40.0  # 1/s
+    approach_speed: float = 0.005  # m/s
+    contact_threshold: float = 0.2  # N
 
     def validated(self) -> Gains:
         if self.law not in LAWS:
             raise ValueError(f"unknown controller {self.law!r} (one of {', '.join(LAWS)})")
-        for name in ("rate_gain", "kp", "kd"):
+        for name in ("rate_gain", "kp", "kd", "force_ramp", "force_kp", "force_ki", "normal_damping",
+                     "approach_speed", "contact_threshold"):
             value = getattr(self, name)
             if not (np.isfinite(value) and 0.0 < value < 1e6):
                 raise ValueError(f"{name} must be a positive finite number below 1e6, got {value}")
+        if not (np.isfinite(self.force_reference) and 0.0 <= self.force_reference <= 100.0):
+            raise ValueError(f"force_reference must be in [0, 100] N, got {self.force_reference}")
         if self.torque_joints not in (3, 6):
             raise ValueError(f"torque_joints must be 3 or 6, got {self.torque_joints}")
         return self
 
     def with_(self, **changes) -> Gains:
         return replace(self, **changes).validated()
+
+
+GAIN_NAMES = tuple(f.name for f in fields(Gains))  # the controller's per-segment parameters
 
 
 @dataclass
@@ -70,6 +95,8 @@ class JointController:
 
     def __init__(self, robot: Robot, dt: float, estimator: str = "observer", bandwidth: float = 150.0):
         self.robot = robot
+        self.hybrid = HybridForceLaw(robot, dt)
+        self.wrench = np.zeros(6)  # the latest F/T reading: contact wrench in tool axes
         self.n = robot.n
         self.dt = dt
         self.estimator = make_estimator(estimator, self.n, dt, bandwidth)
@@ -83,6 +110,7 @@ class JointController:
         self._zero = np.zeros(self.n)
 
     def set_reference(self, ref: Reference) -> None:
+        self.hybrid.reset()
         if ref.q.shape[1] != self.n or not (np.isfinite(ref.q).all() and np.isfinite(ref.qd).all()
                                             and np.isfinite(ref.qdd).all()):
             raise ValueError("reference must hold finite positions, velocities and accelerations for every joint")
@@ -122,6 +150,17 @@ class JointController:
             self.q_pred[:] = q + v_cmd * dt
             self.v_pred[:] = v_cmd
             return Command(np.full(self.n, VELOCITY), v_cmd)
+        if g.law == "hybrid":
+            qdd = self.hybrid.acceleration(q, v, ref, k, self.wrench, g)
+            tau = self.hybrid.torque(q, v, qdd)
+            interface = np.array([EFFORT] * 3 + [POSITION] * (self.n - 3))
+            value = tau.copy()
+            value[3:] = q_next[3:]
+            self.q_pred[:3] = q[:3] + v[:3] * dt + 0.5 * dt * dt * qdd[:3]
+            self.v_pred[:3] = v[:3] + qdd[:3] * dt
+            self.q_pred[3:] = q_next[3:]
+            self.v_pred[3:] = (q_next[3:] - self.q_prior[3:]) / dt
+            return Command(interface, value)
         # computed torque on the first m joints, the others position-driven at q_d
         m = g.torque_joints
         a = qdd_d.copy()
@@ -142,3 +181,115 @@ class JointController:
         self.q_pred[m:] = q_next[m:]
         self.v_pred[m:] = (q_next[m:] - self.q_prior[m:]) / dt
         return Command(interface, value)
+
+
+class HybridForceLaw:
+    """The hybrid position/force law (see the module doc); state: contact flag, force integral."""
+
+    def __init__(self, robot: Robot, dt: float):
+        self.robot = robot
+        self.dt = dt
+        p = robot.params
+        self.pulley_centre = p.cell_vector("pulley", "centre")
+        axis = p.cell_vector("pulley", "axis")
+        self.pulley_axis = axis / np.linalg.norm(axis)
+        self.com_in_tool = p.payload.com_in_tool
+        # in contact the normal speed is read off the (exact) force rate rather than the
+        # encoders: 0.1 deg steps make the observer's speed far too noisy for the damping
+        self.contact_stiffness = float(p.cell["pulley"]["contact_stiffness"])
+        self.frame = robot.tool_id
+        self.reset()
+
+    def reset(self) -> None:
+        self.contact_tick: int | None = None
+        self.contact_force = 0.0
+        self.integral = 0.0
+        self.push = 0.0  # the force the robot presses with, N (for the torque)
+        self.tangential = np.zeros(3)  # the measured friction it cancels, world axes
+        self.normal = np.zeros(3)
+        self.J = np.zeros((3, 6))
+        self.last_force: float | None = None
+
+    def point_kinematics(self, q, v):
+        """Workpiece centre: position, velocity, Jacobian (3 x 6), drift acceleration (qdd = 0)."""
+        model, data = self.robot.model, self.robot.data
+        J6 = pin.computeFrameJacobian(model, data, q, self.frame, pin.LOCAL_WORLD_ALIGNED)
+        pin.forwardKinematics(model, data, q, v, np.zeros_like(q))
+        pin.updateFramePlacement(model, data, self.frame)
+        tool = data.oMf[self.frame]
+        c = tool.rotation @ self.com_in_tool
+        J = J6[:3] - _skew(c) @ J6[3:]
+        twist = pin.getFrameVelocity(model, data, self.frame, pin.LOCAL_WORLD_ALIGNED)
+        acc = pin.getFrameClassicalAcceleration(model, data, self.frame, pin.LOCAL_WORLD_ALIGNED)
+        w = twist.angular
+        drift = acc.linear + np.cross(acc.angular, c) + np.cross(w, np.cross(w, c))
+        return tool.translation + c, twist.linear + np.cross(w, c), J, drift, tool.rotation
+
+    def force_reference(self, k: int, ref: Reference, g: Gains) -> tuple[float, float]:
+        """F_d and dF_d/dt: smoothstep ramps up from the contact force and down to zero."""
+        ramp = g.force_ramp
+        t_up = (k - self.contact_tick) * self.dt
+        t_down = (len(ref.q) - 1 - k) * self.dt
+        up, up_rate = _smoothstep(t_up / ramp)
+        down, down_rate = _smoothstep(t_down / ramp)
+        rise = self.contact_force + (g.force_reference - self.contact_force) * up
+        fall = g.force_reference * down
+        if rise <= fall:
+            return rise, (g.force_reference - self.contact_force) * up_rate / ramp
+        return fall, -g.force_reference * down_rate / ramp
+
+    def acceleration(self, q, v, ref: Reference, k: int, wrench_tool: np.ndarray, g: Gains) -> np.ndarray:
+        x, xd, J, drift, R = self.point_kinematics(q, v)
+        x_d, xd_d, J_d, drift_d, _ = self.point_kinematics(ref.q[k], ref.qd[k])
+        xdd_d = J_d @ ref.qdd[k] + drift_d
+        rel = x - self.pulley_centre
+        radial = rel - (rel @ self.pulley_axis) * self.pulley_axis
+        n = radial / np.linalg.norm(radial)
+        P = np.eye(3) - np.outer(n, n)
+        f = R @ wrench_tool[:3]  # measured contact force on the workpiece, world axes
+        f_n = float(f @ n)
+        # feed-forward the whole path acceleration (sliding on the circle needs v^2/r along
+        # the normal); feed back position errors only in the tangent plane
+        a = xdd_d + P @ (g.kd * (xd_d - xd) + g.kp * (x_d - x))
+        v_n = float(xd @ n)
+        if self.contact_tick is None and f_n > g.contact_threshold:
+            self.contact_tick, self.contact_force = k, f_n
+        if self.contact_tick is None:
+            a += n * g.normal_damping * (-g.approach_speed - v_n)  # towards the pulley
+            self.push = 0.0
+        else:
+            f_d, f_d_rate = self.force_reference(k, ref, g)
+            err = f_d - f_n
+            self.integral += err * self.dt
+            self.push = max(0.0, f_d + g.force_kp * err + g.force_ki * self.integral)
+            rate = 0.0 if self.last_force is None else (f_n - self.last_force) / self.dt
+            # damp the normal speed relative to the one the force ramp asks for (v_n = -dF/dt / k)
+            a += n * (g.normal_damping * (rate - f_d_rate) / self.contact_stiffness)
+        self.last_force = f_n
+        self.normal = n
+        self.tangential = f - f_n * n
+        self.J = J
+        # joints 1-3 make the point's acceleration; the wrist follows its reference
+        J13 = J[:, :3]
+        qdd = ref.qdd[k].copy()
+        qdd[:3] = np.linalg.solve(J13, a - drift - J[:, 3:] @ ref.qdd[k][3:])
+        return qdd
+
+    def torque(self, q, v, qdd) -> np.ndarray:
+        """RNEA for qdd, plus the push along -n, minus the measured friction."""
+        tau = pin.rnea(self.robot.model, self.robot.data, q, v, qdd).copy()
+        tau += self.J.T @ (-self.push * self.normal - self.tangential)
+        return tau
+
+
+def _smoothstep(x: float) -> tuple[float, float]:
+    """3x^2 - 2x^3 on [0, 1] (clamped) and its derivative."""
+    if x <= 0.0:
+        return 0.0, 0.0
+    if x >= 1.0:
+        return 1.0, 0.0
+    return x * x * (3.0 - 2.0 * x), 6.0 * x * (1.0 - x)
+
+
+def _skew(c: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -c[2], c[1]], [c[2], 0.0, -c[0]], [-c[1], c[0], 0.0]])

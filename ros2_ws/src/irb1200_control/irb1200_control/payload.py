@@ -111,6 +111,8 @@ class PayloadEstimator:
             raise EstimationError("need matching (N, 6) angle and torque batches and at least one driven joint")
         if not (np.isfinite(q).all() and np.isfinite(tau[:, driven]).all()):
             raise EstimationError("batch holds non-finite values")
+        if len(q) < 5:
+            raise EstimationError(f"need at least 5 samples, got {len(q)}")
         qs, qd, qdd = self.derivatives(q)
         tau = self.derivatives(tau)[0]
         N = len(q)
@@ -132,10 +134,16 @@ class PayloadEstimator:
             if self.model == "mass":
                 A[row] = (Y @ self.unit)[driven, None]
             else:
-                A[row] = Y[driven, :4]
+                # m and m c free; the second moments scale with m as the nominal grip's would
+                A[row, :, 0] = Y[driven, 0] + Y[driven, 4:] @ self.unit[4:]
+                A[row, :, 1:] = Y[driven, 1:4]
             b[row] = tau[k, driven] - tau_robot[driven]
         A = A.reshape(-1, cols)
         b = b.reshape(-1)
+        # per-kg payload torques (N m/kg) that vanish, or columns that are alike: nothing to identify
+        column_rms = np.linalg.norm(A, axis=0) / np.sqrt(max(len(b), 1))
+        if len(b) < cols + 2 or column_rms.min() < 1e-6 or np.linalg.cond(A) > 1e8:
+            raise EstimationError("the batch does not excite the payload (move the arm through different poses)")
         theta, *_ = np.linalg.lstsq(A, b, rcond=None)
         r = b - A @ theta
         dof = max(len(b) - cols, 1)
@@ -181,14 +189,15 @@ def report_experiment(
     quantize = Quantizer(np.radians(resolution_deg))
     interface = np.array([EFFORT] * 3 + [POSITION] * 3)
     q_log, tau_log = [], []
-    for _ in range(samples):
+    for k in range(samples):
         y = quantize(plant.q)
         tau = comp_robot.gravload(y)  # compensation computed from what the encoders say
         value = np.concatenate([tau[:3], plant.q[3:]])  # the wrist held where it is
         q_log.append(y)
         tau_log.append(value)
-        plant.step(Command(interface, value))
+        if plant.step(Command(interface, value)).limited:
+            raise EstimationError(f"the free motion ran into a joint limit after {k + 1} samples")
     unit = model_robot.payload_parameters(1.0, wrist_in_tool, point)
-    # a short free motion: one polynomial over the whole batch is the best smoother
-    est = PayloadEstimator(model_robot, dt, smoother=smoother, window=samples, unit_payload=unit)
+    # a short free motion: one polynomial over (up to 0.3 s of) the batch is the best smoother
+    est = PayloadEstimator(model_robot, dt, smoother=smoother, window=min(samples, 300), unit_payload=unit)
     return est.estimate(np.array(q_log), np.array(tau_log), np.array([True] * 3 + [False] * 3), samples)

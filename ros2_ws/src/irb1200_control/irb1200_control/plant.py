@@ -15,6 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import pinocchio as pin
 from irb1200_description.model import Robot
 
 POSITION, VELOCITY, EFFORT = 0, 1, 2
@@ -77,7 +78,8 @@ class Plant:
         self.v = np.zeros(self.n)
         self.tau = robot.gravload(self.q)  # at rest the servos hold gravity
         self.tick = 0
-        self.fext = None  # per-joint external forces (Pinocchio StdVec_Force), set by contact models
+        self.contact: PulleyContact | None = None  # set to simulate the belt contact
+        self.holding = False  # the contact acts on the workpiece only while it is gripped
 
     def reset(self, q: np.ndarray) -> None:
         self.q = np.array(q, dtype=float)
@@ -88,6 +90,20 @@ class Plant:
     @property
     def time(self) -> float:
         return self.tick * self.dt
+
+    def contact_force(self, q: np.ndarray, v: np.ndarray):
+        if self.contact is None:
+            return None
+        if not self.holding:
+            self.contact.clear()
+            return None
+        pin.forwardKinematics(self.robot.model, self.robot.data, q, v)
+        return self.contact.update()
+
+    def sense_contact(self) -> np.ndarray:
+        """The contact wrench at the current state (tool axes, about tool0): the F/T reading."""
+        self.contact_force(self.q, self.v)
+        return self.contact.wrench_tool
 
     def hold(self) -> None:
         """Brake: joints stop where they are; time goes on."""
@@ -126,7 +142,8 @@ class Plant:
         q, v = self.q.copy(), self.v.copy()
         tau_sum = np.zeros(self.n)
         for _ in range(self.substeps):
-            qdd, tau_act = self.robot.accel_prescribed(q, v, tau_cmd, qdd_kin, effort, self.fext)
+            fext = self.contact_force(q, v)
+            qdd, tau_act = self.robot.accel_prescribed(q, v, tau_cmd, qdd_kin, effort, fext)
             tau_sum += tau_act
             v = v + qdd * h
             v[kin] = v_kin[kin]
@@ -177,3 +194,76 @@ class Gripper:
                 self.robot.detach_payload()
             self.closed = False
             self.holding = False
+
+
+class PulleyContact:
+    """The gripped workpiece (a cylinder on the tool z axis) against the sanding-belt pulley
+    (a cylinder along world x): line contact between parallel cylinders, judged at the
+    workpiece centre. Normal force k delta + c delta_dot for penetration delta > 0 (never
+    pulling), belt friction mu F_n against the sliding velocity (regularized below 1 mm/s so
+    it does not chatter at rest)."""
+
+    SLIP_VELOCITY = 1e-3  # m/s
+
+    def __init__(self, robot: Robot):
+        self.robot = robot
+        p = robot.params
+        pulley = p.cell["pulley"]
+        self.centre = p.cell_vector("pulley", "centre")
+        axis = p.cell_vector("pulley", "axis")
+        self.axis = axis / np.linalg.norm(axis)
+        self.half_width = 0.5 * float(pulley["width"])
+        self.reach = float(pulley["radius"]) + 0.5 * p.payload.diameter  # axis-to-axis distance at touch
+        self.radius = float(pulley["radius"])
+        self.k = float(pulley["contact_stiffness"])
+        self.c = float(pulley["contact_damping"])
+        self.mu = float(pulley["friction"])
+        self.com_in_tool = p.payload.com_in_tool
+        self.half_height = 0.5 * p.payload.height
+        self.normal_force = 0.0
+        self.wrench_tool = np.zeros(6)  # [force; torque] on the workpiece, tool axes, about tool0
+
+    def clear(self) -> None:
+        self.normal_force = 0.0
+        self.wrench_tool[:] = 0.0
+
+    def update(self) -> object | None:
+        """Contact force on body 6 for the state in robot.data (forwardKinematics done with
+        velocities); None when not touching. Also sets normal_force and wrench_tool."""
+        self.clear()
+        model, data, frame = self.robot.model, self.robot.data, self.robot.tool_id
+        pin.updateFramePlacement(model, data, frame)
+        tool = data.oMf[frame]
+        centre = tool.act(self.com_in_tool)
+        rel = centre - self.centre
+        along = rel @ self.axis
+        radial = rel - along * self.axis
+        dist = float(np.linalg.norm(radial))
+        overlap = self.half_width + self.half_height - abs(along)
+        delta = self.reach - dist
+        if delta <= 0.0 or overlap <= 0.0 or dist < 1e-9:
+            return None
+        n = radial / dist  # from the pulley axis out to the workpiece
+        twist = pin.getFrameVelocity(model, data, frame, pin.LOCAL_WORLD_ALIGNED)
+        v_centre = twist.linear + np.cross(twist.angular, centre - tool.translation)
+        f_n = max(0.0, self.k * delta - self.c * (v_centre @ n))
+        point = self.centre + along * self.axis + self.radius * n  # on the pulley surface
+        v_point = twist.linear + np.cross(twist.angular, point - tool.translation)
+        v_slip = v_point - (v_point @ n) * n
+        speed = float(np.linalg.norm(v_slip))
+        friction = -self.mu * f_n * v_slip / max(speed, self.SLIP_VELOCITY)
+        force = f_n * n + friction
+        torque_tool = np.cross(point - tool.translation, force)
+        R = tool.rotation
+        self.normal_force = f_n
+        self.wrench_tool[:3] = R.T @ force
+        self.wrench_tool[3:] = R.T @ torque_tool
+        # Pinocchio wants the force on joint 6 in its local frame, about its origin
+        oMi = data.oMi[6]
+        f_local = oMi.rotation.T @ force
+        t_local = oMi.rotation.T @ np.cross(point - oMi.translation, force)
+        fext = pin.StdVec_Force()
+        for _ in range(model.njoints):
+            fext.append(pin.Force.Zero())
+        fext[6] = pin.Force(f_local, t_local)
+        return fext

@@ -78,12 +78,18 @@ tasks:
     - [0.0, -1.0, 0.0, 0.07]
     - [1.0, 0.0, 0.0, 0.45]
   laser_stroke: 0.12        # m, along tool -z
-  polish_force: 5.0         # N along the contact normal
-  polish_arc: 0.7853981633974483   # rad, ±45° around the pulley axis
+  polish:
+    force: 5.0              # N along the contact normal
+    arc_deg: 45.0           # sweep ±45° around the pulley axis
+    standoff: 0.003         # m short of contact before the approach
+    approach_time: 1.0      # s: approach at the controller's speed, touch, ramp the force up
+    sweep_durations: [1.0, 2.0, 1.0]   # s: 0 -> -arc -> +arc -> 0
+    tail_time: 0.4          # s at the end of the sweep: the force ramps down
+    retract: 0.01           # m away from the pulley afterwards
   segment_duration: 1.0     # s, default duration of one motion segment
   settle_time: 0.1          # s, hold at a segment's end before checking the pose
   grip_tolerance: {position: 0.001, angle_deg: 0.5}   # tool vs g_pick before closing
-  rate_gain: {pick: 60.0, laser: 100.0, home: 60.0}   # joint rate law k per task (the report's)
+  rate_gain: {pick: 60.0, laser: 100.0, polish: 60.0, home: 60.0}   # joint rate law k per task (the report's)
   excitation:               # payload identification motion: [joint, amplitude rad, half-periods]
     duration: 3.0
     joints: [[2, -0.25, 1], [3, -0.30, 2], [5, 0.60, 3]]

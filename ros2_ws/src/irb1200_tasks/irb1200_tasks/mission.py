@@ -38,6 +38,7 @@ GRAPH_READERS = {
     "/task_goal": 1,
     "/task_status": 2,  # the mission CLI, payload_estimator
     "/payload/status": 1,  # task_sequencer
+    "/ft_sensor/wrench": 1,  # joint_controller
 }
 FINAL_STATES = ("succeeded", "failed", "rejected")
 EXIT_INTERRUPTED = 130
@@ -73,6 +74,8 @@ def node_parameters(args, bag: Path) -> dict[str, dict]:
     plant = {"real_time_factor": float(args.real_time_factor), "wait_for_subscribers": gate}
     if args.payload_mass is not None:
         plant["payload_mass"] = float(args.payload_mass)
+    if args.belt_friction is not None:
+        plant["belt_friction"] = float(args.belt_friction)
     return {
         "plant_simulator": plant,
         "encoder_quantizer": {},
@@ -285,7 +288,7 @@ def run(args) -> int:
 
 def add_commands(commands) -> None:
     parser = commands.add_parser(
-        "mission", help="run pick -> estimate_payload -> laser -> home on the whole graph, recording a bag"
+        "mission", help="pick -> estimate_payload -> laser -> polish -> home on the whole graph, recorded in a bag"
     )
     parser.add_argument("--bag", required=True, help="bag directory to write (must not exist)")
     parser.add_argument("--report", help="directory for the report (metrics.json, plots)")
@@ -294,6 +297,7 @@ def add_commands(commands) -> None:
     parser.add_argument(
         "--payload-model", help="what the controller's model carries: estimate (default), none, or a mass in kg"
     )
+    parser.add_argument("--belt-friction", type=float, help="belt friction coefficient on the plant (default: config)")
     parser.add_argument("--real-time-factor", type=float, default=0.0, help="0 = as fast as possible")
     parser.add_argument("--inprocess", action="store_true", help="all nodes in this process on one executor")
     parser.add_argument("--log-dir", help="write each node's output to DIR/<node>.log")

@@ -129,5 +129,87 @@ class Planner:
             traj.qdd[:, joint - 1] = 2 * amplitude * w * w * np.cos(2 * w * t)
         return self.check(traj, "payload excitation")
 
+    # -- polishing -----------------------------------------------------------------
+    def polish_geometry(self):
+        """The tool pose whose workpiece centre sits at angle theta on a circle of radius r
+        around the pulley axis (theta = 0 is g_polish's contact direction), orientation fixed."""
+        p = self.robot.params
+        T_polish = self.poses["polish"]
+        R = T_polish[:3, :3]
+        com = p.payload.com_in_tool
+        centre = p.cell_vector("pulley", "centre")
+        axis = p.cell_vector("pulley", "axis")
+        axis = axis / np.linalg.norm(axis)
+        rel = T_polish[:3, 3] + R @ com - centre
+        u0 = rel - (rel @ axis) * axis
+        u0 /= np.linalg.norm(u0)
+        w0 = np.cross(axis, u0)
+        along = centre + (rel @ axis) * axis
+
+        def pose(theta: float, r: float) -> np.ndarray:
+            T = np.eye(4)
+            T[:3, :3] = R
+            T[:3, 3] = along + r * (np.cos(theta) * u0 + np.sin(theta) * w0) - R @ com
+            return T
+
+        def normal(theta: float) -> np.ndarray:
+            return np.cos(theta) * u0 + np.sin(theta) * w0
+
+        return pose, normal, u0, w0, along
+
+    def polish_radius(self) -> float:
+        """Centre-to-axis distance under the polishing force: touching distance minus F / k."""
+        p = self.robot.params
+        pulley = p.cell["pulley"]
+        reach = float(pulley["radius"]) + 0.5 * p.payload.diameter
+        return reach - float(p.tasks["polish"]["force"]) / float(pulley["contact_stiffness"])
+
+    def polish_approach(self, q: np.ndarray, duration: float | None = None) -> tr.JointTrajectory:
+        pose, *_ = self.polish_geometry()
+        cfg = self.robot.params.tasks["polish"]
+        pulley = self.robot.params.cell["pulley"]
+        reach = float(pulley["radius"]) + 0.5 * self.robot.params.payload.diameter
+        T = pose(0.0, reach + float(cfg["standoff"]))
+        traj = self.cartesian(q, T, 1.5 * (duration or self.duration), "polish approach")
+        return traj.then(self.hold(traj.q[-1], self.settle))
+
+    def polish_sweep(self, q: np.ndarray) -> tr.JointTrajectory:
+        """Hold (the controller approaches and presses), then the workpiece centre slides on the
+        circle 0 -> -arc -> +arc -> 0 (quintic in angle), then hold while the force ramps down."""
+        pose, normal, u0, w0, _ = self.polish_geometry()
+        cfg = self.robot.params.tasks["polish"]
+        r = self.polish_radius()
+        arc = np.radians(float(cfg["arc_deg"]))
+        # the reference glides from the standoff onto the circle, where the force control
+        # will put the workpiece (the law does not track the normal; the wrist does)
+        q_on = self.robot.ikine(pose(0.0, r), q)
+        out = tr.jtraj(q, q_on, float(cfg["approach_time"]), self.rate)
+        angles = (0.0, -arc, arc, 0.0)
+        for (a0, a1), T in zip(zip(angles[:-1], angles[1:], strict=True), cfg["sweep_durations"], strict=True):
+            t = tr.sample_times(float(T), self.rate)
+            s, sd, sdd = tr.quintic(float(T), t)
+            theta, thd, thdd = a0 + (a1 - a0) * s, (a1 - a0) * sd, (a1 - a0) * sdd
+            poses = np.array([pose(th, r) for th in theta])
+            tangent = np.array([-np.sin(th) * u0 + np.cos(th) * w0 for th in theta])
+            radial = np.array([normal(th) for th in theta])
+            lin_v = r * thd[:, None] * tangent
+            lin_a = r * (thdd[:, None] * tangent - (thd**2)[:, None] * radial)
+            zeros = np.zeros_like(lin_v)
+            path = tr.CartesianPath(t, poses, np.hstack([lin_v, zeros]), np.hstack([lin_a, zeros]))
+            try:
+                seg = tr.cartesian_to_joint(self.robot, path, q_on)
+            except IKError as err:
+                raise PlanError(f"polish sweep: {err}") from err
+            out = out.then(seg)
+            q_on = seg.q[-1]
+        out = out.then(self.hold(q_on, float(cfg["tail_time"])))
+        return self.check(out, "polish sweep")
+
+    def polish_retract(self, q: np.ndarray, duration: float | None = None) -> tr.JointTrajectory:
+        pose, normal, *_ = self.polish_geometry()
+        T = self.robot.kin.fkine(q)
+        T[:3, 3] += float(self.robot.params.tasks["polish"]["retract"]) * normal(0.0)
+        return self.cartesian(q, T, duration or self.duration, "polish retract")
+
     def home(self, q: np.ndarray, duration: float | None = None) -> tr.JointTrajectory:
         return self.joint(q, np.zeros_like(q), duration, "home")

@@ -20,7 +20,7 @@ from irb1200_description import trajectory as tr
 
 from .planning import PlanError, Planner
 
-TASKS = ("pick", "estimate_payload", "laser", "home", "mission")
+TASKS = ("pick", "estimate_payload", "laser", "polish", "home", "mission")
 COMMANDS = ("abort",)
 MAX_GOAL_LENGTH = 4096
 # option name -> (type, lower bound, upper bound) for numbers
@@ -163,6 +163,7 @@ class Context:
         self.payload_mass = 0.0 if goal.task == "mission" else known
         p = planner.robot.params
         self.rate_gains = p.tasks["rate_gain"]
+        self.polish_force = float(p.tasks["polish"]["force"])
         tol = p.tasks["grip_tolerance"]
         self.grip_position = float(tol["position"])
         self.grip_angle = math.radians(float(tol["angle_deg"]))
@@ -191,6 +192,7 @@ class Context:
             rate_feedforward=o.get("rate_feedforward", False),
             kp=o.get("kp", Gains.kp),
             kd=o.get("kd", Gains.kd),
+            force_reference=self.polish_force,
         ).validated()
 
 
@@ -229,13 +231,22 @@ def laser(ctx: Context, obs: Observation) -> Task:
     return obs
 
 
+def polish(ctx: Context, obs: Observation) -> Task:
+    """To a standoff short of the pulley, then the hybrid law approaches, presses with the
+    polishing force and slides the workpiece over the arc; then retract."""
+    obs = yield ctx.move("polish/approach", ctx.plan("polish_approach", ctx.duration), "polish")
+    obs = yield ctx.move("polish/sweep", ctx.plan("polish_sweep"), "polish", law="hybrid")
+    obs = yield ctx.move("polish/retract", ctx.plan("polish_retract"), "polish")
+    return obs
+
+
 def home(ctx: Context, obs: Observation) -> Task:
     obs = yield ctx.move("home", ctx.plan("home", ctx.duration), "home")
     return obs
 
 
-MISSION = ("pick", "estimate_payload", "laser", "home")
-TASK_FUNCTIONS = {"pick": pick, "estimate_payload": estimate_payload, "laser": laser, "home": home}
+MISSION = ("pick", "estimate_payload", "laser", "polish", "home")
+TASK_FUNCTIONS = {"pick": pick, "estimate_payload": estimate_payload, "laser": laser, "polish": polish, "home": home}
 
 
 def run_task(ctx: Context, obs: Observation) -> Task:

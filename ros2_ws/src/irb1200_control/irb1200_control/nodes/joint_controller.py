@@ -18,10 +18,12 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from irb1200_control.laws import Gains, JointController, Reference
+from irb1200_control.laws import GAIN_NAMES, Gains, JointController, Reference
 from irb1200_control.nodes.common import (
     ENCODER_STATES,
     EVENT_QOS,
+    FORCE_REFERENCE,
+    FT_WRENCH,
     JOINT_COMMANDS,
     LATCHED_QOS,
     PAYLOAD_ESTIMATE,
@@ -34,7 +36,21 @@ from irb1200_control.nodes.common import (
 )
 from irb1200_control.plant import EFFORT, POSITION, VELOCITY
 
-GAIN_PARAMETERS = ("law", "rate_gain", "rate_feedforward", "kp", "kd", "torque_joints")
+GAIN_DESCRIPTIONS = {
+    "law": "control law: angle | rate | torque | hybrid",
+    "rate_gain": "joint rate law gain k, 1/s",
+    "rate_feedforward": "add the reference velocity to the rate law",
+    "kp": "computed torque stiffness K_p, 1/s^2 (joint space; Cartesian for hybrid)",
+    "kd": "computed torque damping K_d, 1/s",
+    "torque_joints": "computed torque on joints 1-3 (wrist by position) or 1-6",
+    "force_reference": "hybrid: normal force to press with, N",
+    "force_ramp": "hybrid: force ramp up after contact and down at the segment end, s",
+    "force_kp": "hybrid: proportional gain on the force error",
+    "force_ki": "hybrid: integral gain on the force error, 1/s",
+    "normal_damping": "hybrid: damping along the contact normal, 1/s",
+    "approach_speed": "hybrid: approach speed before contact, m/s",
+    "contact_threshold": "hybrid: measured normal force that means contact, N",
+}
 
 
 class JointControllerNode(Node):
@@ -43,13 +59,9 @@ class JointControllerNode(Node):
         default_to_sim_time(self)
         p = params_mod.load()
         rate = float(p.tasks["rate"])
-        d = Gains()
-        declare(self, "law", d.law, "control law: angle | rate | torque")
-        declare(self, "rate_gain", d.rate_gain, "joint rate law gain k, 1/s")
-        declare(self, "rate_feedforward", d.rate_feedforward, "add the reference velocity to the rate law")
-        declare(self, "kp", d.kp, "computed torque stiffness K_p, 1/s^2")
-        declare(self, "kd", d.kd, "computed torque damping K_d, 1/s")
-        declare(self, "torque_joints", d.torque_joints, "computed torque on joints 1-3 (wrist by position) or 1-6")
+        defaults = Gains(force_reference=float(p.tasks["polish"]["force"]))
+        for name in GAIN_NAMES:
+            declare(self, name, getattr(defaults, name), GAIN_DESCRIPTIONS[name])
         declare(self, "payload_mass", 0.0, "payload in the controller's model, kg (set by /payload/estimate too)")
         estimator = declare(self, "velocity_estimator", "observer", "observer | lowpass (report eq. 27)")
         bandwidth = declare(self, "estimator_bandwidth", 150.0, "observer omega or low-pass 1/tau, rad/s")
@@ -65,15 +77,20 @@ class JointControllerNode(Node):
         self.create_subscription(JointState, ENCODER_STATES, self.on_state, STATE_QOS)
         self.create_subscription(JointTrajectory, TRAJECTORY, self.on_trajectory, EVENT_QOS)
         self.create_subscription(WrenchStamped, PAYLOAD_ESTIMATE, self.on_payload, LATCHED_QOS)
+        self.create_subscription(WrenchStamped, FT_WRENCH, self.on_wrench, STATE_QOS)
+        self.create_subscription(WrenchStamped, FORCE_REFERENCE, self.on_force_reference, EVENT_QOS)
+        # F/T readings by tick: the hybrid law answers a tick only with that tick's reading
+        self.wrenches: dict[int, np.ndarray] = {}
         self.cmd = JointState()
         self.cmd.name = self.joint_names
         self.latest_tick: int | None = None
         self.latest_stamp = None
         self.held_latest = False
+        self.waiting_for_wrench = False
 
     # -- parameters ----------------------------------------------------------------
     def read_gains(self, overrides: dict | None = None) -> Gains:
-        values = {name: self.get_parameter(name).value for name in GAIN_PARAMETERS}
+        values = {name: self.get_parameter(name).value for name in GAIN_NAMES}
         values.update(overrides or {})
         return Gains(**values).validated()
 
@@ -81,9 +98,9 @@ class JointControllerNode(Node):
         """Validate everything first: a refused change changes nothing."""
         values = {p.name: p.value for p in parameters}
         gains = self.gains
-        if any(name in GAIN_PARAMETERS for name in values):
+        if any(name in GAIN_NAMES for name in values):
             try:
-                gains = self.read_gains({k: v for k, v in values.items() if k in GAIN_PARAMETERS})
+                gains = self.read_gains({k: v for k, v in values.items() if k in GAIN_NAMES})
             except (TypeError, ValueError) as err:
                 return SetParametersResult(successful=False, reason=str(err))
         mass = float(values.get("payload_mass", self.robot.payload_mass))
@@ -106,6 +123,22 @@ class JointControllerNode(Node):
         self.latest_tick = tick
         self.latest_stamp = msg.header.stamp
         self.answer()
+
+    def on_wrench(self, msg: WrenchStamped) -> None:
+        f, t = msg.wrench.force, msg.wrench.torque
+        tick = stamp_tick(msg.header.stamp, self.dt_ns)
+        self.wrenches[tick] = np.array([f.x, f.y, f.z, t.x, t.y, t.z])
+        for old in [k for k in self.wrenches if k < tick - 100]:
+            del self.wrenches[old]
+        if self.waiting_for_wrench and tick == self.latest_tick:
+            self.answer()
+
+    def on_force_reference(self, msg: WrenchStamped) -> None:
+        """A user's force reference: its normal force (force.z, frame "contact") for later segments."""
+        value = float(msg.wrench.force.z)
+        result = self.set_parameters([Parameter("force_reference", Parameter.Type.DOUBLE, value)])[0]
+        if not result.successful:
+            self.get_logger().error(f"ignoring force reference: {result.reason}")
 
     def on_trajectory(self, msg: JointTrajectory) -> None:
         try:
@@ -150,6 +183,13 @@ class JointControllerNode(Node):
 
     # -- output --------------------------------------------------------------------
     def answer(self) -> None:
+        ref = self.core.reference
+        if ref is not None and ref.gains.law == "hybrid" and ref.covers(self.latest_tick):
+            wrench = self.wrenches.get(self.latest_tick)
+            self.waiting_for_wrench = wrench is None
+            if wrench is None:
+                return  # answered from on_wrench when this tick's reading arrives
+            self.core.wrench = wrench
         cmd = self.core.command(self.latest_tick)
         self.cmd.header.stamp = self.latest_stamp
         if cmd is None:

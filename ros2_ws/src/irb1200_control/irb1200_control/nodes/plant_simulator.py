@@ -13,6 +13,7 @@ import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from geometry_msgs.msg import WrenchStamped
 from irb1200_description import params as params_mod
 from irb1200_description.model import Robot
 from rclpy.node import Node
@@ -24,6 +25,7 @@ from irb1200_control.nodes.common import (
     CLOCK,
     CLOCK_QOS,
     EVENT_QOS,
+    FT_WRENCH,
     GRIPPER_COMMAND,
     JOINT_COMMANDS,
     JOINT_STATES,
@@ -35,7 +37,7 @@ from irb1200_control.nodes.common import (
     stamp_tick,
     tick_stamp,
 )
-from irb1200_control.plant import Command, CommandError, Gripper, Plant
+from irb1200_control.plant import Command, CommandError, Gripper, Plant, PulleyContact
 
 STARTING, RUNNING, PAUSED, BRAKING = "starting", "running", "paused", "braking"
 
@@ -75,6 +77,9 @@ class PlantSimulator(Node):
 
         self.plant = Plant(self.robot, 1.0 / rate, substeps)
         self.plant.reset(np.asarray(q0, dtype=float))
+        self.plant.contact = PulleyContact(self.robot)
+        friction = declare(self, "belt_friction", self.plant.contact.mu, "belt friction coefficient mu")
+        self.plant.contact.mu = float(friction)
         self.gripper = Gripper(self.robot, payload_mass, reach)
         self.dt_ns = round(1e9 / rate)
         self.joint_names = list(p.robot.joint_names)
@@ -82,6 +87,9 @@ class PlantSimulator(Node):
         self.state_pub = self.create_publisher(JointState, JOINT_STATES, STATE_QOS)
         self.clock_pub = self.create_publisher(Clock, CLOCK, CLOCK_QOS)
         self.status_pub = self.create_publisher(DiagnosticStatus, PLANT_STATUS, LATCHED_QOS)
+        self.wrench_pub = self.create_publisher(WrenchStamped, FT_WRENCH, STATE_QOS)
+        self.wrench = WrenchStamped()
+        self.wrench.header.frame_id = "tool0"
         self.create_subscription(JointState, JOINT_COMMANDS, self.on_command, STATE_QOS)
         self.create_subscription(Bool, GRIPPER_COMMAND, self.on_gripper, EVENT_QOS)
 
@@ -106,7 +114,12 @@ class PlantSimulator(Node):
         self.state.velocity = pl.v.tolist()
         self.state.effort = pl.tau.tolist()
         self.clock.clock = self.state.header.stamp
+        w = pl.sense_contact()
+        self.wrench.header.stamp = self.state.header.stamp
+        f, t = self.wrench.wrench.force, self.wrench.wrench.torque
+        f.x, f.y, f.z, t.x, t.y, t.z = (float(x) for x in w)
         self.clock_pub.publish(self.clock)
+        self.wrench_pub.publish(self.wrench)  # before the state: the controller needs both
         self.state_pub.publish(self.state)
         self.last_publish_wall = self.waiting_since = time.monotonic()
 
@@ -182,6 +195,7 @@ class PlantSimulator(Node):
 
     def on_gripper(self, msg: Bool) -> None:
         self.gripper.command(bool(msg.data), self.robot.kin.fkine(self.plant.q))
+        self.plant.holding = self.gripper.holding
         self.publish_status()
 
     def publish_status(self) -> None:

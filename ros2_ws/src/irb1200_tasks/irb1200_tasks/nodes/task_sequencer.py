@@ -16,7 +16,7 @@ import time
 import numpy as np
 from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticStatus
-from irb1200_control.laws import Gains
+from irb1200_control.laws import GAIN_NAMES, Gains
 from irb1200_control.nodes.common import (
     EVENT_QOS,
     GRIPPER_COMMAND,
@@ -57,8 +57,6 @@ from irb1200_tasks.tasks import (
     parse_goal,
     run_task,
 )
-
-GAIN_FIELDS = ("law", "rate_gain", "rate_feedforward", "kp", "kd", "torque_joints")
 
 
 def trajectory_msg(joint_names, start_tick: int, dt_ns: int, traj) -> JointTrajectory:
@@ -225,7 +223,7 @@ class TaskSequencer(Node):
 
     def start_move(self, move: Move) -> None:
         self.waiting = ("params",)
-        values = [Parameter(name, value=getattr(move.gains, name)) for name in GAIN_FIELDS]
+        values = [Parameter(name, value=getattr(move.gains, name)) for name in GAIN_NAMES]
         values.append(Parameter("payload_mass", value=float(move.payload_mass)))
         future = self.params.set_parameters(values)
         future.add_done_callback(lambda f: self.on_gains_set(f, move))
@@ -261,7 +259,7 @@ class TaskSequencer(Node):
         q = np.asarray(self.state.position, dtype=float)
         hold = self.planner.hold(q, self.planner.settle)
         gains = Gains(law="angle")
-        self.params.set_parameters([Parameter(n, value=getattr(gains, n)) for n in GAIN_FIELDS])
+        self.params.set_parameters([Parameter(n, value=getattr(gains, n)) for n in GAIN_NAMES])
         self.traj_pub.publish(trajectory_msg(self.joint_names, self.tick, self.dt_ns, hold))
         self.finish("aborted")
         self.publish_status("abort", "succeeded")
