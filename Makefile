@@ -38,7 +38,7 @@ test: setup lint
 	$(PY) -m pytest tests $(PYTEST_ARGS)
 
 demo: setup
-	$(VENV)/bin/irb1200 poses
+	$(VENV)/bin/irb1200 mission
 
 clean:
 	rm -rf $(VENV) ros2_ws/build ros2_ws/install ros2_ws/log

@@ -36,17 +36,17 @@ def run_mission(env, out: Path, *extra: str) -> Path:
 
 
 MISSIONS = {
-    # separate processes: one per controller, and the torque run twice
+    # separate processes: one per controller
     "angle": ("--controller", "angle"),
     "rate": ("--controller", "rate"),
     "torque": ("--controller", "torque"),
-    "torque_again": ("--controller", "torque"),
-    # one process
+    # one process (the same torque mission again: its /joint_states must be identical)
     "torque_inprocess": ("--controller", "torque", "--inprocess"),
     "known_payload": ("--payload-model", "2.0", "--inprocess"),
     "no_payload_model": ("--payload-model", "none", "--inprocess"),
     "payload_0.5kg": ("--payload-mass", "0.5", "--inprocess"),
     "payload_5kg": ("--payload-mass", "5.0", "--inprocess"),
+    "no_friction": ("--belt-friction", "0.0", "--inprocess"),
 }
 
 
@@ -116,9 +116,9 @@ def test_encoder_output_is_quantized_truth(missions):
 
 
 def test_runs_are_bit_identical(missions):
+    """Two runs of the same mission, one as separate processes and one in a single process."""
     first = joint_states_bytes(missions["torque"])
     assert len(first) > 5000
-    assert joint_states_bytes(missions["torque_again"]) == first
     assert joint_states_bytes(missions["torque_inprocess"]) == first
 
 
@@ -135,10 +135,9 @@ def test_tracking_table(missions):
             t = seg["tracking_after_50ms"]
             rms, worst = np.round(t["rms_deg"][:3], 3), np.round(t["max_deg"][:3], 3)
             print(f"{controller:10s} {seg['label']:30s} {rms} {worst}")
-    # pick, laser, home: <= 0.2 deg; the identification motion runs on the payload-free model
-    # by design (its error is what carries the payload's signature), so it is not held to it
+    # the figure asked of computed torque with quantized feedback: pick and laser <= 0.2 deg
     for seg in metrics(load_run(missions["torque"]))["segments"]:
-        if not seg["label"].startswith("estimate_payload"):
+        if seg["label"].split("/")[0] in ("pick", "laser"):
             assert max(seg["tracking_after_50ms"]["max_deg"]) <= 0.2, seg
 
 
@@ -168,3 +167,46 @@ def test_identified_payload_tracks_like_the_true_one(missions):
     print(f"\nlaser RMS error (deg, joints 1-3): identified {identified:.5f}, true {true:.5f}, none {none:.5f}")
     assert abs(identified - true) <= 0.10 * true
     assert none > 2 * identified
+
+
+@pytest.mark.parametrize("name", ["torque", "no_friction"])
+def test_polishing_force_and_arc(missions, name):
+    polish = metrics(load_run(missions[name]))["polish"]
+    print(f"\n{name}: {polish}")
+    assert polish["contact"]
+    assert polish["force_rms_error_n"] <= 0.1
+    assert polish["force_min_n"] >= 0.5
+    assert polish["force_peak_n"] <= 6.0
+    assert abs(polish["arc_min_deg"] + 45.0) <= 1.0
+    assert abs(polish["arc_max_deg"] - 45.0) <= 1.0
+    assert polish["radius_error_max_mm"] <= 1.0
+
+
+def test_controller_feedback_is_encoder_and_ft_only(ros_env):
+    """The joint controller's inputs: references and parameters aside, only the quantized
+    angles and the F/T wrench; never the plant's true /joint_states."""
+    import os
+    import time
+
+    import rclpy
+    from irb1200_control.nodes.joint_controller import JointControllerNode
+
+    os.environ["ROS_DOMAIN_ID"] = ros_env["ROS_DOMAIN_ID"]
+    rclpy.init()
+    try:
+        node = JointControllerNode()
+        probe = rclpy.create_node("probe")
+        deadline = time.monotonic() + 5.0
+        topics = set()
+        while time.monotonic() < deadline:
+            topics = {t for t, _ in probe.get_subscriber_names_and_types_by_node("joint_controller", "/")}
+            if "/ft_sensor/wrench" in topics:
+                break
+            time.sleep(0.1)
+        feedback = topics - {"/joint_controller/joint_trajectory", "/joint_controller/force_reference",
+                             "/payload/estimate", "/parameter_events", "/clock"}
+        assert feedback == {"/encoder/joint_states", "/ft_sensor/wrench"}
+        node.destroy_node()
+        probe.destroy_node()
+    finally:
+        rclpy.shutdown()

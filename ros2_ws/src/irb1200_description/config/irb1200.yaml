@@ -82,6 +82,7 @@ tasks:
     force: 5.0              # N along the contact normal
     arc_deg: 45.0           # sweep ±45° around the pulley axis
     standoff: 0.003         # m short of contact before the approach
+    side_entry: 0.15        # m: come in along the pulley axis from this far aside (clear of the pulley)
     approach_time: 1.0      # s: approach at the controller's speed, touch, ramp the force up
     sweep_durations: [1.0, 2.0, 1.0]   # s: 0 -> -arc -> +arc -> 0
     tail_time: 0.4          # s at the end of the sweep: the force ramps down
@@ -92,6 +93,6 @@ tasks:
   rate_gain: {pick: 60.0, laser: 100.0, polish: 60.0, home: 60.0}   # joint rate law k per task (the report's)
   excitation:               # payload identification motion: [joint, amplitude rad, half-periods]
     duration: 3.0
-    joints: [[2, -0.25, 1], [3, -0.30, 2], [5, 0.60, 3]]
+    joints: [[2, 0.25, 1], [3, 0.30, 2], [5, 0.60, 3]]   # the workpiece rises off the desk
   speed_margin: 0.95        # planned joint speeds stay below this share of the limits
   rate: 1000.0              # Hz, control and simulation rate

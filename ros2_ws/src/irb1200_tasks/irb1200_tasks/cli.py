@@ -12,9 +12,9 @@ import sys
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="irb1200", description="IRB 1200 work cell on ROS 2")
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    from . import bag, mission, poses, report
+    from . import bag, goal, mission, poses, report
 
-    for module in (mission, report, bag, poses):
+    for module in (mission, goal, report, bag, poses):
         module.add_commands(commands)
     return parser
 

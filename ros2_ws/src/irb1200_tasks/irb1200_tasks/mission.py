@@ -252,7 +252,44 @@ def _watch(procs: dict, progress: Progress, stop: threading.Event) -> None:
         time.sleep(0.1)
 
 
+def summary_table(data: dict) -> str:
+    """The closing summary: per segment tracking, then the task figures."""
+    lines = [f"{'segment':30s} {'law':7s} {'RMS err j1-3 (deg)':>24s} {'max err j1-3 (deg)':>24s}"]
+    for seg in data.get("segments", []):
+        t = seg["tracking_after_50ms"]
+        if not t.get("samples"):
+            continue
+        rms = " ".join(f"{x:7.3f}" for x in t["rms_deg"][:3])
+        worst = " ".join(f"{x:7.3f}" for x in t["max_deg"][:3])
+        lines.append(f"{seg['label']:30s} {seg['law']:7s} {rms:>24s} {worst:>24s}")
+    if "grip" in data:
+        g = data["grip"]
+        lines.append(f"grip pose error: {g['position_error_mm']:.3f} mm, {g['angle_error_deg']:.3f} deg")
+    if "payload" in data:
+        p = data["payload"]
+        lines.append(f"payload estimate: {p['mass']:.4f} +- {p['mass_std']:.4f} kg")
+    if data.get("polish", {}).get("contact"):
+        p = data["polish"]
+        lines.append(
+            f"polishing: force RMS error {p['force_rms_error_n']:.3f} N (min {p['force_min_n']:.2f}, "
+            f"peak {p['force_peak_n']:.2f} N), arc {p['arc_min_deg']:.1f}..{p['arc_max_deg']:.1f} deg"
+        )
+    m = data.get("mission", {})
+    if "wall_time_s" in m:
+        lines.append(
+            f"mission {m['state']}: {m['sim_time_s']:.3f} s simulated in {m['wall_time_s']:.1f} s "
+            f"(real-time factor {m.get('real_time_factor', 0):.2f})"
+        )
+    return "\n".join(lines)
+
+
 def run(args) -> int:
+    if args.bag is None:
+        # the demo's layout: runs/<timestamp>/{bag,report,logs}
+        run_dir = Path("runs") / time.strftime("%Y%m%d-%H%M%S")
+        args.bag = str(run_dir / "bag")
+        args.report = args.report or str(run_dir / "report")
+        args.log_dir = args.log_dir or str(run_dir / "logs")
     bag = Path(args.bag)
     if bag.exists():
         print(f"irb1200 mission: bag directory {bag} already exists", file=sys.stderr)
@@ -275,10 +312,12 @@ def run(args) -> int:
     runner = run_inprocess if args.inprocess else run_separate
     runner(args, bag, progress, stop)
     result = progress.result
-    if args.report:
+    if args.report and (bag / "metadata.yaml").is_file():
         from .report import write_report
 
-        write_report(bag, Path(args.report), result)
+        data = write_report(bag, Path(args.report), result)
+        print(summary_table(data))
+        print(f"bag: {bag}\nreport: {Path(args.report) / 'report.md'}")
     if interrupted.is_set():
         print("irb1200 mission: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
@@ -290,7 +329,7 @@ def add_commands(commands) -> None:
     parser = commands.add_parser(
         "mission", help="pick -> estimate_payload -> laser -> polish -> home on the whole graph, recorded in a bag"
     )
-    parser.add_argument("--bag", required=True, help="bag directory to write (must not exist)")
+    parser.add_argument("--bag", help="bag directory to write (must not exist; default runs/<timestamp>/bag)")
     parser.add_argument("--report", help="directory for the report (metrics.json, plots)")
     parser.add_argument("--controller", choices=("angle", "rate", "torque"), default="torque")
     parser.add_argument("--payload-mass", type=float, help="true workpiece mass on the plant, kg (default: config)")

@@ -117,8 +117,8 @@ class Planner:
 
     def excitation(self, q: np.ndarray, duration: float | None = None) -> tr.JointTrajectory:
         """Identification motion: joints 2, 3 and 5 swing A sin^2(pi k t / T) with k = 1, 2, 3
-        (rest to rest, distinct frequencies so the samples span the payload's effect), lifting
-        the workpiece away from the desk."""
+        (rest to rest, distinct frequencies so the samples span the payload's effect); the
+        configured signs lift the workpiece off the desk."""
         T = duration or float(self.excite["duration"])
         t = tr.sample_times(T, self.rate)
         traj = self.hold(q, T)
@@ -170,7 +170,13 @@ class Planner:
         pulley = self.robot.params.cell["pulley"]
         reach = float(pulley["radius"]) + 0.5 * self.robot.params.payload.diameter
         T = pose(0.0, reach + float(cfg["standoff"]))
-        traj = self.cartesian(q, T, 1.5 * (duration or self.duration), "polish approach")
+        # a straight line from the laser would cut through the pulley: come in from the side,
+        # along the pulley axis, the workpiece clear of the pulley's width until the last leg
+        axis = self.robot.params.cell_vector("pulley", "axis")
+        aside = T.copy()
+        aside[:3, 3] -= float(cfg["side_entry"]) * axis / np.linalg.norm(axis)
+        traj = self.cartesian(q, aside, duration or self.duration, "polish approach")
+        traj = traj.then(self.cartesian(traj.q[-1], T, duration or self.duration, "polish approach"))
         return traj.then(self.hold(traj.q[-1], self.settle))
 
     def polish_sweep(self, q: np.ndarray) -> tr.JointTrajectory:

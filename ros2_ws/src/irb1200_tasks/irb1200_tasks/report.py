@@ -13,7 +13,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from irb1200_control.nodes.common import JOINT_STATES, PLANT_STATUS, TASK_STATUS, TRAJECTORY
+from irb1200_control.laws import Gains
+from irb1200_control.nodes.common import FT_WRENCH, JOINT_STATES, PLANT_STATUS, TASK_STATUS, TRAJECTORY
 from irb1200_description import params as params_mod
 from irb1200_description.kinematics import Kinematics, rotation_error
 
@@ -42,6 +43,7 @@ class Run:
     segments: list[Segment] = field(default_factory=list)
     statuses: list[dict] = field(default_factory=list)
     grip_tick: int | None = None  # tick at which the gripper first held the workpiece
+    wrench: dict = field(default_factory=dict)  # tick -> F/T reading (6,), tool axes
 
     def states_between(self, start: int, end: int) -> tuple[np.ndarray, np.ndarray]:
         sel = (self.ticks >= start) & (self.ticks <= end)
@@ -57,7 +59,8 @@ def load_run(path: str | Path) -> Run:
     types = {t.name: bag_mod.message_class(t.type) for t in bag.info.topics}
     ticks, qs, trajectories, statuses, segment_info = [], [], [], [], []
     grip_tick = None
-    wanted = [t for t in (JOINT_STATES, TRAJECTORY, TASK_STATUS, PLANT_STATUS) if t in types]
+    wrench = {}
+    wanted = [t for t in (JOINT_STATES, TRAJECTORY, TASK_STATUS, PLANT_STATUS, FT_WRENCH) if t in types]
     for topic, _, data in bag.messages(wanted):
         msg = deserialize_message(data, types[topic])
         if topic == JOINT_STATES:
@@ -68,6 +71,10 @@ def load_run(path: str | Path) -> Run:
             st = msg.header.stamp
             start = round((st.sec * 1_000_000_000 + st.nanosec) / dt_ns)
             trajectories.append((start, np.array([pt.positions for pt in msg.points])))
+        elif topic == FT_WRENCH:
+            st, w = msg.header.stamp, msg.wrench
+            tick = round((st.sec * 1_000_000_000 + st.nanosec) / dt_ns)
+            wrench[tick] = np.array([w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z])
         elif topic == TASK_STATUS:
             status = json.loads(msg.data)
             statuses.append(status)
@@ -89,6 +96,7 @@ def load_run(path: str | Path) -> Run:
         segments=segments,
         statuses=statuses,
         grip_tick=grip_tick,
+        wrench=wrench,
     )
 
 
@@ -102,6 +110,70 @@ def tracking(run: Run, seg: Segment, skip: float = 0.0) -> dict:
         "samples": int(len(ticks)),
         "rms_deg": [round(float(x), 5) for x in np.sqrt((err**2).mean(axis=0))],
         "max_deg": [round(float(x), 5) for x in np.abs(err).max(axis=0)],
+    }
+
+
+def polish_series(run: Run) -> dict | None:
+    """Along the polishing sweep: time, normal contact force, arc angle and the workpiece
+    centre's distance from the pulley axis (from the recorded joints and F/T readings)."""
+    from .planning import Planner
+
+    seg = next((s for s in run.segments if s.label == "polish/sweep"), None)
+    if seg is None:
+        return None
+    from irb1200_description.model import Robot
+
+    planner = Planner(Robot())
+    _, normal, u0, w0, along = planner.polish_geometry()
+    p = params_mod.load()
+    kin = Kinematics(p.robot)
+    axis = p.cell_vector("pulley", "axis")
+    axis = axis / np.linalg.norm(axis)
+    ticks, q = run.states_between(seg.start, seg.end)
+    force, angle, radius = [], [], []
+    for tick, qk in zip(ticks, q, strict=True):
+        T = kin.fkine(qk)
+        rel = T[:3, 3] + T[:3, :3] @ p.payload.com_in_tool - along
+        radial = rel - (rel @ axis) * axis
+        n = radial / np.linalg.norm(radial)
+        f_world = T[:3, :3] @ run.wrench.get(int(tick), np.zeros(6))[:3]
+        force.append(float(f_world @ n))
+        angle.append(float(np.degrees(np.arctan2(radial @ w0, radial @ u0))))
+        radius.append(float(np.linalg.norm(radial)))
+    return {
+        "t": (ticks - seg.start) * run.dt,
+        "force": np.array(force),
+        "angle_deg": np.array(angle),
+        "radius": np.array(radius),
+        "target_force": float(p.tasks["polish"]["force"]),
+        "target_radius": planner.polish_radius(),
+        "ramp": Gains().force_ramp,
+    }
+
+
+def polish_metrics(run: Run) -> dict | None:
+    """The polishing figures: from 0.3 s after first contact until the ramp-down."""
+    s = polish_series(run)
+    if s is None:
+        return None
+    touching = np.flatnonzero(s["force"] > 0.0)
+    if len(touching) == 0:
+        return {"contact": False}
+    first = touching[0]
+    t_contact = s["t"][first]
+    window = (s["t"] >= t_contact + 0.3) & (s["t"] <= s["t"][-1] - s["ramp"])
+    f = s["force"][window]
+    err = f - s["target_force"]
+    return {
+        "contact": True,
+        "first_contact_s": round(float(t_contact), 3),
+        "force_rms_error_n": round(float(np.sqrt(np.mean(err**2))), 4),
+        "force_min_n": round(float(f.min()), 4),
+        "force_max_n": round(float(f.max()), 4),
+        "force_peak_n": round(float(s["force"].max()), 4),
+        "arc_min_deg": round(float(s["angle_deg"][window].min()), 3),
+        "arc_max_deg": round(float(s["angle_deg"][window].max()), 3),
+        "radius_error_max_mm": round(1000 * float(np.abs(s["radius"][window] - s["target_radius"]).max()), 4),
     }
 
 
@@ -130,6 +202,12 @@ def metrics(run: Run) -> dict:
                 "position_error_mm": round(1000 * float(np.linalg.norm(T[:3, 3] - goal[:3, 3])), 4),
                 "angle_error_deg": round(math.degrees(rotation_error(T[:3, :3], goal[:3, :3])), 4),
             }
+    estimates = [s for s in run.statuses if s.get("task") == "estimate_payload" and "mass" in s]
+    if estimates:
+        out["payload"] = {"mass": estimates[-1]["mass"], "mass_std": estimates[-1]["mass_std"]}
+    polish = polish_metrics(run)
+    if polish is not None:
+        out["polish"] = polish
     final = [s for s in run.statuses if s.get("task") == "mission" and s.get("state") in ("succeeded", "failed")]
     if final:
         out["mission"] = {"state": final[-1]["state"], "sim_time_s": final[-1]["stamp"]}
@@ -137,8 +215,11 @@ def metrics(run: Run) -> dict:
 
 
 def write_report(bag: Path, out_dir: Path, result=None) -> dict:
+    from . import plots, report_page
+
     out_dir.mkdir(parents=True, exist_ok=True)
-    data = metrics(load_run(bag))
+    run_data = load_run(bag)
+    data = metrics(run_data)
     if result is not None:
         data.setdefault("mission", {})
         data["mission"].update(
@@ -147,6 +228,8 @@ def write_report(bag: Path, out_dir: Path, result=None) -> dict:
         if result.wall_time > 0:
             data["mission"]["real_time_factor"] = round(result.sim_time / result.wall_time, 3)
     (out_dir / "metrics.json").write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
+    figures = plots.write_plots(run_data, data, out_dir)
+    report_page.write_page(run_data, data, figures, out_dir, source=bag)
     return data
 
 

@@ -43,6 +43,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from irb1200_tasks.goal import goal_label
 from irb1200_tasks.planning import PlanError, Planner
 from irb1200_tasks.tasks import (
     AwaitEstimate,
@@ -149,7 +150,7 @@ class TaskSequencer(Node):
         try:
             goal = parse_goal(text)
         except GoalError as err:
-            self.publish_status(_goal_label(text), "rejected", str(err))
+            self.publish_status(goal_label(text), "rejected", str(err))
             return
         if goal.task == "abort":
             self.abort()
@@ -278,16 +279,6 @@ class TaskSequencer(Node):
             self.get_logger().warning(text)
         else:
             self.get_logger().info(text)
-
-
-def _goal_label(text: str) -> str:
-    try:
-        obj = json.loads(text)
-        if isinstance(obj, dict) and isinstance(obj.get("task"), str):
-            return obj["task"][:40]
-    except (ValueError, RecursionError):
-        pass
-    return text.strip()[:40] if isinstance(text, str) else "?"
 
 
 def main(args=None) -> int:

@@ -1,0 +1,294 @@
+"""`irb1200 report BAG --out DIR`: the report's files, its images, and its numbers.
+
+A mission is recorded once (in one process, on this test process's own ROS_DOMAIN_ID in
+140-149); the report is regenerated from the bag by the CLI in a separate process, and its
+metrics are checked against the bag's raw messages, decoded and reduced here by code that
+shares nothing with report.py but the bag reader: rclpy.serialization on the records of
+irb1200_tasks.bag.Bag, a forward kinematics written out from the DH table, numpy for the rest.
+The figures themselves are also made from a synthetic run of a mission that stopped early.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import struct
+import subprocess
+import sys
+import time
+import zlib
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from PIL import Image
+
+BIN = Path(sys.executable).parent
+IRB1200 = str(BIN / "irb1200")
+DOMAIN = 140 + os.getpid() % 10
+ENV = {**os.environ, "ROS_DOMAIN_ID": str(DOMAIN), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+CONFIG = yaml.safe_load(
+    (Path(__file__).resolve().parents[1] / "ros2_ws/src/irb1200_description/config/irb1200.yaml").read_text()
+)
+DT_NS = round(1e9 / float(CONFIG["tasks"]["rate"]))
+FIXED_FIGURES = ("10_payload_estimate.png", "11_tool_path.png", "12_key_poses.png")
+
+
+# -- the bag, read independently -------------------------------------------------------------
+def tick(stamp) -> int:
+    return round((stamp.sec * 1_000_000_000 + stamp.nanosec) / DT_NS)
+
+
+def read_bag(path: Path) -> dict:
+    from diagnostic_msgs.msg import DiagnosticStatus
+    from irb1200_tasks.bag import Bag
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import String
+    from trajectory_msgs.msg import JointTrajectory
+
+    types = {
+        "/joint_states": JointState,
+        "/joint_controller/joint_trajectory": JointTrajectory,
+        "/task_status": String,
+        "/plant/status": DiagnosticStatus,
+    }
+    states: dict[int, np.ndarray] = {}
+    trajectories: list[tuple[int, np.ndarray]] = []
+    statuses: list[dict] = []
+    grip = None
+    for topic, _, data in Bag(path).messages(list(types)):
+        msg = deserialize_message(data, types[topic])
+        if topic == "/joint_states":
+            states[tick(msg.header.stamp)] = np.array(msg.position)
+        elif topic == "/joint_controller/joint_trajectory" and msg.points:
+            trajectories.append((tick(msg.header.stamp), np.array([p.positions for p in msg.points])))
+        elif topic == "/task_status":
+            statuses.append(json.loads(msg.data))
+        elif grip is None:
+            values = {kv.key: kv.value for kv in msg.values}
+            if values.get("holding") == "true":
+                grip = int(values["tick"])
+    return {"states": states, "trajectories": trajectories, "statuses": statuses, "grip": grip}
+
+
+def tracking(states: dict, start: int, ref: np.ndarray, skip: int = 0) -> tuple[np.ndarray, np.ndarray, int]:
+    """RMS and max |actual - reference| per joint (deg) over the ticks the bag has."""
+    errs = [states[start + k] - ref[k] for k in range(skip, len(ref)) if start + k in states]
+    e = np.degrees(np.array(errs))
+    return np.sqrt((e**2).mean(axis=0)), np.abs(e).max(axis=0), len(errs)
+
+
+def dh_fkine(q) -> np.ndarray:
+    dh = CONFIG["robot"]["dh"]
+    T = np.eye(4)
+    for th, a, d, al, off in zip(q, dh["a"], dh["d"], dh["alpha"], dh["offset"], strict=True):
+        ct, st, ca, sa = math.cos(th + off), math.sin(th + off), math.cos(al), math.sin(al)
+        T = T @ np.array([[ct, -st * ca, st * sa, a * ct], [st, ct * ca, -ct * sa, a * st], [0, sa, ca, d],
+                          [0, 0, 0, 1]])
+    return T
+
+
+def png_size(path: Path) -> tuple[int, int]:
+    """Width, height of a PNG, after checking its signature, every chunk's CRC and IEND."""
+    data = path.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n", f"{path.name}: not a PNG"
+    pos, chunks = 8, []
+    while pos < len(data):
+        (length,) = struct.unpack(">I", data[pos : pos + 4])
+        kind, body = data[pos + 4 : pos + 8], data[pos + 8 : pos + 8 + length]
+        (crc,) = struct.unpack(">I", data[pos + 8 + length : pos + 12 + length])
+        assert zlib.crc32(kind + body) == crc, f"{path.name}: bad CRC in {kind!r}"
+        chunks.append(kind)
+        pos += 12 + length
+    assert chunks[0] == b"IHDR" and chunks[-1] == b"IEND", f"{path.name}: chunks {chunks[:3]}...{chunks[-2:]}"
+    ihdr = data[16:24]
+    return struct.unpack(">II", ihdr)
+
+
+def task_names(statuses: list[dict]) -> list[str]:
+    """The tasks that had motion segments, in order (one tracking figure each)."""
+    names = []
+    for s in statuses:
+        if s.get("segment"):
+            name = s["segment"].split("/", 1)[0]
+            if not names or names[-1] != name:
+                names.append(name)
+    return names
+
+
+# -- fixtures ---------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def mission_bag(tmp_path_factory) -> Path:
+    bag = tmp_path_factory.mktemp("mission") / "bag"
+    proc = subprocess.run([IRB1200, "mission", "--inprocess", "--bag", str(bag)], env=ENV, capture_output=True,
+                          text=True, timeout=300)
+    assert proc.returncode == 0, f"mission failed:\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
+    return bag
+
+
+@pytest.fixture(scope="module")
+def report(mission_bag, tmp_path_factory) -> tuple[Path, float]:
+    out = tmp_path_factory.mktemp("report") / "out"
+    start = time.monotonic()
+    proc = subprocess.run([IRB1200, "report", str(mission_bag), "--out", str(out)], env=ENV, capture_output=True,
+                          text=True, timeout=300)
+    elapsed = time.monotonic() - start
+    assert proc.returncode == 0, f"report failed:\n{proc.stdout}\n{proc.stderr}"
+    return out, elapsed
+
+
+@pytest.fixture(scope="module")
+def raw(mission_bag) -> dict:
+    return read_bag(mission_bag)
+
+
+# -- the recorded mission --------------------------------------------------------------------
+@pytest.mark.slow
+def test_report_files(report, raw):
+    out, elapsed = report
+    print(f"irb1200 report took {elapsed:.1f} s")
+    names = task_names(raw["statuses"])
+    assert names[:3] == ["pick", "estimate_payload", "laser"], names
+    expected = [f"{k:02d}_tracking_{name}.png" for k, name in enumerate(names, start=1)]
+    expected += [*FIXED_FIGURES, "metrics.json", "report.md", "report.html"]
+    missing = [name for name in expected if not (out / name).is_file()]
+    assert not missing, f"missing {missing}; have {sorted(p.name for p in out.iterdir())}"
+    md = (out / "report.md").read_text(encoding="utf-8")
+    page = (out / "report.html").read_text(encoding="utf-8")
+    figures = sorted(out.glob("*.png")) + sorted(out.glob("*.gif"))
+    for path in figures:  # every figure is shown on both pages
+        assert f"]({path.name})" in md, f"{path.name} not in report.md"
+        assert f'<img src="{path.name}"' in page, f"{path.name} not in report.html"
+    # self-contained apart from the figures: no remote resources, no scripts
+    assert not re.search(r"""(src|href)=["']https?:""", page) and "<script" not in page
+    assert page.rstrip().endswith("</html>")
+
+
+@pytest.mark.slow
+def test_report_images(report):
+    out, _ = report
+    for path in sorted(out.glob("*.png")):
+        width, height = png_size(path)
+        assert 500 <= width <= 3000 and 350 <= height <= 3000, f"{path.name}: {width} x {height}"
+        assert 15_000 <= path.stat().st_size <= 3_000_000, f"{path.name}: {path.stat().st_size} bytes"
+        with Image.open(path) as img:
+            assert img.size == (width, height)
+            assert img.text.get("Title"), f"{path.name}: no title in its metadata"
+            pixels = np.asarray(img.convert("L"))
+        # a drawing, not a blank: mostly white paper with a fair share of ink
+        ink = (pixels < 200).mean()
+        assert 0.01 < ink < 0.6, f"{path.name}: {ink:.1%} of the pixels are dark"
+    for path in out.glob("*.gif"):
+        with Image.open(path) as gif:
+            assert gif.format == "GIF" and gif.n_frames >= 20, (gif.format, gif.n_frames)
+            assert max(gif.size) <= 800
+        assert path.stat().st_size <= 3_000_000
+
+
+@pytest.mark.slow
+def test_report_metrics_match_bag(report, raw):
+    out, _ = report
+    data = json.loads((out / "metrics.json").read_text())
+    states, trajectories = raw["states"], raw["trajectories"]
+    assert len(data["segments"]) == len(trajectories)
+    info = {round(s["stamp"] * 1e9 / DT_NS): s for s in raw["statuses"] if s.get("segment")}
+    for seg, (start, ref) in zip(data["segments"], trajectories, strict=True):
+        label = info.get(start, {}).get("segment", "hold")
+        assert seg["label"] == label
+        assert seg["start_s"] == pytest.approx(start * DT_NS * 1e-9, abs=1e-3)
+        assert seg["duration_s"] == pytest.approx((len(ref) - 1) * DT_NS * 1e-9, abs=1e-3)
+        for key, skip in (("tracking", 0), ("tracking_after_50ms", round(0.05e9 / DT_NS))):
+            rms, mx, n = tracking(states, start, ref, skip)
+            got = seg[key]
+            assert got["samples"] == n, (label, key)
+            np.testing.assert_allclose(got["max_deg"], mx, atol=2e-5, err_msg=f"{label} {key} max")
+            np.testing.assert_allclose(got["rms_deg"], rms, atol=2e-5, err_msg=f"{label} {key} rms")
+    # the segment that moves most has a tracking error worth the name, and the table shows it
+    laser = next(s for s in data["segments"] if s["label"] == "laser/approach")
+    assert max(laser["tracking"]["max_deg"][:3]) > 1e-3
+    # grip: tick from /plant/status, pose error by a DH product written out here
+    assert data["grip"]["tick"] == raw["grip"]
+    T = dh_fkine(states[raw["grip"]])
+    goal = np.array(CONFIG["tasks"]["pick_pose"])
+    err_mm = 1000 * np.linalg.norm(T[:3, 3] - goal[:, 3])
+    assert data["grip"]["position_error_mm"] == pytest.approx(err_mm, abs=1e-3)
+    cos = np.clip((np.trace(goal[:, :3].T @ T[:3, :3]) - 1) / 2, -1, 1)
+    assert data["grip"]["angle_error_deg"] == pytest.approx(math.degrees(math.acos(cos)), abs=2e-3)
+    final = [s for s in raw["statuses"] if s.get("task") == "mission" and s.get("state") == "succeeded"]
+    assert data["mission"] == {"state": "succeeded", "sim_time_s": final[-1]["stamp"]}
+    # the pages show the bag's numbers
+    md = (out / "report.md").read_text(encoding="utf-8")
+    est = next(s for s in raw["statuses"] if s.get("task") == "estimate_payload" and "mass" in s)
+    assert f"{est['mass']:.4f} ± {est['mass_std']:.4f} kg" in md
+    for seg in data["segments"]:
+        row = next(line for line in md.splitlines() if line.startswith(f"| {seg['label']} |"))
+        assert f"{seg['tracking']['max_deg'][1]:.4f}" in row
+    assert f"{final[-1]['stamp']:.3f} s" in md
+
+
+# -- a synthetic run: figures of a mission that stopped early ------------------------------------
+def synthetic_run(failed_after_pick: bool):
+    from irb1200_tasks.report import Run, Segment
+
+    n = 600
+    s = np.linspace(0.0, 1.0, n)[:, None]
+    goal = np.radians([0.0, -12.6, -31.6, 0.0, -45.8, 0.0])
+    ref = goal * (3 * s**2 - 2 * s**3)
+    actual = ref + np.radians(0.05) * np.sin(40 * s)  # a visible tracking error
+    statuses = [{"task": "mission", "state": "running", "stamp": 0.0}]
+    if failed_after_pick:
+        statuses.append({"task": "mission", "state": "failed", "stamp": 0.6, "reason": "test"})
+    return Run(dt=1e-3, ticks=np.arange(n), q=actual, segments=[Segment("pick", "rate", 0, ref)],
+               statuses=statuses, grip_tick=None)
+
+
+def test_figures_of_a_short_run(tmp_path):
+    from irb1200_tasks import plots, report_page
+    from irb1200_tasks.report import metrics
+
+    run = synthetic_run(failed_after_pick=True)
+    data = metrics(run)
+    paths = plots.write_plots(run, data, tmp_path, animate=False)
+    assert [p.name for p in paths] == ["01_tracking_pick.png", "11_tool_path.png", "12_key_poses.png"]
+    for path in paths:
+        width, height = png_size(path)
+        assert width >= 500 and height >= 350
+        title, caption = plots.caption(path)
+        assert title and caption
+    pages = report_page.write_page(run, data, paths, tmp_path)
+    md = pages[0].read_text(encoding="utf-8")
+    assert "| state | failed |" in md and "Payload estimate" not in md
+    assert "| pick | rate |" in md
+
+
+def test_payload_figure_with_true_mass(tmp_path):
+    from irb1200_tasks import plots
+
+    run = synthetic_run(failed_after_pick=False)
+    run.statuses.append({"task": "estimate_payload", "state": "succeeded", "stamp": 0.6, "mass": 2.05,
+                         "mass_std": 0.01})
+    assert plots.payload_estimate(run.statuses) == (2.05, 0.01)
+    ctx = plots.PlotContext(run, {}, true_mass=2.0)
+    (plot,) = plots.fig_payload(ctx)
+    path = plots.save(plot, tmp_path)
+    assert "True mass (given): 2.0000 kg" in plots.caption(path)[1]
+    # the zoomed axes show the estimate's 2-sigma interval and the true mass
+    lo, hi = plot.figure.axes[1].get_ylim()
+    assert lo < 2.0 < 2.05 + 0.02 < hi
+
+
+def test_batch_kinematics_matches_fkine():
+    from irb1200_description import params
+    from irb1200_description.kinematics import Kinematics
+    from irb1200_tasks.plots import fkine_all_batch
+
+    kin = Kinematics(params.load().robot)
+    q = np.random.default_rng(7).uniform(-3.0, 3.0, (20, 6))
+    batch = fkine_all_batch(kin, q)
+    for k in range(len(q)):
+        np.testing.assert_allclose(batch[k], np.array(kin.fkine_all(q[k])), atol=1e-12)
+        np.testing.assert_allclose(batch[k, -1], dh_fkine(q[k]), atol=1e-12)
