@@ -24,8 +24,7 @@ KIN = Kinematics(P.robot)
 def run_mission(env, out: Path, *extra: str) -> Path:
     bag = out / "bag"
     proc = subprocess.run(
-        [IRB1200, "mission", "--bag", str(bag), "--report", str(out / "report"), "--log-dir", str(out / "logs")]
-        + list(extra),
+        [IRB1200, "mission", "--bag", str(bag), "--log-dir", str(out / "logs")] + list(extra),
         env=env,
         capture_output=True,
         text=True,

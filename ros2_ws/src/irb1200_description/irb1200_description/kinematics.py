@@ -70,6 +70,7 @@ class Kinematics:
     def __init__(self, robot: RobotParams):
         self.p = robot
         self.fixed = [dh_fixed(*args) for args in zip(robot.alpha, robot.a, robot.d, robot.offset, strict=True)]
+        self._rx = [rotx(alpha) for alpha in robot.alpha]
         a2, a3, d4 = robot.a[1], robot.a[2], robot.d[3]
         # joints 3-4 seen from joint 2: one link of length L3 at angle -beta to x_3
         self.a2 = a2
@@ -97,9 +98,29 @@ class Kinematics:
             out.append(T)
         return out
 
+    def _rotation_upto(self, q, upto: int) -> np.ndarray:
+        """Orientation of DH frame `upto` (3x3 products only: the inner loop of ikine)."""
+        R = np.eye(3)
+        for i in range(upto):
+            th = q[i] + self.p.offset[i]
+            c, s = math.cos(th), math.sin(th)
+            R = R @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ self._rx[i]
+        return R
+
     def fkine(self, q: np.ndarray) -> np.ndarray:
-        """Tool (DH frame 6) pose g_EF = g_1 ... g_6."""
-        return self.fkine_all(q)[-1]
+        """Tool (DH frame 6) pose g_EF = g_1 ... g_6 (rotation and origin accumulated link by link)."""
+        R = np.eye(3)
+        p = np.zeros(3)
+        a, d = self.p.a, self.p.d
+        for i in range(6):
+            th = q[i] + self.p.offset[i]
+            c, s = math.cos(th), math.sin(th)
+            p = p + R @ np.array([a[i] * c, a[i] * s, d[i]])
+            R = R @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ self._rx[i]
+        T = np.eye(4)
+        T[:3, :3] = R
+        T[:3, 3] = p
+        return T
 
     def within_limits(self, q: np.ndarray, tol: float = 1e-9) -> bool:
         return bool(np.all(q >= self.p.q_min - tol) and np.all(q <= self.p.q_max + tol))
@@ -148,7 +169,7 @@ class Kinematics:
         pw = p - self.d6 * R[:, 2]
         sols = []
         for q1, q2, q3 in self._arm(pw, hint[0]):
-            R3 = self.fkine_all((q1, q2, q3), upto=3)[2][:3, :3]
+            R3 = self._rotation_upto((q1, q2, q3), 3)
             for q4, q5, q6 in self._wrist(R3.T @ R, hint[3]):
                 sols.append(np.array([q1, q2, q3, q4, q5, q6]))
         return sols

@@ -60,7 +60,11 @@ def parse_goal(text: str) -> Goal:
     if not stripped.startswith("{"):
         if stripped in TASKS or stripped in COMMANDS:
             return Goal(stripped)
-        raise GoalError(f"unknown task {stripped[:40]!r} (one of {', '.join(TASKS + COMMANDS)})")
+        try:
+            json.loads(stripped)
+        except (ValueError, RecursionError):
+            raise GoalError(f"unknown task {stripped[:40]!r} (one of {', '.join(TASKS + COMMANDS)})") from None
+        raise GoalError("a JSON goal must be an object")
     try:
         obj = json.loads(stripped, parse_constant=_reject_constant)
     except (json.JSONDecodeError, GoalError) as err:

@@ -1,0 +1,70 @@
+"""Goal parsing: anything on /task_goal is either a goal or a GoalError naming the problem."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from irb1200_tasks.tasks import TASKS, Goal, GoalError, parse_goal
+
+
+@pytest.mark.parametrize(
+    "text,problem",
+    [
+        ("Pick", "unknown task"),
+        ("fly", "unknown task"),
+        ("", "unknown task"),
+        ("{not json", "not valid JSON"),
+        ("[1, 2]", "must be an object"),
+        ('{"task": "pick", "controller": "pid"}', "unknown controller"),
+        ('{"task": "pick", "duration": NaN}', "not a number"),
+        ('{"task": "pick", "duration": Infinity}', "not a number"),
+        ('{"task": "pick", "duration": -1}', "outside"),
+        ('{"task": "pick", "kp": 1e300}', "outside"),
+        ('{"task": "pick", "duration": "1"}', "must be a number"),
+        ('{"task": "pick", "rate_feedforward": 1}', "true or false"),
+        ('{"task": "pick", "payload": -2}', "outside"),
+        ('{"task": "pick", "speed": 2}', "unknown option"),
+        ('{"task": null}', "unknown task"),
+        ("pick" * 2000, "characters long"),
+        ("pïck", "unknown task"),
+    ],
+)
+def test_bad_goals_are_rejected_with_the_reason(text, problem):
+    with pytest.raises(GoalError, match=problem):
+        parse_goal(text)
+
+
+def test_good_goals():
+    assert parse_goal("mission") == Goal("mission")
+    goal = parse_goal('{"task": "laser", "controller": "rate", "rate_gain": 100, "payload": 2}')
+    assert (goal.task, goal.controller, goal.options) == ("laser", "rate", {"rate_gain": 100.0, "payload": 2.0})
+
+
+JSON_VALUES = st.recursive(
+    st.none() | st.booleans() | st.integers() | st.floats(allow_nan=True, allow_infinity=True) | st.text(max_size=20),
+    lambda children: st.lists(children, max_size=4) | st.dictionaries(st.text(max_size=12), children, max_size=4),
+    max_leaves=12,
+)
+GOAL_OBJECTS = st.fixed_dictionaries(
+    {"task": st.sampled_from(TASKS + ("abort", "Pick", "")) | JSON_VALUES},
+    optional={
+        "controller": st.sampled_from(("angle", "rate", "torque", "hybrid", "PID")) | JSON_VALUES,
+        "duration": JSON_VALUES,
+        "kp": JSON_VALUES,
+        "payload": st.sampled_from(("estimate", "none")) | JSON_VALUES,
+    },
+)
+
+
+@settings(max_examples=1500, deadline=None)
+@given(st.one_of(st.text(max_size=200), JSON_VALUES.map(json.dumps), GOAL_OBJECTS.map(json.dumps)))
+def test_any_text_is_a_goal_or_a_goal_error(text):
+    try:
+        goal = parse_goal(text)
+    except GoalError as err:
+        assert str(err)  # a reason to report
+        return
+    assert goal.task in TASKS + ("abort",)
