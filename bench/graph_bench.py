@@ -159,10 +159,11 @@ def mission(inprocess: bool, domain: int) -> dict:
             if not inprocess:
                 for child in Path("/proc").glob("[0-9]*"):
                     try:
-                        cmd = (child / "cmdline").read_bytes().split(b"\0")[0].decode()
+                        argv = (child / "cmdline").read_bytes().split(b"\0")
                     except OSError:
                         continue
-                    name = Path(cmd).name
+                    # console scripts run as `python <script>`
+                    name = next((Path(a.decode()).name for a in argv[:2] if not a.endswith(b"python")), "")
                     if name in ("plant_simulator", "encoder_quantizer", "joint_controller", "payload_estimator",
                                 "task_sequencer", "bag_recorder"):
                         try:
