@@ -209,3 +209,69 @@ def test_controller_feedback_is_encoder_and_ft_only(ros_env):
         probe.destroy_node()
     finally:
         rclpy.shutdown()
+
+
+def test_plant_integrates_only_the_command_for_its_tick(ros_env):
+    """A slow controller that first sends a stale command (last tick's stamp, wrong values),
+    then, 20 ms later, the real one: the plant waits, ignores the stale one, and each state
+    k+1 is exactly the position commanded for tick k."""
+    import os
+    import time
+
+    import rclpy
+    from irb1200_control.nodes.common import JOINT_COMMANDS, JOINT_STATES, STATE_QOS, stamp_tick, tick_stamp
+    from irb1200_control.nodes.plant_simulator import PlantSimulator
+    from rclpy.experimental import EventsExecutor
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Header
+
+    os.environ["ROS_DOMAIN_ID"] = ros_env["ROS_DOMAIN_ID"]
+    rclpy.init()
+    names = list(P.robot.joint_names)
+
+    def target(tick: int) -> list[float]:
+        return [1e-4 * tick * (j + 1) for j in range(6)]
+
+    def header(tick: int) -> Header:
+        return Header(stamp=tick_stamp(tick, 1_000_000))
+
+    try:
+        plant = PlantSimulator()
+        ctrl = rclpy.create_node("slow_controller")
+        pub = ctrl.create_publisher(JointState, JOINT_COMMANDS, STATE_QOS)
+        states: list[tuple[int, list[float], float]] = []
+        pending: list[tuple[float, int]] = []
+
+        def on_state(msg):
+            tick = stamp_tick(msg.header.stamp, 1_000_000)
+            states.append((tick, list(msg.position), time.monotonic()))
+            if tick > 0:  # stale: the previous tick's stamp, values that must never show up
+                pub.publish(JointState(header=header(tick - 1), name=names, position=[0.5] * 6))
+            pending.append((time.monotonic() + 0.02, tick))
+
+        ctrl.create_subscription(JointState, JOINT_STATES, on_state, STATE_QOS)
+        sent: dict[int, float] = {}
+
+        def answer():
+            now = time.monotonic()
+            while pending and pending[0][0] <= now:
+                _, tick = pending.pop(0)
+                sent[tick] = time.monotonic()
+                pub.publish(JointState(header=header(tick), name=names, position=target(tick)))
+
+        ctrl.create_timer(0.002, answer)
+        ex = EventsExecutor()
+        ex.add_node(plant)
+        ex.add_node(ctrl)
+        deadline = time.monotonic() + 20
+        while len(states) < 30 and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.01)
+        ticks = [t for t, _, _ in states]
+        assert ticks == list(range(len(ticks))) and len(ticks) >= 30
+        for tick, q, arrived in states[1:]:
+            np.testing.assert_allclose(q, target(tick - 1), atol=1e-15)  # the command for tick - 1
+            assert arrived >= sent[tick - 1]  # never before that command was sent
+        plant.destroy_node()
+        ctrl.destroy_node()
+    finally:
+        rclpy.shutdown()

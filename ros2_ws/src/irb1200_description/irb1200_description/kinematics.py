@@ -176,25 +176,31 @@ class Kinematics:
 
     def nearest_equivalent(self, q: np.ndarray, q_near: np.ndarray) -> np.ndarray | None:
         """Shift each joint by multiples of 2 pi towards q_near within the limits (None if none fits)."""
+        shifted, fits = self._nearest_equivalents(np.asarray(q, float)[None], np.asarray(q_near, float))
+        return shifted[0] if fits[0] else None
+
+    def _nearest_equivalents(self, qs: np.ndarray, q_near: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """For solutions qs (k, 6): each joint's 2 pi-equivalent nearest q_near within the limits,
+        and whether every joint of a solution has one."""
         two_pi = 2.0 * np.pi
-        k = np.round((q_near - q) / two_pi)
-        cands = q + two_pi * (k + np.array([[-1.0], [0.0], [1.0]]))  # (3, 6)
+        k = np.round((q_near - qs) / two_pi)
+        cands = qs + two_pi * (k + np.array([-1.0, 0.0, 1.0])[:, None, None])  # (3, k, 6)
         ok = (cands >= self.p.q_min - 1e-9) & (cands <= self.p.q_max + 1e-9)
-        if not ok.any(axis=0).all():
-            return None
         dist = np.where(ok, np.abs(cands - q_near), np.inf)
-        return cands[np.argmin(dist, axis=0), np.arange(len(q))]
+        best = np.argmin(dist, axis=0)
+        shifted = np.take_along_axis(cands, best[None], axis=0)[0]
+        return shifted, ok.any(axis=0).all(axis=1)
 
     def ikine_solutions(self, T: np.ndarray, q_near: np.ndarray, raw: list | None = None) -> list[np.ndarray]:
         """All solutions within the joint limits, each the 2 pi-equivalent nearest q_near, nearest first."""
         q_near = np.asarray(q_near, dtype=float)
-        sols = []
-        for q in self.ikine_all(T, q_near) if raw is None else raw:
-            shifted = self.nearest_equivalent(q, q_near)
-            if shifted is not None:
-                sols.append(shifted)
-        sols.sort(key=lambda q: float(np.linalg.norm(q - q_near)))
-        return sols
+        raw = self.ikine_all(T, q_near) if raw is None else raw
+        if not raw:
+            return []
+        shifted, fits = self._nearest_equivalents(np.array(raw), q_near)
+        shifted = shifted[fits]
+        order = np.argsort(np.linalg.norm(shifted - q_near, axis=1), kind="stable")
+        return list(shifted[order])
 
     def ikine(self, T: np.ndarray, q_near: np.ndarray | None = None, tol: float = 1e-9) -> np.ndarray:
         """The solution nearest q_near within the joint limits; IKError if there is none."""
