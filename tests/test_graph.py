@@ -275,3 +275,36 @@ def test_plant_integrates_only_the_command_for_its_tick(ros_env):
         ctrl.destroy_node()
     finally:
         rclpy.shutdown()
+
+
+def test_sigint_of_the_mission_cli_finalizes_everything(ros_env, tmp_path):
+    """Ctrl-C mid-mission: every node stops, the bag is finalized, the exit code says so."""
+    import signal
+    import time
+
+    bag = tmp_path / "bag"
+    proc = subprocess.Popen(
+        [IRB1200, "mission", "--bag", str(bag), "--log-dir", str(tmp_path / "logs")],
+        env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+    )
+    for line in proc.stdout:
+        if "laser: running" in line:
+            break
+    time.sleep(0.5)
+    proc.send_signal(signal.SIGINT)
+    out, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 130, out
+    info = bag_mod.Bag(bag).info  # finalized: metadata and summary are there
+    assert info.message_count > 1000
+    # the nodes were started with this test's ROS domain in their environment
+    marker = f"ROS_DOMAIN_ID={ros_env['ROS_DOMAIN_ID']}".encode()
+    left = []
+    for child in Path("/proc").glob("[0-9]*"):
+        try:
+            environ = (child / "environ").read_bytes().split(b"\0")
+            cmdline = (child / "cmdline").read_bytes()
+        except OSError:
+            continue
+        if marker in environ and b"/bin/" in cmdline and b"pytest" not in cmdline:
+            left.append(cmdline.replace(b"\0", b" ")[:120])
+    assert not left, f"node processes still running: {left}"
