@@ -16,10 +16,11 @@ from __future__ import annotations
 import numpy as np
 
 
-class LowPassDifferentiator:
-    def __init__(self, n: int, dt: float, tau: float):
+class _JointEstimate:
+    """Angle and speed estimates per joint; the first sample starts them at rest."""
+
+    def __init__(self, n: int, dt: float):
         self.dt = dt
-        self.alpha = tau / (tau + dt)
         self.q = np.zeros(n)
         self.v = np.zeros(n)
         self.started = False
@@ -28,6 +29,12 @@ class LowPassDifferentiator:
         self.q[:] = q
         self.v[:] = 0.0
         self.started = True
+
+
+class LowPassDifferentiator(_JointEstimate):
+    def __init__(self, n: int, dt: float, tau: float):
+        super().__init__(n, dt)
+        self.alpha = tau / (tau + dt)
 
     def update(self, y: np.ndarray, q_pred=None, v_pred=None) -> tuple[np.ndarray, np.ndarray]:
         if not self.started:
@@ -40,19 +47,11 @@ class LowPassDifferentiator:
         return self.q, self.v
 
 
-class VelocityObserver:
+class VelocityObserver(_JointEstimate):
     def __init__(self, n: int, dt: float, omega: float):
-        self.dt = dt
+        super().__init__(n, dt)
         self.l1 = 2.0 * omega * dt
         self.l2 = omega * omega * dt
-        self.q = np.zeros(n)
-        self.v = np.zeros(n)
-        self.started = False
-
-    def reset(self, q: np.ndarray) -> None:
-        self.q[:] = q
-        self.v[:] = 0.0
-        self.started = True
 
     def update(self, y: np.ndarray, q_pred: np.ndarray, v_pred: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Take the predicted state for this tick and correct it with the measured angle."""

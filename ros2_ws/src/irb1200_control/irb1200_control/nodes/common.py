@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import signal
+import sys
 import threading
 
 import rclpy
@@ -90,15 +91,29 @@ def spin_nodes(nodes, stop: threading.Event | None = None, timeout_sec: float = 
         executor.shutdown(timeout_sec=0.0)
 
 
-def run_node(node_class, args=None) -> int:
-    """`main()` of a node executable: init, spin, clean shutdown on SIGINT or SIGTERM."""
+def init_ros(args=None) -> threading.Event:
+    """rclpy.init without rclpy's signal handlers (they would stop the context mid-callback):
+    SIGINT and SIGTERM set the returned event, and the node finishes cleanly."""
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
+    return stop
+
+
+def run_node(node_class, args=None) -> int:
+    """`main()` of a node executable: init, spin, clean shutdown on SIGINT or SIGTERM; a bad
+    parameter is one line on stderr and exit code 1."""
+    from rclpy.exceptions import ParameterException
+
+    stop = init_ros(args)
     node = None
     try:
-        node = node_class()
+        try:
+            node = node_class()
+        except (ValueError, ParameterException) as err:
+            print(f"{node_class.__name__}: error: {err}", file=sys.stderr)
+            return 1
         spin_nodes([node], stop)
     finally:
         if node is not None:

@@ -7,20 +7,19 @@ the bag's time. Exits when the bag is played (and every reliable message acknowl
 
 from __future__ import annotations
 
-import signal
 import sys
 import threading
 import time
 
 import rclpy
 from builtin_interfaces.msg import Time
+from irb1200_control.nodes.common import init_ros
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.duration import Duration
 from rclpy.exceptions import NameValidationException, ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 
 from irb1200_tasks.bag import CLOCK_TOPIC, Bag, BagError, message_class, replay_qos
@@ -118,10 +117,7 @@ class BagPlayer(Node):
 
 
 def main(args=None) -> int:
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+    stop = init_ros(args)
     player = None
     try:
         player = BagPlayer()

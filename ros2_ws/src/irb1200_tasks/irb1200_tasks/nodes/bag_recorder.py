@@ -11,13 +11,12 @@ from __future__ import annotations
 import datetime
 import functools
 import heapq
-import signal
 import sys
-import threading
 import time
 from dataclasses import dataclass, field
 
 import rclpy
+from irb1200_control.nodes.common import init_ros
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import NameValidationException, ParameterException
@@ -25,7 +24,6 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from rclpy.subscription import Subscription
 from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
 
@@ -148,11 +146,7 @@ class BagRecorder(Node):
 
 
 def main(args=None) -> int:
-    # rclpy's own handlers would stop the context mid-write; ours just ask the loop to finish
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+    stop = init_ros(args)  # rclpy's own handlers would stop the context mid-write
     try:
         recorder = BagRecorder()
     except (BagError, ParameterException, NameValidationException) as err:
