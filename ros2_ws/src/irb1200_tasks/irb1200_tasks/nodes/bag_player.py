@@ -90,7 +90,8 @@ class BagPlayer(Node):
             self.play_once(stop)
             if not self.loop:
                 break
-        for publisher in self.pubs.values():
+        # a reliable writer that goes away at once can take its last samples with it
+        for publisher in [*self.pubs.values(), *([self.clock_pub] if self.clock_pub else [])]:
             publisher.wait_for_all_acked(ACK_TIMEOUT)
 
     def play_once(self, stop: threading.Event) -> None:
