@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 from irb1200_control.laws import Gains
-from irb1200_control.nodes.common import FT_WRENCH, JOINT_STATES, PLANT_STATUS, TASK_STATUS, TRAJECTORY
+from irb1200_control.nodes.common import FT_WRENCH, JOINT_STATES, PLANT_STATUS, TASK_STATUS, TRAJECTORY, stamp_tick
 from irb1200_description import params as params_mod
 from irb1200_description.kinematics import Kinematics, rotation_error
 
@@ -64,16 +64,14 @@ def load_run(path: str | Path) -> Run:
     for topic, _, data in bag.messages(wanted):
         msg = deserialize_message(data, types[topic])
         if topic == JOINT_STATES:
-            st = msg.header.stamp
-            ticks.append(round((st.sec * 1_000_000_000 + st.nanosec) / dt_ns))
+            ticks.append(stamp_tick(msg.header.stamp, dt_ns))
             qs.append(msg.position)
         elif topic == TRAJECTORY and msg.points:
-            st = msg.header.stamp
-            start = round((st.sec * 1_000_000_000 + st.nanosec) / dt_ns)
+            start = stamp_tick(msg.header.stamp, dt_ns)
             trajectories.append((start, np.array([pt.positions for pt in msg.points])))
         elif topic == FT_WRENCH:
-            st, w = msg.header.stamp, msg.wrench
-            tick = round((st.sec * 1_000_000_000 + st.nanosec) / dt_ns)
+            w = msg.wrench
+            tick = stamp_tick(msg.header.stamp, dt_ns)
             wrench[tick] = np.array([w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z])
         elif topic == TASK_STATUS:
             status = json.loads(msg.data)
