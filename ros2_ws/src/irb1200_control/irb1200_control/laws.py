@@ -27,6 +27,7 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 import pinocchio as pin
+from irb1200_description import trajectory as tr
 from irb1200_description.model import Robot
 
 from .plant import EFFORT, POSITION, VELOCITY, Command
@@ -109,6 +110,19 @@ class JointController:
         self.v_hat = np.zeros(self.n)
         self._zero = np.zeros(self.n)
 
+    def stop(self, tick: int, stop_time: float, hold_time: float) -> bool:
+        """Bring the running reference to rest from `tick` on, under the same law and gains,
+        so the arm's tracking carries straight on into the deceleration; then hold. False
+        (and no reference) when nothing was running at `tick`."""
+        ref = self.reference
+        if ref is None or not ref.covers(tick):
+            self.reference = None
+            return False
+        i = tick - ref.start
+        traj = tr.stop(ref.q[i], ref.qd[i], stop_time, hold_time, 1.0 / self.dt)
+        self.reference = Reference(tick, traj.q, traj.qd, traj.qdd, ref.gains)
+        return True
+
     def set_reference(self, ref: Reference) -> None:
         self.hybrid.reset()
         if ref.q.shape[1] != self.n or not (np.isfinite(ref.q).all() and np.isfinite(ref.qd).all()
@@ -120,7 +134,11 @@ class JointController:
         """Feed the measurement of `tick` (once per tick)."""
         if self.last_tick is not None and tick == self.last_tick:
             return
-        self.q_prior[:] = self.q_pred if self.last_tick is not None else y
+        continuous = self.last_tick is not None and tick == self.last_tick + 1
+        if not continuous:
+            # first sample, or ticks this node never heard (the plant braked meanwhile): at rest
+            self.estimator.started = False
+        self.q_prior[:] = self.q_pred if continuous else y
         self.q_hat, self.v_hat = self.estimator.update(y, self.q_pred, self.v_pred)
         self.last_tick = tick
 

@@ -89,6 +89,7 @@ tasks:
     retract: 0.01           # m away from the pulley afterwards
   segment_duration: 1.0     # s, default duration of one motion segment
   settle_time: 0.1          # s, hold at a segment's end before checking the pose
+  abort_stop_time: 0.008    # s: an abort's reference is at rest this long after the abort was issued, then holds settle_time
   grip_tolerance: {position: 0.001, angle_deg: 0.5}   # tool vs g_pick before closing
   rate_gain: {pick: 60.0, laser: 100.0, polish: 60.0, home: 60.0}   # joint rate law k per task (the report's)
   excitation:               # payload identification motion: [joint, amplitude rad, half-periods]

@@ -4,6 +4,7 @@ the control rate with velocities and accelerations."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -50,6 +51,16 @@ def sample_times(duration: float, rate: float) -> np.ndarray:
         raise ValueError(f"duration must be a positive number of seconds, got {duration}")
     n = int(round(duration * rate))
     return np.arange(n + 1) / rate
+
+
+def stop(q: np.ndarray, qd: np.ndarray, stop_time: float, hold_time: float, rate: float) -> JointTrajectory:
+    """From (q, qd) every joint decelerates uniformly to rest within stop_time (rounded up
+    to whole samples), then holds for hold_time."""
+    t = sample_times(stop_time + hold_time, rate)
+    T = math.ceil(stop_time * rate - 1e-9) / rate
+    s = np.minimum(t, T)[:, None]
+    braking = (t < T)[:, None]
+    return JointTrajectory(t, q + qd * (s - s * s / (2 * T)), qd * (1 - s / T), np.where(braking, -qd / T, 0.0))
 
 
 def quintic(duration: float, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -4,6 +4,10 @@ Feedback is /encoder/joint_states only. References arrive as JointTrajectory seg
 (header.stamp = sim time of the first point, one point per tick); the law and gains are
 this node's parameters, bound to each segment when it arrives (the sequencer sets them
 between segments). With no segment covering a tick it sends an empty command: hold.
+An empty JointTrajectory stops the running segment, as joint_trajectory_controller reads
+one: the reference decelerates to rest under the same law from the tick being answered,
+then holds for `settle_time`. A stamped stop (the sequencer's abort) is at rest
+`abort_stop_time` after its stamp: one that arrives late brakes harder (over 2 ticks at least).
 """
 
 from __future__ import annotations
@@ -72,6 +76,7 @@ class JointControllerNode(Node):
         self.core = JointController(self.robot, 1.0 / rate, estimator, bandwidth)
         self.dt_ns = round(1e9 / rate)
         self.joint_names = list(p.robot.joint_names)
+        self.stop_time, self.hold_time = float(p.tasks["abort_stop_time"]), float(p.tasks["settle_time"])
 
         self.cmd_pub = self.create_publisher(JointState, JOINT_COMMANDS, STATE_QOS)
         self.create_subscription(JointState, ENCODER_STATES, self.on_state, STATE_QOS)
@@ -147,11 +152,21 @@ class JointControllerNode(Node):
             self.get_logger().error(f"rejected trajectory: {err}")
             return
         if ref is None:
-            self.core.reference = None
+            self.stop(stamp_tick(msg.header.stamp, self.dt_ns))
             return
         self.core.set_reference(ref)
         if self.held_latest and ref.covers(self.latest_tick):
             self.answer()  # the plant is paused at the latest tick, waiting for this
+
+    def stop(self, issued: int) -> None:
+        if self.latest_tick is None:
+            self.core.reference = None
+            return
+        stop_time = self.stop_time
+        if issued > 0:  # stamped: the deadline counts from the stamp
+            stop_time = max(self.stop_time - (self.latest_tick - issued) * self.core.dt, 2 * self.core.dt)
+        if not self.core.stop(self.latest_tick, stop_time, self.hold_time):
+            self.core.reference = None
 
     def on_payload(self, msg: WrenchStamped) -> None:
         f = msg.wrench.force

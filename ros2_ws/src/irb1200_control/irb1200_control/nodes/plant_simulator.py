@@ -3,8 +3,10 @@
 Each tick: publish the state of tick k (stamped k*dt), wait for the /joint_commands message
 stamped k, integrate to k+1. A command with empty arrays means "no reference: hold" and
 pauses the simulation at k (time stands still, nothing moves). No answer within
-`command_timeout` (wall seconds) and the plant brakes: joints stop, time runs at wall-clock
-pace, the state keeps being published; a command for the current stamp resumes lockstep.
+`command_timeout` (wall seconds) and the plant brakes: the joints stop at tick k+1, time
+runs on at wall-clock pace, the state keeps being published. Lockstep resumes with a hold
+(an empty command for the current stamp): a controller that was cut off must drop its
+stale reference before it moves the arm again.
 """
 
 from __future__ import annotations
@@ -151,6 +153,8 @@ class PlantSimulator(Node):
         if not (msg.position or msg.velocity or msg.effort):
             self.set_phase(PAUSED, "no reference")
             return
+        if self.phase == BRAKING:
+            return  # out of a brake only through a hold: the controller must drop its old reference first
         try:
             cmd = Command.from_arrays(n, msg.position, msg.velocity, msg.effort)
         except CommandError as err:
@@ -184,6 +188,7 @@ class PlantSimulator(Node):
         if self.phase == RUNNING and not on_time:
             self.waiting_since = now  # restart the time-out once the process is free again
         if self.phase == RUNNING and now - self.waiting_since > self.timeout:
+            self.last_publish_wall = now  # the held ticks start now: the arm stops at the next tick
             self.set_phase(BRAKING, f"no command for {self.timeout:.2f} s")
         if self.phase == BRAKING:
             # time runs at wall-clock pace with the joints held

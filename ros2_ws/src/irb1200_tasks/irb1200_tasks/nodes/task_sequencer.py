@@ -5,18 +5,24 @@ segment stamped with the tick the plant is paused at; the segment is done when a
 past its last point arrives (the plant pauses again there). Grips wait for the plant's
 status to confirm. /task_status gets one JSON object per change of a goal's life.
 One goal at a time: a goal that arrives while another runs is rejected; `abort` stops the
-running goal and holds the arm where it is.
+running goal with an empty trajectory stamped with the current tick: the controller brings
+its reference to rest `abort_stop_time` after that stamp under the law already running
+(nothing to wait for) and holds. A plant that brakes (its controller or
+encoder went silent, or a command was refused) fails the running task and clears the
+controller's reference, so a restarted node resumes by holding, never mid-segment.
+A callback that raises fails the running task; the node stays up.
 """
 
 from __future__ import annotations
 
+import functools
 import json
 import time
 
 import numpy as np
 from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticStatus
-from irb1200_control.laws import GAIN_NAMES, Gains
+from irb1200_control.laws import GAIN_NAMES
 from irb1200_control.nodes.common import (
     EVENT_QOS,
     GRIPPER_COMMAND,
@@ -58,6 +64,23 @@ from irb1200_tasks.tasks import (
     parse_goal,
     run_task,
 )
+
+
+def guarded(callback):
+    """A callback that raises fails the running goal (with the error as its reason) instead
+    of taking the node, and the arm's supervision, down."""
+
+    @functools.wraps(callback)
+    def wrapper(self, *args):
+        try:
+            return callback(self, *args)
+        except Exception as err:  # noqa: BLE001 - any bug must end in a status, not a dead node
+            self.get_logger().error(f"{callback.__name__}: {type(err).__name__}: {err}")
+            if self.goal is not None:
+                self.finish(f"internal error in {callback.__name__}: {type(err).__name__}: {err}")
+            return None
+
+    return wrapper
 
 
 def trajectory_msg(joint_names, start_tick: int, dt_ns: int, traj) -> JointTrajectory:
@@ -116,10 +139,12 @@ class TaskSequencer(Node):
         self.progress_wall = time.monotonic()
 
     # -- inputs --------------------------------------------------------------------
+    @guarded
     def on_state(self, msg: JointState) -> None:
         self.state = msg
         self.tick = stamp_tick(msg.header.stamp, self.dt_ns)
-        self.progress_wall = time.monotonic()
+        if self.waiting and self.waiting[0] == "move":
+            self.progress_wall = time.monotonic()  # ticks towards the segment's end
         if self.pending_goals:
             goals, self.pending_goals = self.pending_goals, []
             for text in goals:
@@ -127,13 +152,20 @@ class TaskSequencer(Node):
         if self.waiting and self.waiting[0] == "move" and self.tick > self.waiting[1]:
             self.advance()
 
+    @guarded
     def on_plant_status(self, msg: DiagnosticStatus) -> None:
         values = {kv.key: kv.value for kv in msg.values}
         self.gripper_closed = values.get("gripper") == "closed"
         self.holding = values.get("holding") == "true"
+        if msg.level != DiagnosticStatus.OK and msg.message.startswith("braking"):
+            if self.goal is not None:
+                self.finish(f"plant {msg.message}")
+            self.publish_stop()  # the running segment is void: a controller that answers again holds
+            return
         if self.waiting and self.waiting[0] == "grip" and self.gripper_closed == self.waiting[1]:
             self.advance()
 
+    @guarded
     def on_payload_status(self, msg: DiagnosticStatus) -> None:
         values = {kv.key: kv.value for kv in msg.values}
         if msg.level != DiagnosticStatus.OK or "mass" not in values:
@@ -145,6 +177,7 @@ class TaskSequencer(Node):
         if self.waiting and self.waiting[0] == "estimate" and self.payload_tick == self.waiting[1]:
             self.advance()
 
+    @guarded
     def on_goal(self, msg: String) -> None:
         text = msg.data
         try:
@@ -180,6 +213,7 @@ class TaskSequencer(Node):
         self.publish_status(goal.task, "accepted")
         self.task = run_task(ctx, obs)
         self.waiting = None
+        self.progress_wall = time.monotonic()
         self.step(None)
 
     def observation(self) -> Observation:
@@ -187,6 +221,7 @@ class TaskSequencer(Node):
 
     def advance(self) -> None:
         self.waiting = None
+        self.progress_wall = time.monotonic()
         self.step(self.observation())
 
     def step(self, obs: Observation | None) -> None:
@@ -224,11 +259,13 @@ class TaskSequencer(Node):
 
     def start_move(self, move: Move) -> None:
         self.waiting = ("params",)
+        self.progress_wall = time.monotonic()
         values = [Parameter(name, value=getattr(move.gains, name)) for name in GAIN_NAMES]
         values.append(Parameter("payload_mass", value=float(move.payload_mass)))
         future = self.params.set_parameters(values)
         future.add_done_callback(lambda f: self.on_gains_set(f, move))
 
+    @guarded
     def on_gains_set(self, future, move: Move) -> None:
         if self.task is None:
             return
@@ -249,21 +286,23 @@ class TaskSequencer(Node):
 
     def finish(self, error: str = "") -> None:
         name, self.goal, self.task, self.waiting = self.goal, None, None, None
+        self.pending_goals = []
         self.publish_status(name, "failed" if error else "succeeded", error)
 
     def abort(self) -> None:
-        if self.task is None:
+        if self.goal is None:
             self.publish_status("abort", "succeeded", "nothing to abort")
             return
-        self.task.close()
-        self.task = None
-        q = np.asarray(self.state.position, dtype=float)
-        hold = self.planner.hold(q, self.planner.settle)
-        gains = Gains(law="angle")
-        self.params.set_parameters([Parameter(n, value=getattr(gains, n)) for n in GAIN_NAMES])
-        self.traj_pub.publish(trajectory_msg(self.joint_names, self.tick, self.dt_ns, hold))
+        if self.task is not None:
+            self.task.close()
+        self.publish_stop()
         self.finish("aborted")
         self.publish_status("abort", "succeeded")
+
+    def publish_stop(self) -> None:
+        msg = JointTrajectory(joint_names=self.joint_names)
+        tick_stamp(max(self.tick, 0), self.dt_ns, msg.header.stamp)
+        self.traj_pub.publish(msg)
 
     def watchdog(self) -> None:
         if self.task is not None and self.waiting and time.monotonic() - self.progress_wall > self.stall_timeout:

@@ -1,0 +1,343 @@
+"""Bad goals, abort and dying nodes on a live graph.
+
+Every test starts the graph's nodes as their own processes (the executables `ros2 run`
+starts) on a private ROS domain, and watches it from this process with a probe node: the
+goals it sends, /task_status, /joint_states, /plant/status and the references the
+sequencer publishes.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from irb1200_tasks.goal import goal_label
+from irb1200_tasks.mission import executable, ros_args
+from irb1200_tasks.tasks import COMMANDS, TASKS
+
+pytestmark = pytest.mark.slow
+GRAPH = ("plant_simulator", "encoder_quantizer", "joint_controller", "payload_estimator", "task_sequencer")
+FINAL = ("succeeded", "failed", "rejected")
+# the plant's first tick waits for every reader: encoder, sequencer and the probe on
+# /joint_states, controller and payload estimator on /encoder/joint_states, the sequencer
+START_GATE = ["/joint_states=3", "/encoder/joint_states=2", "/task_goal=1"]
+
+
+class Graph:
+    """The graph's node processes, each with its log file."""
+
+    def __init__(self, env: dict, log_dir: Path):
+        self.env, self.log_dir = env, log_dir
+        self.procs: dict[str, subprocess.Popen] = {}
+        for name in GRAPH:
+            self.start(name)
+
+    def start(self, name: str) -> None:
+        log = open(self.log_dir / f"{name}.{len(self.procs)}.log", "w")  # noqa: SIM115 - the child owns it
+        args = ros_args({"wait_for_subscribers": START_GATE}) if name == "plant_simulator" else []
+        self.procs[name] = subprocess.Popen([executable(name), *args], env=self.env, stdout=log, stderr=log)
+
+    def kill(self, name: str) -> None:
+        self.procs[name].kill()
+        self.procs[name].wait()
+
+    def dead(self) -> list[str]:
+        return [name for name, proc in self.procs.items() if proc.poll() is not None]
+
+    def stop(self) -> None:
+        for proc in self.procs.values():
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+        for proc in self.procs.values():
+            try:
+                proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+
+
+class Probe:
+    """A node in this process that sends goals and keeps what the graph says."""
+
+    def __init__(self):
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticStatus
+        from irb1200_control.nodes.common import (
+            EVENT_QOS,
+            JOINT_STATES,
+            LATCHED_QOS,
+            PLANT_STATUS,
+            STATE_QOS,
+            TASK_GOAL,
+            TASK_STATUS,
+            TRAJECTORY,
+            stamp_tick,
+        )
+        from rclpy.experimental import EventsExecutor
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import String
+        from trajectory_msgs.msg import JointTrajectory
+
+        self.String = String
+        self.node = rclpy.create_node("reliability_probe")
+        self.goal_pub = self.node.create_publisher(String, TASK_GOAL, EVENT_QOS)
+        self.statuses: list[dict] = []
+        self.states: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self.plant: list[str] = []  # /plant/status messages
+        self.trajectories = 0  # non-empty references sent to the controller
+
+        def on_state(msg):
+            self.states[stamp_tick(msg.header.stamp, 1_000_000)] = (np.array(msg.position), np.array(msg.velocity))
+
+        def on_trajectory(msg):
+            self.trajectories += bool(msg.points)
+
+        self.node.create_subscription(String, TASK_STATUS, lambda m: self.statuses.append(json.loads(m.data)),
+                                      EVENT_QOS)
+        self.node.create_subscription(JointState, JOINT_STATES, on_state, STATE_QOS)
+        self.node.create_subscription(DiagnosticStatus, PLANT_STATUS, lambda m: self.plant.append(m.message),
+                                      LATCHED_QOS)
+        self.node.create_subscription(JointTrajectory, TRAJECTORY, on_trajectory, EVENT_QOS)
+        self.executor = EventsExecutor()
+        self.executor.add_node(self.node)
+
+    def spin_until(self, condition, timeout: float, what: str = "") -> None:
+        deadline = time.monotonic() + timeout
+        while not condition():
+            assert time.monotonic() < deadline, f"timed out after {timeout} s waiting for {what}"
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def spin_for(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def send(self, text: str) -> None:
+        self.goal_pub.publish(self.String(data=text))
+
+    def finals(self, start: int = 0) -> list[dict]:
+        return [s for s in self.statuses[start:] if s["state"] in FINAL]
+
+    def wait_final(self, task: str, start: int, timeout: float) -> dict:
+        def found():
+            return any(s["task"] == task for s in self.finals(start))
+
+        self.spin_until(found, timeout, f"a final status of {task!r}")
+        return next(s for s in self.finals(start) if s["task"] == task)
+
+    def wait_running(self, task: str, timeout: float = 30.0) -> dict:
+        self.spin_until(lambda: any(s["task"] == task and "segment" in s for s in self.statuses), timeout,
+                        f"{task} to move")
+        return next(s for s in self.statuses if s["task"] == task and "segment" in s)
+
+    def close(self) -> None:
+        self.executor.remove_node(self.node)
+        self.node.destroy_node()
+
+
+@pytest.fixture
+def graph(ros_env, tmp_path):
+    """The graph up, paused at tick 0 (no reference yet), with the probe listening."""
+    import rclpy
+
+    os.environ["ROS_DOMAIN_ID"] = ros_env["ROS_DOMAIN_ID"]
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    rclpy.init()
+    probe = Probe()
+    nodes = Graph(ros_env, tmp_path)
+    try:
+        probe.spin_until(lambda: probe.plant and probe.plant[-1].startswith("paused") and probe.states, 30,
+                         "the plant's first tick")
+        probe.spin_until(lambda: probe.goal_pub.get_subscription_count() >= 1, 10, "the sequencer")
+        yield nodes, probe
+    finally:
+        probe.close()
+        nodes.stop()
+        rclpy.shutdown()
+
+
+# -- 1. goals ------------------------------------------------------------------------
+NAMES = TASKS + COMMANDS
+JSON_SCALARS = st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=20)
+JSON_VALUES = st.recursive(JSON_SCALARS, lambda inner: st.lists(inner, max_size=4)
+                           | st.dictionaries(st.text(max_size=8), inner, max_size=4), max_leaves=8)
+# out of range for every number option (payload included: 0 kg is a valid payload)
+BAD_NUMBERS = st.sampled_from([math.nan, math.inf, -math.inf, -1.0, -1e-9, 1e300, -1e300]) | st.none() | st.text(
+    max_size=8).filter(lambda t: t not in ("estimate", "none")) | st.booleans() | st.lists(st.floats(), max_size=2)
+TEXT = st.text(alphabet=st.characters(blacklist_characters="\x00"), max_size=60)
+
+
+def _wrong_name(name: str, how: int) -> str:
+    return [name.upper(), name.title(), name + "s", name[:-1], f" {name}x", name.replace("_", "-") + "-"][how]
+
+
+BAD_GOALS = st.one_of(
+    # free text: anything but a task name
+    TEXT.filter(lambda t: t.strip() not in NAMES),
+    # a task name in the wrong case or misspelt, bare or in JSON
+    st.builds(_wrong_name, st.sampled_from(NAMES), st.integers(0, 5)),
+    st.builds(lambda n, h: json.dumps({"task": _wrong_name(n, h)}), st.sampled_from(NAMES), st.integers(0, 5)),
+    # JSON that is not an object (a task name as a JSON string among them)
+    JSON_VALUES.filter(lambda v: not isinstance(v, dict)).map(json.dumps),
+    st.sampled_from(NAMES).map(lambda n: json.dumps([{"task": n}])),
+    # objects: no task, a task that is not a string, or broken JSON
+    st.dictionaries(st.text(max_size=8).filter(lambda k: k != "task"), JSON_VALUES, max_size=3).map(json.dumps),
+    st.builds(lambda v: json.dumps({"task": v}), JSON_SCALARS.filter(lambda v: v not in NAMES)),
+    st.builds(lambda n, cut: json.dumps({"task": n, "kp": 100})[:cut], st.sampled_from(NAMES), st.integers(1, 20)),
+    # a real task with a bad number, a bad controller or payload, or an unknown option
+    st.builds(lambda n, k, v: json.dumps({"task": n, k: v}), st.sampled_from(TASKS),
+              st.sampled_from(["duration", "kp", "kd", "rate_gain", "payload"]), BAD_NUMBERS),
+    st.builds(lambda n, c: json.dumps({"task": n, "controller": c}), st.sampled_from(TASKS),
+              JSON_SCALARS.filter(lambda c: c not in ("angle", "rate", "torque", "hybrid"))),
+    st.builds(lambda n, k, v: json.dumps({"task": n, k: v}), st.sampled_from(TASKS),
+              TEXT.filter(lambda k: k not in ("task", "controller", "duration", "kp", "kd", "rate_gain", "payload",
+                                              "rate_feedforward")), JSON_VALUES),
+    st.builds(lambda n, v: json.dumps({"task": n, "rate_feedforward": v}), st.sampled_from(TASKS),
+              JSON_SCALARS.filter(lambda v: not isinstance(v, bool))),
+    # too long: padding and a huge option value
+    st.builds(lambda n, k: json.dumps({"task": n, "pad": "x" * k}), st.sampled_from(TASKS), st.integers(4100, 20000)),
+    st.builds(lambda n: n + " " * 5000, st.sampled_from(NAMES)),
+)
+
+
+def test_fuzzed_goals_are_each_answered_once_and_nothing_moves(graph):
+    nodes, probe = graph
+    sent: list[str] = []
+
+    @settings(max_examples=1000, deadline=None, database=None,
+              suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+    @given(goal=BAD_GOALS | st.just("abort"))
+    def one_goal(goal):
+        start = len(probe.statuses)
+        probe.send(goal)
+        sent.append(goal)
+        probe.spin_until(lambda: probe.finals(start), 10, f"an answer to {goal[:60]!r}")
+        status = probe.finals(start)[0]
+        assert status["task"] == goal_label(goal)
+        if goal == "abort":
+            assert status["state"] == "succeeded" and status["reason"] == "nothing to abort"
+        else:
+            assert status["state"] == "rejected" and status["reason"], status
+
+    one_goal()
+    probe.spin_for(0.5)  # nothing arrives late
+    assert len(sent) >= 1000
+    assert len(probe.finals()) == len(sent), "a goal was answered twice or never"
+    assert not nodes.dead(), f"nodes died: {nodes.dead()}"
+    assert probe.trajectories == 0, "a rejected goal reached the controller"
+    assert list(probe.states) == [0], "the plant moved on from tick 0"
+    assert probe.plant[-1].startswith("paused")
+
+
+@pytest.fixture
+def unreachable_poses(ros_env, tmp_path):
+    """The cell's parameter file with the pick pose out of reach and the laser pose only
+    reachable with joint 2 at 143 deg (limit 130)."""
+    import yaml
+    from irb1200_description import params as params_mod
+    from irb1200_description.kinematics import Kinematics
+
+    config = yaml.safe_load(params_mod.default_config_path().read_text())
+    far = np.array(config["tasks"]["pick_pose"], dtype=float)
+    far[0, 3] = 2.0
+    behind = Kinematics(params_mod.load().robot).fkine(np.array([0.0, 2.5, 0.5, 0.0, 0.5, 0.0]))
+    config["tasks"]["pick_pose"] = far.tolist()
+    config["tasks"]["laser_pose"] = behind[:3].tolist()
+    path = tmp_path / "unreachable.yaml"
+    path.write_text(yaml.safe_dump(config))
+    ros_env["IRB1200_CONFIG"] = str(path)
+
+
+def test_unreachable_targets_are_rejected_before_motion(unreachable_poses, graph):
+    nodes, probe = graph
+    for task, words in (("pick", "out of reach"), ("laser", "outside the joint limits"),
+                        ("mission", "out of reach")):
+        start = len(probe.statuses)
+        probe.send(task)
+        status = probe.wait_final(task, start, 30)
+        assert status["state"] == "rejected" and words in status["reason"], status
+    assert probe.trajectories == 0 and list(probe.states) == [0] and not nodes.dead()
+
+
+# -- 3. busy and abort -----------------------------------------------------------------
+# at rest 10 ms after the abort: the angle law commands positions (the stop is exact); the
+# computed torque law with 0.1 deg encoders keeps a limit cycle about the held pose (measured
+# 0.03-0.05 rad/s at ~80 Hz, i.e. ~0.01 deg amplitude), so it is held to a speed bound and
+# the drift bound below
+REST_SPEED = {"angle": 1e-9, "torque": 0.1}  # rad/s
+
+
+@pytest.mark.parametrize("controller", ["angle", "torque"])
+def test_busy_goal_is_rejected_and_abort_stops_within_10_ms(graph, controller):
+    nodes, probe = graph
+    probe.send(json.dumps({"task": "pick", "controller": controller}))
+    probe.wait_running("pick")
+    probe.spin_for(0.4)  # well into the approach: the arm is moving
+    start = len(probe.statuses)
+    probe.send("laser")
+    busy = probe.wait_final("laser", start, 10)
+    assert busy["state"] == "rejected" and "busy with pick" in busy["reason"]
+
+    probe.send("abort")
+    abort = probe.wait_final("abort", start, 10)
+    pick = probe.wait_final("pick", start, 10)
+    assert abort["state"] == "succeeded" and pick["state"] == "failed" and pick["reason"] == "aborted"
+    probe.spin_until(lambda: probe.plant[-1].startswith("paused"), 10, "the hold to end")
+    probe.spin_for(0.3)
+    t_abort = round(abort["stamp"] * 1000)  # the tick the sequencer was at when it stopped the goal
+    speed_at_abort = np.abs(probe.states[t_abort][1]).max()
+    later = sorted(t for t in probe.states if t >= t_abort + 10)
+    speeds = np.abs([probe.states[t][1] for t in later]).max()
+    positions = np.array([probe.states[t][0] for t in later])
+    drift = np.abs(positions - positions[0]).max()
+    print(f"\n{controller}: abort at tick {t_abort}, speed {speed_at_abort:.3f} rad/s; 10 ms later and on: "
+          f"at most {speeds:.2e} rad/s, drift {np.degrees(drift):.4f} deg over {len(later)} ticks")
+    assert speed_at_abort > 0.1, "the arm was not moving: the test proves nothing"
+    assert speeds <= REST_SPEED[controller]
+    assert drift <= math.radians(0.1)  # held where it stopped
+    assert len(later) >= 90  # for settle_time, then the plant paused
+    assert not nodes.dead()
+
+
+# -- 5. dying nodes ----------------------------------------------------------------------
+@pytest.mark.parametrize("victim", ["joint_controller", "encoder_quantizer"])
+def test_killed_node_brakes_the_arm_and_a_restart_resumes(graph, victim):
+    nodes, probe = graph
+    plant_pid = nodes.procs["plant_simulator"].pid
+    probe.send("pick")
+    probe.wait_running("pick")
+    probe.spin_for(0.4)
+    start = len(probe.statuses)
+    nodes.kill(victim)
+    t_kill = max(probe.states)
+    assert np.abs(probe.states[t_kill][1]).max() > 0.1, "the arm was not moving"
+    pick = probe.wait_final("pick", start, 10)
+    assert pick["state"] == "failed" and "braking" in pick["reason"], pick
+    probe.spin_for(0.5)
+    after = sorted(t for t in probe.states if t > t_kill)
+    still = [t for t in after if not np.any(probe.states[t][1])]
+    assert still, "the joints never stopped"
+    print(f"\n{victim} killed at tick {t_kill}: speeds zero from tick {still[0]} ({still[0] - t_kill} ms of sim "
+          f"time later), the task: {pick['reason']!r}")
+    assert still[0] <= t_kill + 100, "joint speeds not zero within 0.1 s of sim time"
+    assert still == after[after.index(still[0]):], "moved again while braking"
+    q = np.array([probe.states[t][0] for t in still])
+    assert np.abs(q - q[0]).max() == 0.0
+    assert any(m.startswith("braking") for m in probe.plant)
+    assert nodes.procs["plant_simulator"].poll() is None
+
+    nodes.start(victim)  # the graph comes back without restarting the plant
+    probe.spin_until(lambda: probe.plant[-1].startswith("paused"), 30, f"the restarted {victim} to answer")
+    start = len(probe.statuses)
+    probe.send("home")
+    home = probe.wait_final("home", start, 60)
+    assert home["state"] == "succeeded", home
+    assert nodes.procs["plant_simulator"].pid == plant_pid and not nodes.dead()
