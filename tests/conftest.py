@@ -1,9 +1,13 @@
-"""Shared test fixtures: every graph a test starts lives on its own ROS domain."""
+"""Shared test fixtures: every graph a test starts lives on its own ROS domain; the
+recorded missions that test_graph.py and test_report.py check are run once per session."""
 
 from __future__ import annotations
 
 import itertools
 import os
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
@@ -23,3 +27,47 @@ def ros_env(tmp_path):
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env["TMP"] = str(tmp_path)
     return env
+
+
+IRB1200 = str(Path(sys.executable).parent / "irb1200")
+# name -> `irb1200 mission` options. "torque" runs alone as separate processes; the rest run
+# in one process each, two missions at a time on two domains: "torque_inprocess" and
+# "torque_twin" at once must both give what "torque" gave alone.
+MISSIONS = {
+    "torque": ("--controller", "torque"),
+    "torque_inprocess": ("--controller", "torque", "--inprocess"),
+    "torque_twin": ("--controller", "torque", "--inprocess"),
+    "angle": ("--controller", "angle", "--inprocess"),
+    "rate": ("--controller", "rate", "--inprocess"),
+    "known_payload": ("--payload-model", "2.0", "--inprocess"),
+    "no_payload_model": ("--payload-model", "none", "--inprocess"),
+    "payload_0.5kg": ("--payload-mass", "0.5", "--inprocess"),
+    "payload_5kg": ("--payload-mass", "5.0", "--inprocess"),
+    "no_friction": ("--belt-friction", "0.0", "--inprocess"),
+}
+# Known bug, pinned by test_graph.py's strict xfail: without a payload model the hybrid
+# polish diverges (NaN command at ~14.1 s), the plant brakes and the mission fails after the
+# laser task, whose tracking is what that run is for.
+KNOWN_FAILING = {"no_payload_model"}
+ROUNDS = [["torque"], ["torque_inprocess", "torque_twin"], ["angle", "rate"], ["known_payload", "no_payload_model"],
+          ["payload_0.5kg", "payload_5kg"], ["no_friction"]]
+
+
+@pytest.fixture(scope="session")
+def missions(tmp_path_factory) -> dict[str, Path]:
+    """Every mission's bag (logs beside it), recorded once per test session."""
+    assert sorted(sum(ROUNDS, [])) == sorted(MISSIONS)
+    bags = {}
+    for names in ROUNDS:
+        procs = {}
+        for name in names:
+            out = tmp_path_factory.mktemp(name)
+            env = dict(os.environ, ROS_DOMAIN_ID=str(next_domain()), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+            cmd = [IRB1200, "mission", "--bag", str(out / "bag"), "--log-dir", str(out / "logs"), *MISSIONS[name]]
+            procs[name] = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+            bags[name] = out / "bag"
+        for name, proc in procs.items():
+            out, _ = proc.communicate(timeout=300)
+            expected = 1 if name in KNOWN_FAILING else 0
+            assert proc.returncode == expected, f"mission {name} exited {proc.returncode}:\n{out[-4000:]}"
+    return bags

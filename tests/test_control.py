@@ -180,3 +180,27 @@ def test_velocity_estimators_on_a_quantized_sine():
             e_low.append(np.abs(v_low - v[k]).max())
     assert max(e_obs) < 0.1
     assert max(e_obs) < max(e_low)
+
+
+def test_stop_profile_comes_to_rest_in_time():
+    q0, qd0 = np.array([0.1, -0.2, 0.3, 0.0, 0.5, -1.0]), np.array([1.0, -0.5, 0.8, 0.0, 2.0, -3.0])
+    stop = tr.stop(q0, qd0, 0.008, 0.1, 1000.0)
+    np.testing.assert_allclose(stop.q[0], q0)
+    np.testing.assert_allclose(stop.qd[0], qd0)
+    assert len(stop.t) == 109 and np.all(stop.qd[8:] == 0.0) and np.all(stop.qdd[8:] == 0.0)
+    np.testing.assert_allclose(stop.q[-1], q0 + qd0 * 0.008 / 2, atol=1e-15)  # uniform deceleration
+    np.testing.assert_allclose(np.diff(stop.qd, axis=0), stop.qdd[:-1] * DT, atol=1e-12)
+    np.testing.assert_allclose(np.diff(stop.q, axis=0), (stop.qd[:-1] + stop.qd[1:]) / 2 * DT, atol=1e-12)
+
+
+def test_controller_stop_starts_from_the_running_reference(robot, pick_traj):
+    ctrl = JointController(Robot(), DT)
+    assert not ctrl.stop(5, 0.008, 0.1)  # nothing running: nothing to stop
+    gains = Gains(law="torque")
+    ctrl.set_reference(Reference(100, pick_traj.q, pick_traj.qd, pick_traj.qdd, gains))
+    assert ctrl.stop(400, 0.008, 0.1)
+    ref = ctrl.reference
+    assert ref.start == 400 and ref.gains is gains and ref.covers(508) and not ref.covers(509)
+    np.testing.assert_allclose(ref.q[0], pick_traj.q[300])
+    np.testing.assert_allclose(ref.qd[0], pick_traj.qd[300])
+    assert np.all(ref.qd[8:] == 0.0)

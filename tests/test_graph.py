@@ -21,47 +21,6 @@ P = params_mod.load()
 KIN = Kinematics(P.robot)
 
 
-def run_mission(env, out: Path, *extra: str) -> Path:
-    bag = out / "bag"
-    proc = subprocess.run(
-        [IRB1200, "mission", "--bag", str(bag), "--log-dir", str(out / "logs")] + list(extra),
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=240,
-    )
-    assert proc.returncode == 0, f"mission failed:\n{proc.stdout}\n{proc.stderr}"
-    return bag
-
-
-MISSIONS = {
-    # separate processes: one per controller
-    "angle": ("--controller", "angle"),
-    "rate": ("--controller", "rate"),
-    "torque": ("--controller", "torque"),
-    # one process (the same torque mission again: its /joint_states must be identical)
-    "torque_inprocess": ("--controller", "torque", "--inprocess"),
-    "known_payload": ("--payload-model", "2.0", "--inprocess"),
-    "no_payload_model": ("--payload-model", "none", "--inprocess"),
-    "payload_0.5kg": ("--payload-mass", "0.5", "--inprocess"),
-    "payload_5kg": ("--payload-mass", "5.0", "--inprocess"),
-    "no_friction": ("--belt-friction", "0.0", "--inprocess"),
-}
-
-
-@pytest.fixture(scope="module")
-def missions(tmp_path_factory):
-    import os
-
-    from conftest import next_domain
-
-    runs = {}
-    for name, extra in MISSIONS.items():
-        env = dict(os.environ, ROS_DOMAIN_ID=str(next_domain()), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-        runs[name] = run_mission(env, tmp_path_factory.mktemp(name), *extra)
-    return runs
-
-
 def joint_states_bytes(bag: Path) -> list[bytes]:
     return [data for _, _, data in bag_mod.Bag(bag).messages(["/joint_states"])]
 
@@ -115,10 +74,15 @@ def test_encoder_output_is_quantized_truth(missions):
 
 
 def test_runs_are_bit_identical(missions):
-    """Two runs of the same mission, one as separate processes and one in a single process."""
+    """The same mission as separate processes alone, and twice in one process each, both at
+    once on two ROS domains: the same /joint_states, byte for byte (no cross-talk)."""
     first = joint_states_bytes(missions["torque"])
     assert len(first) > 5000
     assert joint_states_bytes(missions["torque_inprocess"]) == first
+    assert joint_states_bytes(missions["torque_twin"]) == first
+    statuses = load_run(missions["torque"]).statuses
+    assert load_run(missions["torque_twin"]).statuses == statuses
+    assert sum(s["task"] == "mission" and s["state"] == "succeeded" for s in statuses) == 1
 
 
 def test_no_tick_skipped_or_doubled(missions):
@@ -166,6 +130,14 @@ def test_identified_payload_tracks_like_the_true_one(missions):
     print(f"\nlaser RMS error (deg, joints 1-3): identified {identified:.5f}, true {true:.5f}, none {none:.5f}")
     assert abs(identified - true) <= 0.10 * true
     assert none > 2 * identified
+
+
+@pytest.mark.xfail(strict=True, reason="known bug: without a payload model the hybrid polish diverges, the "
+                   "controller's command turns NaN, the plant brakes and the mission fails")
+def test_mission_without_payload_model_succeeds(missions):
+    statuses = load_run(missions["no_payload_model"]).statuses
+    final = [s for s in statuses if s["task"] == "mission" and s["state"] in ("succeeded", "failed")]
+    assert final[-1]["state"] == "succeeded", final[-1]
 
 
 @pytest.mark.parametrize("name", ["torque", "no_friction"])

@@ -340,4 +340,6 @@ def test_killed_node_brakes_the_arm_and_a_restart_resumes(graph, victim):
     probe.send("home")
     home = probe.wait_final("home", start, 60)
     assert home["state"] == "succeeded", home
+    probe.spin_for(0.3)
+    assert len(probe.finals(start)) == 1, "more than one final status for one goal"
     assert nodes.procs["plant_simulator"].pid == plant_pid and not nodes.dead()

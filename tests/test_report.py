@@ -1,7 +1,7 @@
 """`irb1200 report BAG --out DIR`: the report's files, its images, and its numbers.
 
-A mission is recorded once (in one process, on this test process's own ROS_DOMAIN_ID in
-140-149); the report is regenerated from the bag by the CLI in a separate process, and its
+The mission is the session's default one (conftest.py: `missions["torque_inprocess"]`, in one
+process); the report is regenerated from the bag by the CLI in a separate process, and its
 metrics are checked against the bag's raw messages, decoded and reduced here by code that
 shares nothing with report.py but the bag reader: rclpy.serialization on the records of
 irb1200_tasks.bag.Bag, a forward kinematics written out from the DH table, numpy for the rest.
@@ -122,12 +122,8 @@ def task_names(statuses: list[dict]) -> list[str]:
 
 # -- fixtures ---------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
-def mission_bag(tmp_path_factory) -> Path:
-    bag = tmp_path_factory.mktemp("mission") / "bag"
-    proc = subprocess.run([IRB1200, "mission", "--inprocess", "--bag", str(bag)], env=ENV, capture_output=True,
-                          text=True, timeout=300)
-    assert proc.returncode == 0, f"mission failed:\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
-    return bag
+def mission_bag(missions) -> Path:
+    return missions["torque_inprocess"]
 
 
 @pytest.fixture(scope="module")

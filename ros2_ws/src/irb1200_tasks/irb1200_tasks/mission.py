@@ -225,6 +225,10 @@ def run_inprocess(args, bag: Path, progress: Progress, stop: threading.Event) ->
             nodes.append(cls(parameter_overrides=overrides, **options))
         nodes.append(make_client_node(progress, goal_text(args)))
         spin_nodes(nodes, stop)
+        # what was published in the last callbacks is still on its way to the recorder
+        landed = threading.Event()
+        threading.Timer(0.3, landed.set).start()
+        spin_nodes(nodes, landed)
     finally:
         for node in reversed(nodes):
             if isinstance(node, BagRecorder):

@@ -230,7 +230,7 @@ class TaskSequencer(Node):
             try:
                 action = next(self.task) if obs is None else self.task.send(obs)
             except StopIteration:
-                self.finish()
+                self.finish(reported=True)  # the task's last Report was its final status
                 return
             except (TaskFailed, PlanError, ValueError) as err:
                 self.finish(str(err))
@@ -284,10 +284,12 @@ class TaskSequencer(Node):
         self.waiting = ("move", start + len(move.traj.t) - 1)
         self.progress_wall = time.monotonic()
 
-    def finish(self, error: str = "") -> None:
+    def finish(self, error: str = "", reported: bool = False) -> None:
+        """The goal's end: exactly one final status for it."""
         name, self.goal, self.task, self.waiting = self.goal, None, None, None
         self.pending_goals = []
-        self.publish_status(name, "failed" if error else "succeeded", error)
+        if not reported:
+            self.publish_status(name, "failed" if error else "succeeded", error)
 
     def abort(self) -> None:
         if self.goal is None:
