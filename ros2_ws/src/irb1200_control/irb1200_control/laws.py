@@ -28,6 +28,7 @@ from dataclasses import dataclass, fields, replace
 import numpy as np
 import pinocchio as pin
 from irb1200_description import trajectory as tr
+from irb1200_description.kinematics import cross
 from irb1200_description.model import Robot
 
 from .plant import EFFORT, POSITION, VELOCITY, Command
@@ -240,8 +241,8 @@ class HybridForceLaw:
         twist = pin.getFrameVelocity(model, data, self.frame, pin.LOCAL_WORLD_ALIGNED)
         acc = pin.getFrameClassicalAcceleration(model, data, self.frame, pin.LOCAL_WORLD_ALIGNED)
         w = twist.angular
-        drift = acc.linear + np.cross(acc.angular, c) + np.cross(w, np.cross(w, c))
-        return tool.translation + c, twist.linear + np.cross(w, c), J, drift, tool.rotation
+        drift = acc.linear + cross(acc.angular, c) + cross(w, cross(w, c))
+        return tool.translation + c, twist.linear + cross(w, c), J, drift, tool.rotation
 
     def force_reference(self, k: int, ref: Reference, g: Gains) -> tuple[float, float]:
         """F_d and dF_d/dt: smoothstep ramps up from the contact force and down to zero."""

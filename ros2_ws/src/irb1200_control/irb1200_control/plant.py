@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
+from irb1200_description.kinematics import cross
 from irb1200_description.model import Robot
 
 POSITION, VELOCITY, EFFORT = 0, 1, 2
@@ -37,17 +38,15 @@ class Command:
     def from_arrays(cls, n: int, position, velocity, effort) -> Command:
         """Decode JointState-style arrays: each may be empty (unused) or length n; for every
         joint exactly one of the three holds a finite number (NaN marks "not this interface")."""
-        arrays = []
-        for name, arr in zip(INTERFACES, (position, velocity, effort), strict=True):
-            a = np.asarray(arr, dtype=float)
-            if a.size == 0:
-                a = np.full(n, np.nan)
-            elif a.shape != (n,):
-                raise CommandError(f"{name} has {a.size} values for {n} joints")
-            if np.isinf(a).any():
+        stacked = np.full((len(INTERFACES), n), np.nan)
+        for row, (name, arr) in enumerate(zip(INTERFACES, (position, velocity, effort), strict=True)):
+            if len(arr) == 0:
+                continue
+            if len(arr) != n:
+                raise CommandError(f"{name} has {len(arr)} values for {n} joints")
+            stacked[row] = arr
+            if np.isinf(stacked[row]).any():
                 raise CommandError(f"{name} holds an infinite value")
-            arrays.append(a)
-        stacked = np.vstack(arrays)
         finite = np.isfinite(stacked)
         count = finite.sum(axis=0)
         if (count != 1).any():
@@ -245,15 +244,15 @@ class PulleyContact:
             return None
         n = radial / dist  # from the pulley axis out to the workpiece
         twist = pin.getFrameVelocity(model, data, frame, pin.LOCAL_WORLD_ALIGNED)
-        v_centre = twist.linear + np.cross(twist.angular, centre - tool.translation)
+        v_centre = twist.linear + cross(twist.angular, centre - tool.translation)
         f_n = max(0.0, self.k * delta - self.c * (v_centre @ n))
         point = self.centre + along * self.axis + self.radius * n  # on the pulley surface
-        v_point = twist.linear + np.cross(twist.angular, point - tool.translation)
+        v_point = twist.linear + cross(twist.angular, point - tool.translation)
         v_slip = v_point - (v_point @ n) * n
         speed = float(np.linalg.norm(v_slip))
         friction = -self.mu * f_n * v_slip / max(speed, self.SLIP_VELOCITY)
         force = f_n * n + friction
-        torque_tool = np.cross(point - tool.translation, force)
+        torque_tool = cross(point - tool.translation, force)
         R = tool.rotation
         self.normal_force = f_n
         self.wrench_tool[:3] = R.T @ force
@@ -261,7 +260,7 @@ class PulleyContact:
         # Pinocchio wants the force on joint 6 in its local frame, about its origin
         oMi = data.oMi[6]
         f_local = oMi.rotation.T @ force
-        t_local = oMi.rotation.T @ np.cross(point - oMi.translation, force)
+        t_local = oMi.rotation.T @ cross(point - oMi.translation, force)
         fext = pin.StdVec_Force()
         for _ in range(model.njoints):
             fext.append(pin.Force.Zero())
