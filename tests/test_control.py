@@ -195,12 +195,21 @@ def test_stop_profile_comes_to_rest_in_time():
 
 def test_controller_stop_starts_from_the_running_reference(robot, pick_traj):
     ctrl = JointController(Robot(), DT)
-    assert not ctrl.stop(5, 0.008, 0.1)  # nothing running: nothing to stop
+    ctrl.observe(5, np.zeros(6))
+    assert not ctrl.stop(0.008, 0.1)  # nothing running: nothing to stop
     gains = Gains(law="torque")
     ctrl.set_reference(Reference(100, pick_traj.q, pick_traj.qd, pick_traj.qdd, gains))
-    assert ctrl.stop(400, 0.008, 0.1)
+    ctrl.observe(400, pick_traj.q[300])
+    assert ctrl.stop(0.008, 0.1)
     ref = ctrl.reference
     assert ref.start == 400 and ref.gains is gains and ref.covers(508) and not ref.covers(509)
     np.testing.assert_allclose(ref.q[0], pick_traj.q[300])
     np.testing.assert_allclose(ref.qd[0], pick_traj.qd[300])
     assert np.all(ref.qd[8:] == 0.0)
+    # issued 5 ticks before: at rest 8 ms after the issue, i.e. 3 ticks from now; at least 2 ticks
+    ctrl.set_reference(Reference(100, pick_traj.q, pick_traj.qd, pick_traj.qdd, gains))
+    assert ctrl.stop(0.008, 0.1, issued=395)
+    assert np.any(ctrl.reference.qd[2] != 0.0) and np.all(ctrl.reference.qd[3:] == 0.0)
+    ctrl.set_reference(Reference(100, pick_traj.q, pick_traj.qd, pick_traj.qdd, gains))
+    assert ctrl.stop(0.008, 0.1, issued=300)
+    assert np.any(ctrl.reference.qd[1] != 0.0) and np.all(ctrl.reference.qd[2:] == 0.0)

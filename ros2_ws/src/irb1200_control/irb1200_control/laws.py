@@ -111,14 +111,17 @@ class JointController:
         self.v_hat = np.zeros(self.n)
         self._zero = np.zeros(self.n)
 
-    def stop(self, tick: int, stop_time: float, hold_time: float) -> bool:
-        """Bring the running reference to rest from `tick` on, under the same law and gains,
-        so the arm's tracking carries straight on into the deceleration; then hold. False
-        (and no reference) when nothing was running at `tick`."""
-        ref = self.reference
-        if ref is None or not ref.covers(tick):
+    def stop(self, stop_time: float, hold_time: float, issued: int | None = None) -> bool:
+        """Bring the running reference to rest from the last observed tick on, under the same
+        law and gains, so the arm's tracking carries straight on into the deceleration; then
+        hold. A stop `issued` at an earlier tick is at rest stop_time after that tick (over 2
+        ticks at least). False (and no reference) when nothing was running."""
+        ref, tick = self.reference, self.last_tick
+        if tick is None or ref is None or not ref.covers(tick):
             self.reference = None
             return False
+        if issued is not None:
+            stop_time = max(stop_time - (tick - issued) * self.dt, 2 * self.dt)
         i = tick - ref.start
         traj = tr.stop(ref.q[i], ref.qd[i], stop_time, hold_time, 1.0 / self.dt)
         self.reference = Reference(tick, traj.q, traj.qd, traj.qdd, ref.gains)

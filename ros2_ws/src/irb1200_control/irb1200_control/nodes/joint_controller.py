@@ -152,21 +152,12 @@ class JointControllerNode(Node):
             self.get_logger().error(f"rejected trajectory: {err}")
             return
         if ref is None:
-            self.stop(stamp_tick(msg.header.stamp, self.dt_ns))
+            issued = stamp_tick(msg.header.stamp, self.dt_ns)  # 0: unstamped, stop from now
+            self.core.stop(self.stop_time, self.hold_time, issued if issued > 0 else None)
             return
         self.core.set_reference(ref)
         if self.held_latest and ref.covers(self.latest_tick):
             self.answer()  # the plant is paused at the latest tick, waiting for this
-
-    def stop(self, issued: int) -> None:
-        if self.latest_tick is None:
-            self.core.reference = None
-            return
-        stop_time = self.stop_time
-        if issued > 0:  # stamped: the deadline counts from the stamp
-            stop_time = max(self.stop_time - (self.latest_tick - issued) * self.core.dt, 2 * self.core.dt)
-        if not self.core.stop(self.latest_tick, stop_time, self.hold_time):
-            self.core.reference = None
 
     def on_payload(self, msg: WrenchStamped) -> None:
         f = msg.wrench.force

@@ -8,8 +8,8 @@ One goal at a time: a goal that arrives while another runs is rejected; `abort` 
 running goal with an empty trajectory stamped with the current tick: the controller brings
 its reference to rest `abort_stop_time` after that stamp under the law already running
 (nothing to wait for) and holds. A plant that brakes (its controller or
-encoder went silent, or a command was refused) fails the running task and clears the
-controller's reference, so a restarted node resumes by holding, never mid-segment.
+encoder went silent, or a command was refused) fails the running task and stops the
+controller's segment the same way, so a restarted node resumes by holding, never mid-segment.
 A callback that raises fails the running task; the node stays up.
 """
 
