@@ -139,6 +139,36 @@ def test_ikine_selects_nearest_and_is_stable_along_ctraj(robot):
         np.testing.assert_allclose(robot.kin.fkine(jt.q[k]), path.T[k], atol=1e-9)
 
 
+def test_ikine_path_is_repeated_ikine(robot):
+    """The batched path IK picks what one ikine call per sample (nearest the previous) picks,
+    also across the wrist singularity (q5 = 0, taken by ikine itself) and with 2 pi shifts."""
+    r = robot.params.robot
+    rng = np.random.default_rng(7)
+    for _ in range(10):
+        q_a, q_b = random_q(rng, r), random_q(rng, r)
+        if rng.random() < 0.5:
+            q_a[4] = 0.0  # start at the wrist singularity
+        qs = q_a + np.linspace(0.0, 1.0, 200)[:, None] * (q_b - q_a)
+        Ts = np.array([robot.kin.fkine(q) for q in qs])
+        q_start = q_a + 2 * np.pi * (rng.random(6) < 0.3) * (np.abs(q_a) < 0.5)  # a shifted start, where limits allow
+        q_start = np.where(robot.kin.within_limits(q_start), q_start, q_a)
+        expected, prev = [], q_start
+        for T in Ts:
+            prev = robot.ikine(T, prev)
+            expected.append(prev)
+        np.testing.assert_allclose(robot.kin.ikine_path(Ts, q_start), expected, atol=1e-9, rtol=0)
+
+
+def test_ikine_path_reports_the_failing_sample_as_ikine_does(robot):
+    T = robot.params.pose("pick_pose")
+    far = T.copy()
+    far[:3, 3] = [2.0, 0.0, 0.5]
+    with pytest.raises(IKError, match="out of reach"):
+        robot.kin.ikine_path(np.array([T, T, far]), np.zeros(6))
+    with pytest.raises(IKError, match="finite"):
+        robot.kin.ikine_path(np.array([T, np.full((4, 4), np.nan)]), np.zeros(6))
+
+
 def test_unreachable_and_out_of_limit_poses_raise(robot):
     far = np.eye(4)
     far[:3, 3] = [2.0, 0.0, 0.5]

@@ -226,6 +226,91 @@ class Kinematics:
                 return q
         raise IKError(f"target {np.round(T[:3, 3], 4).tolist()} is reachable only outside the joint limits")
 
+    def ikine_path(self, Ts: np.ndarray, q_start: np.ndarray, tol: float = 1e-9) -> np.ndarray:
+        """ikine along a sampled path, each sample's solution nearest the previous one: what
+        repeated ikine calls give, with the branches of every sample computed at once (numpy
+        over the path). Samples at a shoulder or wrist singularity, and any that fail, go
+        through ikine itself (so the errors are ikine's)."""
+        Ts = np.asarray(Ts, dtype=float)
+        with np.errstate(invalid="ignore"):  # a bad pose's NaNs: it is not generic, ikine reports it
+            raw, valid, generic = self._branches(Ts)
+            ok = valid & self._reproduce_all(raw, Ts, tol)
+        out = np.empty((len(Ts), 6))
+        prev = np.asarray(q_start, dtype=float)
+        for k in range(len(Ts)):
+            if generic[k] and ok[k].any():
+                shifted, fits = self._nearest_equivalents(raw[k][ok[k]], prev)
+                shifted = shifted[fits]
+                if len(shifted):
+                    prev = shifted[np.argmin(np.linalg.norm(shifted - prev, axis=1))]
+                    out[k] = prev
+                    continue
+            prev = out[k] = self.ikine(Ts[k], prev, tol)
+        return out
+
+    def _branches(self, Ts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The 8 closed-form branches of every pose (N, 8, 6) in ikine_all's order, which of
+        them exist (N, 8), and which poses are generic (proper, finite, no singularity)."""
+        R, p = Ts[:, :3, :3], Ts[:, :3, 3]
+        pw = p - self.d6 * R[:, :, 2]
+        rho = np.hypot(pw[:, 0], pw[:, 1])
+        h = pw[:, 2] - self.d1
+        q1_base = np.arctan2(pw[:, 1], pw[:, 0])
+        arms, reach = [], []
+        for q1, r in ((q1_base, rho), (wrap(q1_base + np.pi), -rho)):
+            c = (r * r + h * h - self.a2**2 - self.L3**2) / (2.0 * self.a2 * self.L3)
+            inside = (c <= 1.0 + 1e-12) & (c >= -1.0 - 1e-12)
+            c = np.clip(c, -1.0, 1.0)
+            for psi in (np.arccos(c), -np.arccos(c)):
+                phi2 = np.arctan2(h, r) - np.arctan2(self.L3 * np.sin(psi), self.a2 + self.L3 * np.cos(psi))
+                arms.append(np.stack([q1, wrap(phi2 - np.pi / 2), wrap(psi + self.beta)], axis=1))
+                reach.append(inside)
+        arm = np.stack(arms, axis=1)  # (N, 4, 3)
+        R36 = np.swapaxes(self._rotations(arm), -1, -2) @ R[:, None]  # (N, 4, 3, 3)
+        s5 = np.hypot(R36[..., 0, 2], R36[..., 1, 2])
+        c5 = R36[..., 2, 2]
+        wrists = [
+            np.stack([np.arctan2(sign * R36[..., 1, 2], sign * R36[..., 0, 2]), np.arctan2(sign * s5, c5),
+                      np.arctan2(sign * R36[..., 2, 1], -sign * R36[..., 2, 0])], axis=-1)
+            for sign in (1.0, -1.0)
+        ]
+        raw = np.concatenate([np.repeat(arm, 2, axis=1), np.stack(wrists, axis=2).reshape(-1, 8, 3)], axis=2)
+        valid = np.repeat(np.stack(reach, axis=1), 2, axis=1)
+        proper = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max(axis=(1, 2)) <= 1e-6
+        proper &= np.linalg.det(R) >= 0
+        finite = np.isfinite(Ts).all(axis=(1, 2))
+        generic = finite & proper & (rho > 1e-12) & ~((s5 < 1e-10) & np.stack(reach, axis=1)).any(axis=1)
+        return raw, valid, generic
+
+    def _rotations(self, qs: np.ndarray) -> np.ndarray:
+        """Orientation of DH frame k for joint angles qs (..., k): _rotation_upto over an array."""
+        R = np.broadcast_to(np.eye(3), qs.shape[:-1] + (3, 3))
+        for i in range(qs.shape[-1]):
+            th = qs[..., i] + self.p.offset[i]
+            c, s = np.cos(th), np.sin(th)
+            Rz = np.zeros(qs.shape[:-1] + (3, 3))
+            Rz[..., 0, 0], Rz[..., 0, 1], Rz[..., 1, 0], Rz[..., 1, 1], Rz[..., 2, 2] = c, -s, s, c, 1.0
+            R = R @ Rz @ self._rx[i]
+        return R
+
+    def _reproduce_all(self, qs: np.ndarray, Ts: np.ndarray, tol: float) -> np.ndarray:
+        """_reproduces for branches qs (N, m, 6) of poses Ts (N, 4, 4), from the DH product."""
+        a, d = self.p.a, self.p.d
+        R = np.broadcast_to(np.eye(3), qs.shape[:-1] + (3, 3))
+        p = np.zeros(qs.shape[:-1] + (3,))
+        for i in range(6):
+            th = qs[..., i] + self.p.offset[i]
+            c, s = np.cos(th), np.sin(th)
+            p = p + (R @ np.stack([a[i] * c, a[i] * s, np.full_like(c, d[i])], axis=-1)[..., None])[..., 0]
+            Rz = np.zeros(qs.shape[:-1] + (3, 3))
+            Rz[..., 0, 0], Rz[..., 0, 1], Rz[..., 1, 0], Rz[..., 1, 1], Rz[..., 2, 2] = c, -s, s, c, 1.0
+            R = R @ Rz @ self._rx[i]
+        position_ok = np.abs(p - Ts[:, None, :3, 3]).max(axis=-1) < tol
+        E = np.swapaxes(Ts[:, None, :3, :3], -1, -2) @ R  # the rotation error, as rotation_error
+        w = np.stack([E[..., 2, 1] - E[..., 1, 2], E[..., 0, 2] - E[..., 2, 0], E[..., 1, 0] - E[..., 0, 1]], axis=-1)
+        angle = np.arctan2(0.5 * np.linalg.norm(w, axis=-1), 0.5 * (np.trace(E, axis1=-2, axis2=-1) - 1.0))
+        return position_ok & (angle < tol)
+
     def _reproduces(self, q: np.ndarray, T: np.ndarray, tol: float) -> bool:
         E = self.fkine(q)
         return bool(np.abs(E[:3, 3] - T[:3, 3]).max() < tol and rotation_error(E[:3, :3], T[:3, :3]) < tol)

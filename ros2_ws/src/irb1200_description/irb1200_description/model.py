@@ -35,6 +35,8 @@ class Robot:
         self.tool_in_link6 = self.model.frames[self.tool_id].placement.copy()
         self._body6 = self.model.inertias[PAYLOAD_JOINT].copy()
         self.payload_mass = 0.0
+        self._lower = np.tri(self.n, dtype=bool, k=-1)
+        self._zeros = np.zeros(self.n)
 
     # -- payload -------------------------------------------------------------------
     def payload_inertia(self, mass: float, com_in_tool=None, inertia_per_kg=None) -> pin.Inertia:
@@ -94,7 +96,7 @@ class Robot:
     def inertia(self, q: np.ndarray) -> np.ndarray:
         """Joint-space mass matrix M(q), armature included."""
         M = pin.crba(self.model, self.data, np.asarray(q, dtype=float))
-        return np.triu(M) + np.triu(M, 1).T
+        return np.where(self._lower, M.T, M)  # crba fills the upper triangle
 
     def coriolis(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """C(q, qd) with Mdot - 2C skew-symmetric."""
@@ -127,19 +129,17 @@ class Robot:
         """Mixed forward dynamics: joints with `effort` True take `tau`, the others follow
         `qdd_prescribed`. Solves M_ee qdd_e = tau_e - h_e - M_ek qdd_k; returns (qdd, tau_actual),
         where tau_actual holds, for the prescribed joints, the torque their servos supply."""
-        effort = np.asarray(effort, dtype=bool)
-        kin = ~effort
         q = np.asarray(q, float)
         qd = np.asarray(qd, float)
-        h = pin.rnea(self.model, self.data, q, qd, np.zeros(self.n), fext) if fext is not None else (
-            pin.rnea(self.model, self.data, q, qd, np.zeros(self.n))
-        )
-        h = h.copy()
+        args = (self.model, self.data, q, qd, self._zeros)
+        h = pin.rnea(*args, fext) if fext is not None else pin.rnea(*args)
         qdd = np.array(qdd_prescribed, dtype=float)
-        if effort.any():
+        e = np.flatnonzero(effort)
+        if e.size:
+            rhs = np.asarray(tau, float)[e] - h[e]  # h is Pinocchio's buffer: taken before the next call
             M = self.inertia(q)
-            rhs = np.asarray(tau, float)[effort] - h[effort] - M[np.ix_(effort, kin)] @ qdd[kin]
-            qdd[effort] = np.linalg.solve(M[np.ix_(effort, effort)], rhs)
+            qdd[e] = 0.0  # so that (M qdd)_e = M_ek qdd_k
+            qdd[e] = np.linalg.solve(M[e[:, None], e], rhs - (M @ qdd)[e])
         tau_actual = self.rne(q, qd, qdd, fext)
         return qdd, tau_actual
 

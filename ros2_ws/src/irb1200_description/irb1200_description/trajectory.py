@@ -121,18 +121,14 @@ def cartesian_to_joint(robot, path: CartesianPath, q_start: np.ndarray) -> Joint
     """Follow a Cartesian path in joint space: IK nearest the previous sample, then
     qd = J^+ V and qdd = J^+ (A - Jdot qd) (least squares at the wrist singularity)."""
     model, data, frame = robot.model, robot.data, robot.tool_id
-    n = len(path.t)
-    q = np.empty((n, robot.n))
-    qd = np.empty_like(q)
-    qdd = np.empty_like(q)
-    prev = np.asarray(q_start, float)
+    q = robot.kin.ikine_path(path.T, q_start)
+    J = np.array([pin.computeFrameJacobian(model, data, qk, frame, pin.LOCAL_WORLD_ALIGNED) for qk in q])
+    J_pinv = np.linalg.pinv(J, rcond=1e-10)  # lstsq's cutoff, for every sample at once
+    qd = (J_pinv @ path.twist[:, :, None])[:, :, 0]
     zeros = np.zeros(robot.n)
-    for k in range(n):
-        prev = robot.ikine(path.T[k], prev)
-        q[k] = prev
-        J = pin.computeFrameJacobian(model, data, prev, frame, pin.LOCAL_WORLD_ALIGNED)
-        qd[k] = np.linalg.lstsq(J, path.twist[k], rcond=1e-10)[0]
-        pin.forwardKinematics(model, data, prev, qd[k], zeros)
-        drift = pin.getFrameClassicalAcceleration(model, data, frame, pin.LOCAL_WORLD_ALIGNED).vector
-        qdd[k] = np.linalg.lstsq(J, path.accel[k] - drift, rcond=1e-10)[0]
+    drift = np.empty_like(path.accel)
+    for k in range(len(q)):
+        pin.forwardKinematics(model, data, q[k], qd[k], zeros)
+        drift[k] = pin.getFrameClassicalAcceleration(model, data, frame, pin.LOCAL_WORLD_ALIGNED).vector
+    qdd = (J_pinv @ (path.accel - drift)[:, :, None])[:, :, 0]
     return JointTrajectory(path.t.copy(), q, qd, qdd)
