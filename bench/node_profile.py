@@ -62,7 +62,7 @@ def main() -> int:
                     if os.path.basename(path) == module and fn in names)
         by_node[node] = total
     spin = sum(ct for (path, _, fn), (_, _, _, ct, _) in stats.stats.items() if fn == "spin_nodes")
-    by_node["rclpy/DDS (executor minus callbacks)"] = spin - sum(by_node.values())
+    by_node["rclpy, DDS, bus (executor minus callbacks)"] = spin - sum(by_node.values())
     result = {
         "ticks": ticks,
         "wall_s": round(wall_plain, 2),

@@ -199,6 +199,7 @@ def run_inprocess(args, bag: Path, progress: Progress, stop: threading.Event) ->
     import rclpy
     from irb1200_control.nodes.common import spin_nodes
     from irb1200_control.nodes.encoder_quantizer import EncoderQuantizer
+    from irb1200_control.nodes.intra import IntraProcess
     from irb1200_control.nodes.joint_controller import JointControllerNode
     from irb1200_control.nodes.payload_estimator import PayloadEstimatorNode
     from irb1200_control.nodes.plant_simulator import PlantSimulator
@@ -218,11 +219,16 @@ def run_inprocess(args, bag: Path, progress: Progress, stop: threading.Event) ->
     params = node_parameters(args, bag)
     rclpy.init(signal_handler_options=_no_signal_handlers())
     nodes = []
+    bus = IntraProcess()  # the 1 kHz streams between these nodes skip DDS
     try:
         for name, cls in classes.items():
             overrides = [Parameter(k, value=v) for k, v in params[name].items()]
-            options = {"events_executor": True} if cls is BagRecorder else {}
+            # the recorder reads through DDS, so the bag holds the bytes DDS carries, as in
+            # a separate-process run
+            options = {"events_executor": True} if cls is BagRecorder else {"intra_process": bus}
             nodes.append(cls(parameter_overrides=overrides, **options))
+            if len(nodes) == 1:
+                bus.attach(nodes[0])
         nodes.append(make_client_node(progress, goal_text(args)))
         spin_nodes(nodes, stop)
         # what was published in the last callbacks is still on its way to the recorder

@@ -37,7 +37,9 @@ from irb1200_control.nodes.common import (
     default_to_sim_time,
     run_node,
     stamp_tick,
+    tick_stamp,
 )
+from irb1200_control.nodes.intra import DDS, IntraProcess
 from irb1200_control.plant import EFFORT, POSITION, VELOCITY
 
 GAIN_DESCRIPTIONS = {
@@ -58,8 +60,9 @@ GAIN_DESCRIPTIONS = {
 
 
 class JointControllerNode(Node):
-    def __init__(self, **node_options):
+    def __init__(self, intra_process: IntraProcess | None = None, **node_options):
         super().__init__("joint_controller", **node_options)
+        bus = intra_process or DDS
         default_to_sim_time(self)
         p = params_mod.load()
         rate = float(p.tasks["rate"])
@@ -78,18 +81,17 @@ class JointControllerNode(Node):
         self.joint_names = list(p.robot.joint_names)
         self.stop_time, self.hold_time = float(p.tasks["abort_stop_time"]), float(p.tasks["settle_time"])
 
-        self.cmd_pub = self.create_publisher(JointState, JOINT_COMMANDS, STATE_QOS)
-        self.create_subscription(JointState, ENCODER_STATES, self.on_state, STATE_QOS)
+        self.cmd_pub = bus.create_publisher(self, JointState, JOINT_COMMANDS, STATE_QOS)
+        bus.create_subscription(self, JointState, ENCODER_STATES, self.on_state, STATE_QOS)
         self.create_subscription(JointTrajectory, TRAJECTORY, self.on_trajectory, EVENT_QOS)
         self.create_subscription(WrenchStamped, PAYLOAD_ESTIMATE, self.on_payload, LATCHED_QOS)
-        self.create_subscription(WrenchStamped, FT_WRENCH, self.on_wrench, STATE_QOS)
+        bus.create_subscription(self, WrenchStamped, FT_WRENCH, self.on_wrench, STATE_QOS)
         self.create_subscription(WrenchStamped, FORCE_REFERENCE, self.on_force_reference, EVENT_QOS)
         # F/T readings by tick: the hybrid law answers a tick only with that tick's reading
         self.wrenches: dict[int, np.ndarray] = {}
         self.cmd = JointState()
         self.cmd.name = self.joint_names
         self.latest_tick: int | None = None
-        self.latest_stamp = None
         self.held_latest = False
         self.waiting_for_wrench = False
 
@@ -126,7 +128,6 @@ class JointControllerNode(Node):
         tick = stamp_tick(msg.header.stamp, self.dt_ns)
         self.core.observe(tick, np.asarray(msg.position))
         self.latest_tick = tick
-        self.latest_stamp = msg.header.stamp
         self.answer()
 
     def on_wrench(self, msg: WrenchStamped) -> None:
@@ -197,7 +198,7 @@ class JointControllerNode(Node):
                 return  # answered from on_wrench when this tick's reading arrives
             self.core.wrench = wrench
         cmd = self.core.command(self.latest_tick)
-        self.cmd.header.stamp = self.latest_stamp
+        tick_stamp(self.latest_tick, self.dt_ns, self.cmd.header.stamp)
         if cmd is None:
             self.cmd.position, self.cmd.velocity, self.cmd.effort = [], [], []
             self.held_latest = True

@@ -37,14 +37,16 @@ from irb1200_control.nodes.common import (
     run_node,
     stamp_tick,
 )
+from irb1200_control.nodes.intra import DDS, IntraProcess
 from irb1200_control.payload import EstimationError, PayloadEstimator
 
 EXCITATION_SEGMENT = "estimate_payload/excitation"
 
 
 class PayloadEstimatorNode(Node):
-    def __init__(self, **node_options):
+    def __init__(self, intra_process: IntraProcess | None = None, **node_options):
         super().__init__("payload_estimator", **node_options)
+        bus = intra_process or DDS
         default_to_sim_time(self)
         p = params_mod.load()
         rate = float(p.tasks["rate"])
@@ -62,8 +64,8 @@ class PayloadEstimatorNode(Node):
         self.mass_pub = self.create_publisher(Float64, PAYLOAD_MASS, LATCHED_QOS)
         self.wrench_pub = self.create_publisher(WrenchStamped, PAYLOAD_ESTIMATE, LATCHED_QOS)
         self.status_pub = self.create_publisher(DiagnosticStatus, PAYLOAD_STATUS, LATCHED_QOS)
-        self.create_subscription(JointState, ENCODER_STATES, self.on_state, STATE_QOS)
-        self.create_subscription(JointState, JOINT_COMMANDS, self.on_command, STATE_QOS)
+        bus.create_subscription(self, JointState, ENCODER_STATES, self.on_state, STATE_QOS)
+        bus.create_subscription(self, JointState, JOINT_COMMANDS, self.on_command, STATE_QOS)
         self.create_subscription(String, TASK_STATUS, self.on_task_status, EVENT_QOS)
         self.window: tuple[int, int] | None = None  # ticks [first, last] to collect
         # the segment's first state arrives before its announcement (the plant paused on
@@ -91,19 +93,21 @@ class PayloadEstimatorNode(Node):
 
     def on_state(self, msg: JointState) -> None:
         tick = stamp_tick(msg.header.stamp, self.dt_ns)
-        self.recent_q.append((tick, msg.position))
+        position = tuple(msg.position)  # kept past the callback: a copy
+        self.recent_q.append((tick, position))
         self.stamp = msg.header.stamp
         if self.in_window(tick):
-            self.q[tick] = msg.position
+            self.q[tick] = position
             self.try_estimate()
 
     def on_command(self, msg: JointState) -> None:
         tick = stamp_tick(msg.header.stamp, self.dt_ns)
         if not msg.effort:
             return  # a hold, or a segment without torque-driven joints
-        self.recent_cmd.append((tick, msg.effort))
+        effort = tuple(msg.effort)
+        self.recent_cmd.append((tick, effort))
         if self.in_window(tick):
-            self.cmd[tick] = msg.effort
+            self.cmd[tick] = effort
             self.try_estimate()
 
     def try_estimate(self) -> None:

@@ -11,6 +11,7 @@ stale reference before it moves the arm again.
 
 from __future__ import annotations
 
+import array
 import time
 
 import numpy as np
@@ -39,6 +40,7 @@ from irb1200_control.nodes.common import (
     stamp_tick,
     tick_stamp,
 )
+from irb1200_control.nodes.intra import DDS, IntraProcess
 from irb1200_control.plant import Command, CommandError, Gripper, Plant, PulleyContact
 
 STARTING, RUNNING, PAUSED, BRAKING = "starting", "running", "paused", "braking"
@@ -55,8 +57,10 @@ def parse_gate(entries: list[str]) -> list[tuple[str, int]]:
 
 
 class PlantSimulator(Node):
-    def __init__(self, **node_options):
+    def __init__(self, intra_process: IntraProcess | None = None, **node_options):
+        """intra_process: the bus of a graph sharing this process (see nodes/intra.py)."""
         super().__init__("plant_simulator", **node_options)
+        self.bus = intra_process or DDS
         p = params_mod.load()
         self.robot = Robot(p)
         n = self.robot.n
@@ -86,17 +90,22 @@ class PlantSimulator(Node):
         self.dt_ns = round(1e9 / rate)
         self.joint_names = list(p.robot.joint_names)
 
-        self.state_pub = self.create_publisher(JointState, JOINT_STATES, STATE_QOS)
-        self.clock_pub = self.create_publisher(Clock, CLOCK, CLOCK_QOS)
+        self.state_pub = self.bus.create_publisher(self, JointState, JOINT_STATES, STATE_QOS)
+        self.clock_pub = self.bus.create_publisher(self, Clock, CLOCK, CLOCK_QOS)
         self.status_pub = self.create_publisher(DiagnosticStatus, PLANT_STATUS, LATCHED_QOS)
-        self.wrench_pub = self.create_publisher(WrenchStamped, FT_WRENCH, STATE_QOS)
+        self.wrench_pub = self.bus.create_publisher(self, WrenchStamped, FT_WRENCH, STATE_QOS)
         self.wrench = WrenchStamped()
         self.wrench.header.frame_id = "tool0"
-        self.create_subscription(JointState, JOINT_COMMANDS, self.on_command, STATE_QOS)
+        self.bus.create_subscription(self, JointState, JOINT_COMMANDS, self.on_command, STATE_QOS)
         self.create_subscription(Bool, GRIPPER_COMMAND, self.on_gripper, EVENT_QOS)
 
         self.state = JointState()
         self.state.name = self.joint_names
+        # the state's arrays are written in place each tick (the setters take an array.array as is)
+        self.state_arrays = []
+        for field in ("position", "velocity", "effort"):
+            setattr(self.state, field, array.array("d", bytes(8 * n)))
+            self.state_arrays.append(np.frombuffer(getattr(self.state, field), dtype=float))
         self.clock = Clock()
         self.phase = STARTING
         self.problem = ""
@@ -112,9 +121,8 @@ class PlantSimulator(Node):
     def publish_state(self) -> None:
         pl = self.plant
         tick_stamp(pl.tick, self.dt_ns, self.state.header.stamp)
-        self.state.position = pl.q.tolist()
-        self.state.velocity = pl.v.tolist()
-        self.state.effort = pl.tau.tolist()
+        for out, value in zip(self.state_arrays, (pl.q, pl.v, pl.tau), strict=True):
+            out[:] = value
         self.clock.clock = self.state.header.stamp
         w = pl.sense_contact()
         self.wrench.header.stamp = self.state.header.stamp
@@ -178,8 +186,9 @@ class PlantSimulator(Node):
         on_time = now - self.last_supervise < 3 * self.supervise_period
         self.last_supervise = now
         if self.phase == STARTING:
-            ready = all(self.count_subscribers(topic) >= n for topic, n in self.start_gate)
-            if ready and self.count_publishers(JOINT_COMMANDS) >= 1:
+            ready = all(self.bus.count_subscribers(self, topic) >= n for topic, n in self.start_gate)
+            if ready and (self.count_publishers(JOINT_COMMANDS) >= 1 or self.bus.carries(JOINT_COMMANDS)):
+                self.get_logger().info(f"every reader is there: first tick {self.plant.tick}")
                 self.phase = RUNNING
                 self.pace_origin = (now, self.plant.tick)
                 self.publish_status()

@@ -40,8 +40,10 @@ from irb1200_control.nodes.common import (
     stamp_tick,
     tick_stamp,
 )
+from irb1200_control.nodes.intra import DDS, IntraProcess
 from irb1200_description import params as params_mod
 from irb1200_description.model import Robot
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
@@ -103,8 +105,9 @@ def trajectory_msg(joint_names, start_tick: int, dt_ns: int, traj) -> JointTraje
 
 
 class TaskSequencer(Node):
-    def __init__(self, **node_options):
+    def __init__(self, intra_process: IntraProcess | None = None, **node_options):
         super().__init__("task_sequencer", **node_options)
+        bus = intra_process or DDS
         default_to_sim_time(self)
         p = params_mod.load()
         self.controller_name = declare(
@@ -120,13 +123,14 @@ class TaskSequencer(Node):
         self.grip_pub = self.create_publisher(Bool, GRIPPER_COMMAND, EVENT_QOS)
         self.status_pub = self.create_publisher(String, TASK_STATUS, EVENT_QOS)
         self.create_subscription(String, TASK_GOAL, self.on_goal, EVENT_QOS)
-        self.create_subscription(JointState, JOINT_STATES, self.on_state, STATE_QOS)
+        bus.create_subscription(self, JointState, JOINT_STATES, self.on_state, STATE_QOS)
         self.create_subscription(DiagnosticStatus, PLANT_STATUS, self.on_plant_status, LATCHED_QOS)
         self.create_subscription(DiagnosticStatus, PAYLOAD_STATUS, self.on_payload_status, LATCHED_QOS)
         self.params = AsyncParameterClient(self, self.controller_name)
-        self.create_timer(0.2, self.watchdog)
+        # wall clock: sim time stands still while the plant waits for this node
+        self.create_timer(0.2, self.watchdog, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
-        self.state: JointState | None = None
+        self.position: np.ndarray | None = None  # the latest joint state's angles
         self.tick = -1
         self.holding = False
         self.gripper_closed = False
@@ -136,12 +140,13 @@ class TaskSequencer(Node):
         self.task = None  # its generator
         self.waiting = None  # what the running action waits for: ("move", end_tick) | ("grip", bool) | ("params",)
         self.pending_goals: list[str] = []
+        self.unsent_gains: Move | None = None  # a move whose gains wait for the controller's parameter services
         self.progress_wall = time.monotonic()
 
     # -- inputs --------------------------------------------------------------------
     @guarded
     def on_state(self, msg: JointState) -> None:
-        self.state = msg
+        self.position = np.array(msg.position)  # a copy: the message is not ours to keep
         self.tick = stamp_tick(msg.header.stamp, self.dt_ns)
         if self.waiting and self.waiting[0] == "move":
             self.progress_wall = time.monotonic()  # ticks towards the segment's end
@@ -191,7 +196,7 @@ class TaskSequencer(Node):
         if self.goal is not None:
             self.publish_status(goal.task, "rejected", f"busy with {self.goal}")
             return
-        if self.state is None:
+        if self.position is None:
             self.pending_goals.append(text)  # no state yet: start when the plant's first tick arrives
             self.publish_status(goal.task, "accepted", "waiting for the first joint state")
             self.goal = goal.task
@@ -217,7 +222,7 @@ class TaskSequencer(Node):
         self.step(None)
 
     def observation(self) -> Observation:
-        return Observation(self.tick, np.asarray(self.state.position, dtype=float), self.holding, self.payload)
+        return Observation(self.tick, self.position, self.holding, self.payload)
 
     def advance(self) -> None:
         self.waiting = None
@@ -260,6 +265,15 @@ class TaskSequencer(Node):
     def start_move(self, move: Move) -> None:
         self.waiting = ("params",)
         self.progress_wall = time.monotonic()
+        self.unsent_gains = move
+        self.send_gains()
+
+    def send_gains(self) -> None:
+        """A request sent before the service is matched (a restarted controller) would be lost."""
+        move = self.unsent_gains
+        if move is None or not self.params.services_are_ready():
+            return  # the watchdog tries again
+        self.unsent_gains = None
         values = [Parameter(name, value=getattr(move.gains, name)) for name in GAIN_NAMES]
         values.append(Parameter("payload_mass", value=float(move.payload_mass)))
         future = self.params.set_parameters(values)
@@ -287,6 +301,7 @@ class TaskSequencer(Node):
     def finish(self, error: str = "", reported: bool = False) -> None:
         """The goal's end: exactly one final status for it."""
         name, self.goal, self.task, self.waiting = self.goal, None, None, None
+        self.unsent_gains = None
         self.pending_goals = []
         if not reported:
             self.publish_status(name, "failed" if error else "succeeded", error)
@@ -307,6 +322,7 @@ class TaskSequencer(Node):
         self.traj_pub.publish(msg)
 
     def watchdog(self) -> None:
+        self.send_gains()
         if self.task is not None and self.waiting and time.monotonic() - self.progress_wall > self.stall_timeout:
             self.get_logger().error(f"stalled waiting for {self.waiting}")
             self.finish(f"no progress for {self.stall_timeout:.1f} s while waiting for {self.waiting[0]}")

@@ -1,0 +1,125 @@
+"""Intra-process delivery of the lockstep streams, for a graph whose nodes share one process
+and one executor (`irb1200 mission --inprocess`), in the spirit of rclcpp's intra-process
+communication, which rclpy lacks.
+
+Through DDS, every 1 kHz message costs the receiving node a take, a deserialization and an
+executor dispatch, and in one process there are about fifteen of them a tick. On this bus a
+message goes to the in-process readers by reference, in publication order, dispatched from
+one timer on the shared executor; it is also published through DDS whenever a reader
+outside the bus is matched (`ros2 topic echo`, another process's recorder), so the topics
+look the same from outside. Only topics whose one publisher is in the process belong here
+(STREAMS): an external publisher on them would not be heard by the bus readers.
+
+A reader must not keep a message past its callback, and a publisher may change a message once
+the callback that published it has returned: every delivery of a message is done before any
+message published after it is delivered.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Callable
+
+from rclpy.clock import Clock, ClockType
+
+from irb1200_control.nodes.common import CLOCK, ENCODER_STATES, FT_WRENCH, JOINT_COMMANDS, JOINT_STATES
+
+STREAMS = frozenset({CLOCK, JOINT_STATES, ENCODER_STATES, JOINT_COMMANDS, FT_WRENCH})
+# deliveries per executor turn: the executor serves goals, services and timers between
+DELIVERIES_PER_TURN = 200
+WAKE_PERIOD_S = 1e-6
+
+
+class DDS:
+    """The plain rclpy path, with the bus's interface: what a node uses when it has no bus."""
+
+    @staticmethod
+    def create_publisher(node, msg_type, topic: str, qos):
+        return node.create_publisher(msg_type, topic, qos)
+
+    @staticmethod
+    def create_subscription(node, msg_type, topic: str, callback: Callable, qos):
+        return node.create_subscription(msg_type, topic, callback, qos)
+
+    @staticmethod
+    def count_subscribers(node, topic: str) -> int:
+        return node.count_subscribers(topic)
+
+    @staticmethod
+    def carries(topic: str) -> bool:
+        return False
+
+
+class IntraPublisher:
+    """A node's publisher on a bus topic; `publish` as rclpy's."""
+
+    def __init__(self, bus: IntraProcess, publisher, topic: str):
+        self.bus = bus
+        self.publisher = publisher
+        self.topic = topic
+        self.readers = bus.readers.setdefault(topic, [])
+
+    def publish(self, msg) -> None:
+        if self.publisher.get_subscription_count():
+            self.publisher.publish(msg)
+        if self.readers:
+            self.bus.queue.extend((reader, msg) for reader in self.readers)
+            self.bus.wake()
+
+    def get_subscription_count(self) -> int:
+        return self.publisher.get_subscription_count() + len(self.readers)
+
+
+class IntraProcess:
+    def __init__(self):
+        self.readers: dict[str, list[Callable]] = {}
+        self.queue: deque[tuple[Callable, object]] = deque()
+        self.timer = None
+        self.woken = False
+
+    def attach(self, node) -> None:
+        """Dispatch from a timer of one node on the shared executor (call once). A timer, as
+        rclpy's EventsExecutor takes no guard conditions: armed on a publish, it fires at
+        the executor's next turn and is disarmed while the queue is being delivered."""
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.timer = node.create_timer(WAKE_PERIOD_S, self.dispatch, clock=steady)
+        self.timer.cancel()
+
+    def create_publisher(self, node, msg_type, topic: str, qos):
+        publisher = node.create_publisher(msg_type, topic, qos)
+        return IntraPublisher(self, publisher, topic) if topic in STREAMS else publisher
+
+    def create_subscription(self, node, msg_type, topic: str, callback: Callable, qos):
+        if topic not in STREAMS:
+            return node.create_subscription(msg_type, topic, callback, qos)
+        self.readers.setdefault(topic, []).append(callback)
+        return None
+
+    def count_subscribers(self, node, topic: str) -> int:
+        return node.count_subscribers(topic) + len(self.readers.get(topic, ()))
+
+    @staticmethod
+    def carries(topic: str) -> bool:
+        return topic in STREAMS
+
+    def wake(self) -> None:
+        if not self.woken:
+            if self.timer is None:
+                raise RuntimeError("IntraProcess.attach(node) was not called")
+            self.woken = True
+            self.timer.reset()
+
+    def dispatch(self) -> None:
+        """Deliver in order, including what the readers publish meanwhile, up to a turn's worth."""
+        self.timer.cancel()
+        self.woken = False
+        queue = self.queue
+        try:
+            for _ in range(DELIVERIES_PER_TURN):
+                if not queue:
+                    break
+                reader, msg = queue.popleft()
+                reader(msg)
+        finally:
+            if queue:
+                self.wake()

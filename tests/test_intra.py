@@ -1,0 +1,118 @@
+"""The intra-process bus (irb1200_control/nodes/intra.py): order, DDS for outside readers,
+reader counts, and the executor still serving its other work during a long chain."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+import rclpy
+from conftest import next_domain
+from irb1200_control.nodes.common import JOINT_COMMANDS, JOINT_STATES, STATE_QOS, TASK_STATUS
+from irb1200_control.nodes.intra import DELIVERIES_PER_TURN, IntraProcess
+from rclpy.clock import Clock, ClockType
+from rclpy.experimental import EventsExecutor
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+
+@pytest.fixture
+def graph():
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=next_domain())
+    executor = EventsExecutor(context=context)
+    bus = IntraProcess()
+    nodes = []
+
+    def node(name):
+        n = rclpy.create_node(name, context=context)
+        executor.add_node(n)
+        nodes.append(n)
+        return n
+
+    bus.attach(node("bus_owner"))
+    yield bus, node, executor
+    for n in nodes:
+        executor.remove_node(n)
+        n.destroy_node()
+    executor.shutdown(timeout_sec=0)
+    rclpy.shutdown(context=context)
+
+
+def spin_until(executor, done, timeout=10.0):
+    end = time.monotonic() + timeout
+    while not done() and time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.01)
+    return done()
+
+
+def state(tick: int) -> JointState:
+    msg = JointState()
+    msg.header.stamp.nanosec = tick
+    return msg
+
+
+def test_a_ping_pong_chain_keeps_publication_order_and_lets_timers_run(graph):
+    """Two nodes answering each other 3000 times: every message once, in order, to every
+    reader; a wall timer on the same executor keeps firing while the chain runs."""
+    bus, node, executor = graph
+    a, b = node("a"), node("b")
+    to_b = bus.create_publisher(a, JointState, JOINT_STATES, STATE_QOS)
+    to_a = bus.create_publisher(b, JointState, JOINT_COMMANDS, STATE_QOS)
+    seen_b, seen_a, watcher, timer_ticks = [], [], [], []
+    n = 3000
+
+    def on_b(msg):
+        seen_b.append(msg.header.stamp.nanosec)
+        to_a.publish(state(msg.header.stamp.nanosec))
+
+    def on_a(msg):
+        seen_a.append(msg.header.stamp.nanosec)
+        if msg.header.stamp.nanosec + 1 < n:
+            to_b.publish(state(msg.header.stamp.nanosec + 1))
+
+    bus.create_subscription(b, JointState, JOINT_STATES, on_b, STATE_QOS)
+    bus.create_subscription(a, JointState, JOINT_COMMANDS, on_a, STATE_QOS)
+    bus.create_subscription(b, JointState, JOINT_STATES, lambda m: watcher.append(m.header.stamp.nanosec), STATE_QOS)
+    steady = Clock(clock_type=ClockType.STEADY_TIME)
+    a.create_timer(0.001, lambda: timer_ticks.append(len(seen_a)), clock=steady)
+    assert DELIVERIES_PER_TURN < 3 * n  # the chain takes many executor turns
+    to_b.publish(state(0))
+    assert spin_until(executor, lambda: len(seen_a) == n)
+    assert seen_b == seen_a == watcher == list(range(n))
+    during = [k for k in timer_ticks if 0 < k < n]
+    assert len(during) >= 2, f"the timer fired at {timer_ticks[:10]} only"
+
+
+def test_a_reader_outside_the_bus_gets_the_stream_through_dds(graph):
+    bus, node, executor = graph
+    plant, outside = node("plant"), node("outside")
+    pub = bus.create_publisher(plant, JointState, JOINT_STATES, STATE_QOS)
+    local, remote = [], []
+    bus.create_subscription(plant, JointState, JOINT_STATES, lambda m: local.append(m.header.stamp.nanosec), STATE_QOS)
+    outside.create_subscription(JointState, JOINT_STATES, lambda m: remote.append(m.header.stamp.nanosec), STATE_QOS)
+    assert spin_until(executor, lambda: pub.get_subscription_count() == 2)
+    assert bus.count_subscribers(plant, JOINT_STATES) == 2
+    for k in range(50):
+        pub.publish(state(k))
+    assert spin_until(executor, lambda: len(remote) == 50 and len(local) == 50)
+    assert local == remote == list(range(50))
+
+
+def test_topics_outside_the_streams_stay_on_dds(graph):
+    bus, node, executor = graph
+    a, b = node("a"), node("b")
+    pub = bus.create_publisher(a, String, TASK_STATUS, STATE_QOS)
+    got = []
+    sub = bus.create_subscription(b, String, TASK_STATUS, lambda m: got.append(m.data), STATE_QOS)
+    assert sub is not None and not bus.carries(TASK_STATUS)
+    assert spin_until(executor, lambda: pub.get_subscription_count() == 1)
+    pub.publish(String(data="hello"))
+    assert spin_until(executor, lambda: got == ["hello"])
+
+
+def test_a_bus_without_an_executor_turn_refuses_to_queue():
+    bus = IntraProcess()
+    bus.readers[JOINT_STATES] = [lambda m: None]
+    with pytest.raises(RuntimeError, match="attach"):
+        bus.wake()
