@@ -1,7 +1,7 @@
 """Lockstep graph speed: the DDS floor, the tick period across processes and in one, the
 mission's real-time factor and start-up to the first tick, CPU per node. Prints a table, then one JSON line.
 
-    .venv/bin/python bench/graph_bench.py [--ticks 6000] [--skip-mission]
+    .venv/bin/python bench/graph_bench.py [--ticks 6000] [--skip-mission] [--missions N]
 """
 
 from __future__ import annotations
@@ -213,6 +213,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--ticks", type=int, default=6000)
     parser.add_argument("--skip-mission", action="store_true")
+    parser.add_argument("--missions", type=int, default=1, help="mission runs per mode (the median run is shown)")
     args = parser.parse_args()
     base = 60 + os.getpid() % 20
     result = {"floor": floor(args.ticks, base)}
@@ -221,8 +222,14 @@ def main() -> int:
     result["tick_separate"]["vs_floor"] = round(
         result["tick_separate"]["mean_ms"] / result["floor"]["three_hop_floor_ms"], 3)
     if not args.skip_mission:
-        result["mission_separate"] = mission(False, base + 1)
-        result["mission_inprocess"] = mission(True, base + 2)
+        runs = {"mission_separate": [], "mission_inprocess": []}
+        for _ in range(args.missions):  # alternating, so that both modes see the machine alike
+            runs["mission_separate"].append(mission(False, base + 1))
+            runs["mission_inprocess"].append(mission(True, base + 2))
+        for key, done in runs.items():
+            done.sort(key=lambda m: m["rtf_after_start"])
+            result[key] = dict(done[len(done) // 2], runs=[
+                {k: m[k] for k in ("rtf_after_start", "rtf_with_startup", "startup_to_first_tick_s")} for m in done])
     f = result["floor"]
     print(f"{'measure':42s} {'value':>12s}")
     print(f"{'2-process JointState round trip, median':42s} {f['median_ms']:9.3f} ms")
@@ -239,6 +246,10 @@ def main() -> int:
             print(f"{key + ': rtf after start':42s} {m['rtf_after_start']:9.3f}")
             print(f"{key + ': rtf with start-up':42s} {m['rtf_with_startup']:9.3f}")
             print(f"{key + ': start-up to first tick':42s} {m['startup_to_first_tick_s']:9.2f} s")
+            if len(m["runs"]) > 1:
+                spread = ", ".join(f"x{r['rtf_after_start']:.2f}/{r['startup_to_first_tick_s']:.1f} s"
+                                   for r in m["runs"])
+                print(f"{'  every run (rtf after start/start-up)':42s} {spread}")
             for node, cpu in m["cpu_s_per_node"].items():
                 print(f"{'  cpu ' + node:42s} {cpu:9.2f} s")
     print(json.dumps(result))

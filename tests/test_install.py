@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import re
 import signal
 import subprocess
@@ -73,3 +74,20 @@ def test_nodes_start_and_stop_cleanly(ros_env):
         out, err = proc.communicate(timeout=20)
         assert proc.returncode == 0, f"{exe} exited {proc.returncode}: {err}"
         assert "Traceback" not in err, f"{exe}: {err}"
+
+
+def test_discovery_profile_is_the_projects_unless_the_user_brings_one(monkeypatch):
+    from irb1200_control.nodes.common import use_discovery_profile
+
+    for var in ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE", "RMW_IMPLEMENTATION"):
+        monkeypatch.delenv(var, raising=False)
+    use_discovery_profile()
+    profile = Path(os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"])
+    assert profile.is_file() and "<initialAnnouncements>" in profile.read_text()
+    monkeypatch.setenv("FASTRTPS_DEFAULT_PROFILES_FILE", "/theirs.xml")
+    use_discovery_profile()
+    assert os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] == "/theirs.xml"
+    monkeypatch.delenv("FASTRTPS_DEFAULT_PROFILES_FILE")
+    monkeypatch.setenv("RMW_IMPLEMENTATION", "rmw_cyclonedds_cpp")
+    use_discovery_profile()
+    assert "FASTRTPS_DEFAULT_PROFILES_FILE" not in os.environ

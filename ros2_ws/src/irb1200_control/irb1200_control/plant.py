@@ -79,12 +79,14 @@ class Plant:
         self.tick = 0
         self.contact: PulleyContact | None = None  # set to simulate the belt contact
         self.holding = False  # the contact acts on the workpiece only while it is gripped
+        self.sensed = None  # (tick, holding, contact force) of the last F/T reading
 
     def reset(self, q: np.ndarray) -> None:
         self.q = np.array(q, dtype=float)
         self.v = np.zeros(self.n)
         self.tau = self.robot.gravload(self.q)
         self.tick = 0
+        self.sensed = None
 
     @property
     def time(self) -> float:
@@ -100,8 +102,9 @@ class Plant:
         return self.contact.update()
 
     def sense_contact(self) -> np.ndarray:
-        """The contact wrench at the current state (tool axes, about tool0): the F/T reading."""
-        self.contact_force(self.q, self.v)
+        """The contact wrench at the current state (tool axes, about tool0): the F/T reading.
+        The step from this state starts from the same contact force, so it is kept for it."""
+        self.sensed = (self.tick, self.holding, self.contact_force(self.q, self.v))
         return self.contact.wrench_tool
 
     def hold(self) -> None:
@@ -140,8 +143,9 @@ class Plant:
         qdd_kin = np.where(kin, (v_kin - self.v) / dt, 0.0)
         q, v = self.q.copy(), self.v.copy()
         tau_sum = np.zeros(self.n)
-        for _ in range(self.substeps):
-            fext = self.contact_force(q, v)
+        for substep in range(self.substeps):
+            fresh = substep > 0 or self.sensed is None or self.sensed[:2] != (self.tick, self.holding)
+            fext = self.contact_force(q, v) if fresh else self.sensed[2]
             qdd, tau_act = self.robot.accel_prescribed(q, v, tau_cmd, qdd_kin, effort, fext)
             tau_sum += tau_act
             v = v + qdd * h

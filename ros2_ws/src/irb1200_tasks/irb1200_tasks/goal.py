@@ -29,7 +29,7 @@ def goal_label(text: str) -> str:
 
 def run(args) -> int:
     import rclpy
-    from irb1200_control.nodes.common import EVENT_QOS, TASK_GOAL, TASK_STATUS, spin_nodes
+    from irb1200_control.nodes.common import EVENT_QOS, TASK_GOAL, TASK_STATUS, spin_nodes, use_discovery_profile
     from rclpy.node import Node
     from std_msgs.msg import String
 
@@ -66,6 +66,7 @@ def run(args) -> int:
                 outcome["code"] = EXIT[status["state"]]
                 done.set()
 
+    use_discovery_profile()
     rclpy.init()
     node = GoalClient()
     try:

@@ -164,8 +164,9 @@ def make_client_node(progress: Progress, goal: str, **node_options):
 
 def run_separate(args, bag: Path, progress: Progress, stop: threading.Event) -> int:
     import rclpy
-    from irb1200_control.nodes.common import spin_nodes
+    from irb1200_control.nodes.common import spin_nodes, use_discovery_profile
 
+    use_discovery_profile()  # for this process and the node processes it starts
     params = node_parameters(args, bag)
     procs: dict[str, subprocess.Popen] = {}
     log_dir = Path(args.log_dir) if args.log_dir else None

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 import threading
+import time
 
 import rclpy
 from builtin_interfaces.msg import Time
@@ -13,6 +15,7 @@ from rclpy.experimental import EventsExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
 
 # Topics (DESIGN.md §5)
 CLOCK = "/clock"
@@ -71,18 +74,28 @@ def default_to_sim_time(node) -> None:
         node.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, True)])
 
 
-def spin_nodes(nodes, stop: threading.Event | None = None, timeout_sec: float = 0.1) -> None:
+def spin_nodes(nodes, stop: threading.Event | None = None, timeout_sec: float = 0.1, batch_period: float = 0.0) -> None:
     """Spin until SIGINT/SIGTERM or `stop`.
 
     EventsExecutor dispatches about 5x faster than SingleThreadedExecutor here; its spin()
-    busy-loops and ignores SIGINT in this rclpy, so spin_once with a timeout instead."""
+    busy-loops and ignores SIGINT in this rclpy, so spin_once with a timeout instead.
+    batch_period > 0: sleep that long, then handle everything that came meanwhile, for a node
+    off the lockstep chain that reads 1 kHz streams (one wake per message costs its process
+    about twice the CPU of a batch)."""
     executor = EventsExecutor()
     for node in nodes:
         executor.add_node(node)
     stop = stop or threading.Event()
     try:
         while rclpy.ok() and not stop.is_set():
-            executor.spin_once(timeout_sec=timeout_sec)
+            if batch_period > 0.0:
+                time.sleep(batch_period)
+                # a marker queued behind what is there now: spinning until it has run takes all of that
+                marker = Future()
+                executor.create_task(lambda marker=marker: marker.set_result(None))
+                executor.spin_until_future_complete(marker)
+            else:
+                executor.spin_once(timeout_sec=timeout_sec)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
@@ -91,9 +104,25 @@ def spin_nodes(nodes, stop: threading.Event | None = None, timeout_sec: float = 
         executor.shutdown(timeout_sec=0.0)
 
 
+def use_discovery_profile() -> None:
+    """Fast DDS with the project's participant profile (config/fastdds.xml: announce for 3 s,
+    so that nodes started together find each other at once), unless the user has a profile
+    of their own or another RMW. Call before rclpy.init; child processes inherit it."""
+    if os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") != "rmw_fastrtps_cpp":
+        return
+    if "FASTRTPS_DEFAULT_PROFILES_FILE" in os.environ or "FASTDDS_DEFAULT_PROFILES_FILE" in os.environ:
+        return
+    from irb1200_description.params import share_dir
+
+    profile = share_dir() / "config" / "fastdds.xml"
+    if profile.is_file():
+        os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(profile)
+
+
 def init_ros(args=None) -> threading.Event:
     """rclpy.init without rclpy's signal handlers (they would stop the context mid-callback):
     SIGINT and SIGTERM set the returned event, and the node finishes cleanly."""
+    use_discovery_profile()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
@@ -102,8 +131,8 @@ def init_ros(args=None) -> threading.Event:
 
 
 def run_node(node_class, args=None) -> int:
-    """`main()` of a node executable: init, spin, clean shutdown on SIGINT or SIGTERM; a bad
-    parameter is one line on stderr and exit code 1."""
+    """`main()` of a node executable: init, spin (in batches if the node has a `batch_period`),
+    clean shutdown on SIGINT or SIGTERM; a bad parameter is one line on stderr and exit code 1."""
     from rclpy.exceptions import ParameterException
 
     stop = init_ros(args)
@@ -114,7 +143,7 @@ def run_node(node_class, args=None) -> int:
         except (ValueError, ParameterException) as err:
             print(f"{node_class.__name__}: error: {err}", file=sys.stderr)
             return 1
-        spin_nodes([node], stop)
+        spin_nodes([node], stop, batch_period=getattr(node, "batch_period", 0.0))
     finally:
         if node is not None:
             node.destroy_node()

@@ -55,6 +55,9 @@ class PayloadEstimatorNode(Node):
         window = declare(self, "window", 201, "Savitzky-Golay window, samples")
         tau = declare(self, "lowpass_tau", 0.01, "low-pass time constant, s")
         self.samples = declare(self, "samples", 0, "samples used in the regression (0: every tick)")
+        self.batch_period = declare(
+            self, "batch_period", 0.005, "s between batches of input when run alone (0: each message as it comes)"
+        )
         self.robot = Robot(p)
         self.estimator = PayloadEstimator(self.robot, 1.0 / rate, model, smoother, window, tau)
         self.dt_ns = round(1e9 / rate)

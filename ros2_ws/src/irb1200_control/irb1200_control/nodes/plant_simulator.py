@@ -77,6 +77,10 @@ class PlantSimulator(Node):
             "TOPIC=N entries: start ticking once each topic has N readers (e.g. a bag recorder among them)",
         )
         self.start_gate = parse_gate(gate)
+        self.start_grace = declare(
+            self, "start_grace", 0.3, "wall seconds from every reader being there to the first tick"
+        )
+        self.ready_since: float | None = None
         reach = declare(self, "gripper_reach", 0.002, "grip succeeds within this distance of the workpiece top, m")
         if self.rtf < 0:
             raise ValueError("real_time_factor must be >= 0")
@@ -187,7 +191,12 @@ class PlantSimulator(Node):
         self.last_supervise = now
         if self.phase == STARTING:
             ready = all(self.bus.count_subscribers(self, topic) >= n for topic, n in self.start_gate)
-            if ready and (self.count_publishers(JOINT_COMMANDS) >= 1 or self.bus.carries(JOINT_COMMANDS)):
+            ready = ready and (self.count_publishers(JOINT_COMMANDS) >= 1 or self.bus.carries(JOINT_COMMANDS))
+            # this node sees its own readers matched; the links between the others (encoder ->
+            # controller, controller -> this node's reader as the controller sees it) match
+            # moments later, and a first state lost on one of them would be answered by no one
+            self.ready_since = (self.ready_since or now) if ready else None
+            if ready and now - self.ready_since >= self.start_grace:
                 self.get_logger().info(f"every reader is there: first tick {self.plant.tick}")
                 self.phase = RUNNING
                 self.pace_origin = (now, self.plant.tick)

@@ -85,6 +85,9 @@ def guarded(callback):
     return wrapper
 
 
+GAINS_RETRY_S = 1.0  # wall seconds before an unanswered parameter request is sent again
+
+
 def trajectory_msg(joint_names, start_tick: int, dt_ns: int, traj) -> JointTrajectory:
     msg = JointTrajectory()
     msg.joint_names = list(joint_names)
@@ -140,7 +143,8 @@ class TaskSequencer(Node):
         self.task = None  # its generator
         self.waiting = None  # what the running action waits for: ("move", end_tick) | ("grip", bool) | ("params",)
         self.pending_goals: list[str] = []
-        self.unsent_gains: Move | None = None  # a move whose gains wait for the controller's parameter services
+        self.unsent_gains: Move | None = None  # a move whose gains the controller has not confirmed yet
+        self.gains_request = None  # (future, wall time sent) of the request in flight
         self.progress_wall = time.monotonic()
 
     # -- inputs --------------------------------------------------------------------
@@ -269,20 +273,32 @@ class TaskSequencer(Node):
         self.send_gains()
 
     def send_gains(self) -> None:
-        """A request sent before the service is matched (a restarted controller) would be lost."""
+        """Set the move's gains on the controller. A request sent before the service is matched
+        (a restarted controller) is lost, and a killed controller's service stays in the
+        graph until its lease ends, so an unanswered request is sent again (setting the same
+        gains twice is harmless)."""
         move = self.unsent_gains
-        if move is None or not self.params.services_are_ready():
+        if move is None:
+            return
+        if self.gains_request is not None:
+            future, sent = self.gains_request
+            if time.monotonic() - sent < GAINS_RETRY_S:
+                return
+            self.gains_request = None  # first: cancelling runs its done callback
+            future.cancel()
+        if not self.params.services_are_ready():
             return  # the watchdog tries again
-        self.unsent_gains = None
         values = [Parameter(name, value=getattr(move.gains, name)) for name in GAIN_NAMES]
         values.append(Parameter("payload_mass", value=float(move.payload_mass)))
         future = self.params.set_parameters(values)
+        self.gains_request = (future, time.monotonic())
         future.add_done_callback(lambda f: self.on_gains_set(f, move))
 
     @guarded
     def on_gains_set(self, future, move: Move) -> None:
-        if self.task is None:
-            return
+        if self.task is None or self.gains_request is None or future is not self.gains_request[0]:
+            return  # a request given up on, or the goal is over
+        self.unsent_gains = self.gains_request = None
         results = future.result().results if future.result() is not None else []
         failed = [r.reason for r in results if not r.successful]
         if not results or failed:
@@ -301,7 +317,7 @@ class TaskSequencer(Node):
     def finish(self, error: str = "", reported: bool = False) -> None:
         """The goal's end: exactly one final status for it."""
         name, self.goal, self.task, self.waiting = self.goal, None, None, None
-        self.unsent_gains = None
+        self.unsent_gains = self.gains_request = None
         self.pending_goals = []
         if not reported:
             self.publish_status(name, "failed" if error else "succeeded", error)
