@@ -172,7 +172,8 @@ JSON_VALUES = st.recursive(JSON_SCALARS, lambda inner: st.lists(inner, max_size=
 # out of range for every number option (payload included: 0 kg is a valid payload)
 BAD_NUMBERS = st.sampled_from([math.nan, math.inf, -math.inf, -1.0, -1e-9, 1e300, -1e300]) | st.none() | st.text(
     max_size=8).filter(lambda t: t not in ("estimate", "none")) | st.booleans() | st.lists(st.floats(), max_size=2)
-TEXT = st.text(alphabet=st.characters(blacklist_characters="\x00"), max_size=60)
+# what a std_msgs/String can carry: UTF-8, so no lone surrogates (and no NUL)
+TEXT = st.text(alphabet=st.characters(blacklist_categories=("Cs",), blacklist_characters="\x00"), max_size=60)
 
 
 def _wrong_name(name: str, how: int) -> str:
