@@ -201,8 +201,10 @@ class TaskSequencer(Node):
             self.publish_status(goal.task, "rejected", f"busy with {self.goal}")
             return
         if self.position is None:
-            self.pending_goals.append(text)  # no state yet: start when the plant's first tick arrives
-            self.publish_status(goal.task, "accepted", "waiting for the first joint state")
+            # no state yet: start (and say so) when the plant's first tick arrives, so that a
+            # goal sent during start-up gets the statuses one sent later gets
+            self.pending_goals.append(text)
+            self.get_logger().info(f"{goal.task}: waiting for the first joint state")
             self.goal = goal.task
             return
         self.start_goal(text)
