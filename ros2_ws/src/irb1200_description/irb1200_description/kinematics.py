@@ -31,6 +31,13 @@ def rotz(t: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
+def _rotz_all(c: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """rotz over arrays of cosines and sines of the angles: (..., 3, 3)."""
+    R = np.zeros(c.shape + (3, 3))
+    R[..., 0, 0], R[..., 0, 1], R[..., 1, 0], R[..., 1, 1], R[..., 2, 2] = c, -s, s, c, 1.0
+    return R
+
+
 def rotx(t: float) -> np.ndarray:
     c, s = math.cos(t), math.sin(t)
     return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
@@ -266,6 +273,7 @@ class Kinematics:
                 arms.append(np.stack([q1, wrap(phi2 - np.pi / 2), wrap(psi + self.beta)], axis=1))
                 reach.append(inside)
         arm = np.stack(arms, axis=1)  # (N, 4, 3)
+        reachable = np.stack(reach, axis=1)  # (N, 4)
         R36 = np.swapaxes(self._rotations(arm), -1, -2) @ R[:, None]  # (N, 4, 3, 3)
         s5 = np.hypot(R36[..., 0, 2], R36[..., 1, 2])
         c5 = R36[..., 2, 2]
@@ -275,11 +283,11 @@ class Kinematics:
             for sign in (1.0, -1.0)
         ]
         raw = np.concatenate([np.repeat(arm, 2, axis=1), np.stack(wrists, axis=2).reshape(-1, 8, 3)], axis=2)
-        valid = np.repeat(np.stack(reach, axis=1), 2, axis=1)
+        valid = np.repeat(reachable, 2, axis=1)
         proper = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max(axis=(1, 2)) <= 1e-6
         proper &= np.linalg.det(R) >= 0
         finite = np.isfinite(Ts).all(axis=(1, 2))
-        generic = finite & proper & (rho > 1e-12) & ~((s5 < 1e-10) & np.stack(reach, axis=1)).any(axis=1)
+        generic = finite & proper & (rho > 1e-12) & ~((s5 < 1e-10) & reachable).any(axis=1)
         return raw, valid, generic
 
     def _rotations(self, qs: np.ndarray) -> np.ndarray:
@@ -287,10 +295,7 @@ class Kinematics:
         R = np.broadcast_to(np.eye(3), qs.shape[:-1] + (3, 3))
         for i in range(qs.shape[-1]):
             th = qs[..., i] + self.p.offset[i]
-            c, s = np.cos(th), np.sin(th)
-            Rz = np.zeros(qs.shape[:-1] + (3, 3))
-            Rz[..., 0, 0], Rz[..., 0, 1], Rz[..., 1, 0], Rz[..., 1, 1], Rz[..., 2, 2] = c, -s, s, c, 1.0
-            R = R @ Rz @ self._rx[i]
+            R = R @ _rotz_all(np.cos(th), np.sin(th)) @ self._rx[i]
         return R
 
     def _reproduce_all(self, qs: np.ndarray, Ts: np.ndarray, tol: float) -> np.ndarray:
@@ -302,9 +307,7 @@ class Kinematics:
             th = qs[..., i] + self.p.offset[i]
             c, s = np.cos(th), np.sin(th)
             p = p + (R @ np.stack([a[i] * c, a[i] * s, np.full_like(c, d[i])], axis=-1)[..., None])[..., 0]
-            Rz = np.zeros(qs.shape[:-1] + (3, 3))
-            Rz[..., 0, 0], Rz[..., 0, 1], Rz[..., 1, 0], Rz[..., 1, 1], Rz[..., 2, 2] = c, -s, s, c, 1.0
-            R = R @ Rz @ self._rx[i]
+            R = R @ _rotz_all(c, s) @ self._rx[i]
         position_ok = np.abs(p - Ts[:, None, :3, 3]).max(axis=-1) < tol
         E = np.swapaxes(Ts[:, None, :3, :3], -1, -2) @ R  # the rotation error, as rotation_error
         w = np.stack([E[..., 2, 1] - E[..., 1, 2], E[..., 0, 2] - E[..., 2, 0], E[..., 1, 0] - E[..., 0, 1]], axis=-1)

@@ -228,8 +228,7 @@ def run_inprocess(args, bag: Path, progress: Progress, stop: threading.Event) ->
             # a separate-process run
             options = {"events_executor": True} if cls is BagRecorder else {"intra_process": bus}
             nodes.append(cls(parameter_overrides=overrides, **options))
-            if len(nodes) == 1:
-                bus.attach(nodes[0])
+        bus.attach(nodes[0])  # before the first spin: nothing is published on the bus until then
         nodes.append(make_client_node(progress, goal_text(args)))
         spin_nodes(nodes, stop)
         # what was published in the last callbacks is still on its way to the recorder

@@ -56,7 +56,6 @@ class IntraPublisher:
     def __init__(self, bus: IntraProcess, publisher, topic: str):
         self.bus = bus
         self.publisher = publisher
-        self.topic = topic
         self.readers = bus.readers.setdefault(topic, [])
 
     def publish(self, msg) -> None:
