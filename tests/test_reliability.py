@@ -92,6 +92,7 @@ class Probe:
         self.statuses: list[dict] = []
         self.states: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self.plant: list[str] = []  # /plant/status messages
+        self.plant_ticks: list[int] = []  # the plant's tick when it sent each of them
         self.trajectories = 0  # non-empty references sent to the controller
 
         def on_state(msg):
@@ -103,8 +104,11 @@ class Probe:
         self.node.create_subscription(String, TASK_STATUS, lambda m: self.statuses.append(json.loads(m.data)),
                                       EVENT_QOS)
         self.node.create_subscription(JointState, JOINT_STATES, on_state, STATE_QOS)
-        self.node.create_subscription(DiagnosticStatus, PLANT_STATUS, lambda m: self.plant.append(m.message),
-                                      LATCHED_QOS)
+        def on_plant_status(msg):
+            self.plant.append(msg.message)
+            self.plant_ticks.append(int(next(kv.value for kv in msg.values if kv.key == "tick")))
+
+        self.node.create_subscription(DiagnosticStatus, PLANT_STATUS, on_plant_status, LATCHED_QOS)
         self.node.create_subscription(JointTrajectory, TRAJECTORY, on_trajectory, EVENT_QOS)
         self.executor = EventsExecutor()
         self.executor.add_node(self.node)
@@ -318,21 +322,25 @@ def test_killed_node_brakes_the_arm_and_a_restart_resumes(graph, victim):
     probe.spin_for(0.4)
     start = len(probe.statuses)
     nodes.kill(victim)
-    t_kill = max(probe.states)
+    t_kill = max(probe.states)  # the plant is at this tick or later: nothing answers it now
     assert np.abs(probe.states[t_kill][1]).max() > 0.1, "the arm was not moving"
     pick = probe.wait_final("pick", start, 10)
     assert pick["state"] == "failed" and "braking" in pick["reason"], pick
-    probe.spin_for(0.5)
-    after = sorted(t for t in probe.states if t > t_kill)
+    t_brake = next(t for m, t in zip(probe.plant, probe.plant_ticks, strict=True) if m.startswith("braking"))
+    assert t_brake >= t_kill, "braked before the kill"
+    # the braking plant publishes its held ticks at wall-clock pace; wait for 0.3 s of them
+    # (a late DDS repair can hold this reader back a while: the plant's ticks say what happened)
+    probe.spin_until(lambda: max(probe.states) >= t_brake + 300, 10, "the braking plant's states")
+    after = sorted(t for t in probe.states if t > t_brake)
     still = [t for t in after if not np.any(probe.states[t][1])]
-    assert still, "the joints never stopped"
-    print(f"\n{victim} killed at tick {t_kill}: speeds zero from tick {still[0]} ({still[0] - t_kill} ms of sim "
-          f"time later), the task: {pick['reason']!r}")
-    assert still[0] <= t_kill + 100, "joint speeds not zero within 0.1 s of sim time"
-    assert still == after[after.index(still[0]):], "moved again while braking"
+    assert still == after, "moved while braking"
+    print(f"\n{victim} killed at tick {t_kill}, brake at tick {t_brake}: speeds zero from tick {still[0]} "
+          f"({still[0] - t_brake} ms of sim time later), the task: {pick['reason']!r}")
+    assert still[0] <= t_brake + 100, "joint speeds not zero within 0.1 s of sim time"
     q = np.array([probe.states[t][0] for t in still])
     assert np.abs(q - q[0]).max() == 0.0
-    assert any(m.startswith("braking") for m in probe.plant)
+    if t_brake in probe.states:  # stopped where the last command took it
+        assert np.array_equal(probe.states[t_brake][0], q[0])
     assert nodes.procs["plant_simulator"].poll() is None
 
     nodes.start(victim)  # the graph comes back without restarting the plant
