@@ -45,10 +45,6 @@ MISSIONS = {
     "payload_5kg": ("--payload-mass", "5.0", "--inprocess"),
     "no_friction": ("--belt-friction", "0.0", "--inprocess"),
 }
-# Known bug, pinned by test_graph.py's strict xfail: without a payload model the hybrid
-# polish diverges (NaN command at ~14.1 s), the plant brakes and the mission fails after the
-# laser task, whose tracking is what that run is for.
-KNOWN_FAILING = {"no_payload_model"}
 ROUNDS = [["torque"], ["torque_inprocess", "torque_twin"], ["angle", "rate"], ["known_payload", "no_payload_model"],
           ["payload_0.5kg", "payload_5kg"], ["no_friction"]]
 
@@ -68,6 +64,5 @@ def missions(tmp_path_factory) -> dict[str, Path]:
             bags[name] = out / "bag"
         for name, proc in procs.items():
             out, _ = proc.communicate(timeout=300)
-            expected = 1 if name in KNOWN_FAILING else 0
-            assert proc.returncode == expected, f"mission {name} exited {proc.returncode}:\n{out[-4000:]}"
+            assert proc.returncode == 0, f"mission {name} exited {proc.returncode}:\n{out[-4000:]}"
     return bags

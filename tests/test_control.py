@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from irb1200_control.encoder import Quantizer
 from irb1200_control.laws import Gains, JointController, Reference
-from irb1200_control.plant import EFFORT, POSITION, VELOCITY, Command, CommandError, Gripper, Plant
+from irb1200_control.plant import EFFORT, POSITION, VELOCITY, Command, CommandError, Gripper, Plant, PulleyContact
 from irb1200_control.state_estimation import LowPassDifferentiator, VelocityObserver
 from irb1200_description import trajectory as tr
 from irb1200_description.model import Robot
@@ -213,3 +213,55 @@ def test_controller_stop_starts_from_the_running_reference(robot, pick_traj):
     ctrl.set_reference(Reference(100, pick_traj.q, pick_traj.qd, pick_traj.qdd, gains))
     assert ctrl.stop(0.008, 0.1, issued=300)
     assert np.any(ctrl.reference.qd[1] != 0.0) and np.all(ctrl.reference.qd[2:] == 0.0)
+
+
+@pytest.mark.parametrize("angle_deg", [-45.0, 45.0])
+def test_hybrid_law_presses_with_the_reference_force_under_an_unmodelled_payload(angle_deg):
+    """The arm holds the 2 kg workpiece 1 mm off the pulley at either end of the polishing
+    arc; the controller's model carries no payload. At -45 deg the weight presses the
+    workpiece on by ~14 N, more than the 5 N asked for: the law must pull. At +45 deg the
+    weight pulls it off: the approach must still reach the pulley."""
+    from irb1200_tasks.planning import Planner
+
+    plant_robot = Robot()
+    plant_robot.attach_payload(plant_robot.params.payload.mass)
+    plant = Plant(plant_robot, DT)
+    plant.contact = PulleyContact(plant_robot)
+    plant.holding = True
+    ctrl_robot = Robot()
+    planner = Planner(ctrl_robot)
+    pose, normal, *_ = planner.polish_geometry()
+    touching = float(ctrl_robot.params.cell["pulley"]["radius"]) + 0.5 * ctrl_robot.params.payload.diameter
+    theta = math.radians(angle_deg)
+    q0 = ctrl_robot.ikine(pose(theta, touching + 0.001), ctrl_robot.ikine(planner.poses["polish"]))
+    plant.reset(q0)
+    gravity = ctrl_robot.params.robot.gravity
+    # the weight's share towards the pulley (the normal points away from its axis)
+    weight_on = -plant_robot.params.payload.mass * float(np.asarray(gravity) @ normal(theta))
+    assert abs(weight_on) > 10.0 and np.sign(weight_on) == -np.sign(angle_deg)
+
+    n_ticks = 1500
+    hold = np.tile(q0, (n_ticks, 1))
+    zeros = np.zeros_like(hold)
+    gains = Gains(law="hybrid", force_reference=5.0)
+    ctrl = JointController(ctrl_robot, DT)
+    ctrl.set_reference(Reference(0, hold, zeros, zeros, gains))
+    quantize = Quantizer(STEP)
+    forces = []
+    while plant.tick < n_ticks - 1:
+        ctrl.wrench[:] = plant.sense_contact()
+        forces.append(float(plant_robot.kin.fkine(plant.q)[:3, :3] @ ctrl.wrench[:3] @ normal(theta)))
+        ctrl.observe(plant.tick, quantize(plant.q))
+        plant.step(ctrl.command(plant.tick))
+    forces = np.array(forces)
+    touching = np.flatnonzero(forces > 0.0)
+    assert len(touching), "never reached the pulley"
+    first = int(touching[0])
+    ramp_down = n_ticks - 1 - round(gains.force_ramp / DT)
+    settled = forces[800:ramp_down]
+    print(f"\n{angle_deg:+.0f} deg: weight towards the pulley {weight_on:+.1f} N; first contact at {first} ms, "
+          f"then {forces[first:ramp_down].min():.3f}-{forces[first:ramp_down].max():.3f} N; from 0.8 s "
+          f"{settled.mean():.3f} N ({settled.min():.3f}-{settled.max():.3f})")
+    assert first < 800
+    assert np.all(forces[first:ramp_down] > 0.0), "the workpiece left the pulley"
+    assert np.abs(settled - 5.0).max() <= 0.25

@@ -132,12 +132,19 @@ def test_identified_payload_tracks_like_the_true_one(missions):
     assert none > 2 * identified
 
 
-@pytest.mark.xfail(strict=True, reason="known bug: without a payload model the hybrid polish diverges, the "
-                   "controller's command turns NaN, the plant brakes and the mission fails")
-def test_mission_without_payload_model_succeeds(missions):
-    statuses = load_run(missions["no_payload_model"]).statuses
-    final = [s for s in statuses if s["task"] == "mission" and s["state"] in ("succeeded", "failed")]
+def test_polishing_without_a_payload_model_keeps_the_contact(missions):
+    """The controller's model lacks the 2 kg workpiece: its weight's share along the contact
+    normal (up to +-14 N over the arc, changing at up to ~20 N/s) is the force loop's to
+    reject, with a lag of about rate / force_ki = 0.7 N; the contact must hold throughout."""
+    run = load_run(missions["no_payload_model"])
+    final = [s for s in run.statuses if s["task"] == "mission" and s["state"] in ("succeeded", "failed")]
     assert final[-1]["state"] == "succeeded", final[-1]
+    polish = metrics(run)["polish"]
+    print(f"\nno payload model: {polish}")
+    assert polish["contact"]
+    assert polish["force_rms_error_n"] <= 1.0
+    assert 3.0 <= polish["force_min_n"] and polish["force_peak_n"] <= 7.0
+    assert abs(polish["arc_min_deg"] + 45.0) <= 2.0 and abs(polish["arc_max_deg"] - 45.0) <= 2.0
 
 
 @pytest.mark.parametrize("name", ["torque", "no_friction"])

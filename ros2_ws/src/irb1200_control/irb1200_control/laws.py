@@ -10,13 +10,15 @@ Laws (DESIGN.md §5), chosen per trajectory segment:
           operational-space form). Joints 1-3 by torque, the wrist position-driven on its
           reference (it holds the tool orientation; the tiny wrist inertias make torque
           control there all noise and no benefit). Along the contact normal n (from the
-          pulley axis, known from the cell, to the workpiece centre): approach at
-          `approach_speed` until the measured force passes `contact_threshold`, then force
-          control, f = F_d + force_kp e_F + force_ki int e_F, with damping; the reference
-          force ramps from contact to `force_reference` over `force_ramp` and back to zero
-          over the segment's last `force_ramp`. In the tangent plane: Cartesian computed
-          torque (kp, kd) on the reference path; the measured tangential (friction) force
-          is cancelled. Feedback: quantized angles and the wrist F/T wrench.
+          pulley axis, known from the cell, to the workpiece centre): the distance from the
+          axis follows a ramp towards the pulley at `approach_speed` (kp, kd) until the
+          measured force passes `contact_threshold`, then force control, f = F_d +
+          force_kp e_F + force_ki int e_F (a pull as well as a push: a load the model lacks
+          may press harder than F_d), with damping; the reference force ramps from contact
+          to `force_reference` over `force_ramp` and back to zero over the segment's last
+          `force_ramp`. In the tangent plane: Cartesian computed torque (kp, kd) on the
+          reference path; the measured tangential (friction) force is cancelled. Feedback:
+          quantized angles and the wrist F/T wrench.
 Feedback is the quantized angle only (and the F/T wrench for hybrid); velocity comes from
 `state_estimation`.
 """
@@ -216,14 +218,15 @@ class HybridForceLaw:
         axis = p.cell_vector("pulley", "axis")
         self.pulley_axis = axis / np.linalg.norm(axis)
         self.com_in_tool = p.payload.com_in_tool
-        # in contact the normal speed is read off the (exact) force rate rather than the
-        # encoders: 0.1 deg steps make the observer's speed far too noisy for the damping
+        # in contact, the normal speed is -dF/dt / contact_stiffness
         self.contact_stiffness = float(p.cell["pulley"]["contact_stiffness"])
         self.frame = robot.tool_id
         self.reset()
 
     def reset(self) -> None:
         self.contact_tick: int | None = None
+        self.approach_distance: float | None = None  # the ramp's distance from the pulley axis, m
+        self.approach_effort = 0.0  # the approach's mean feedback acceleration along the normal, m/s^2
         self.contact_force = 0.0
         self.integral = 0.0
         self.push = 0.0  # the force the robot presses with, N (for the torque)
@@ -266,26 +269,40 @@ class HybridForceLaw:
         xdd_d = J_d @ ref.qdd[k] + drift_d
         rel = x - self.pulley_centre
         radial = rel - (rel @ self.pulley_axis) * self.pulley_axis
-        n = radial / np.linalg.norm(radial)
+        distance = float(np.linalg.norm(radial))
+        n = radial / distance
         P = np.eye(3) - np.outer(n, n)
         f = R @ wrench_tool[:3]  # measured contact force on the workpiece, world axes
         f_n = float(f @ n)
-        # feed-forward the whole path acceleration (sliding on the circle needs v^2/r along
-        # the normal); feed back position errors only in the tangent plane
-        a = xdd_d + P @ (g.kd * (xd_d - xd) + g.kp * (x_d - x))
+        # feed back position errors in the tangent plane only
+        a = P @ (xdd_d + g.kd * (xd_d - xd) + g.kp * (x_d - x))
         v_n = float(xd @ n)
         if self.contact_tick is None and f_n > g.contact_threshold:
             self.contact_tick, self.contact_force = k, f_n
         if self.contact_tick is None:
-            a += n * g.normal_damping * (-g.approach_speed - v_n)  # towards the pulley
+            # towards the pulley on a distance ramp, not a speed: a load the model lacks
+            # (the workpiece unmodelled) then costs a lag of load / kp, not a drift away
+            self.approach_distance = distance if self.approach_distance is None else (
+                self.approach_distance - g.approach_speed * self.dt)
+            feedback = g.kp * (self.approach_distance - distance) + g.kd * (-g.approach_speed - v_n)
+            # what holding the ramp takes (averaged over the damping's time constant) carries
+            # on once in contact: the force loop then starts from the load it was balancing
+            self.approach_effort += g.normal_damping * self.dt * (feedback - self.approach_effort)
+            v_t = P @ xd_d
+            a += n * (feedback - (v_t @ v_t) / distance)  # on the circle of this distance at the path's speed
             self.push = 0.0
         else:
+            # the whole path acceleration, sliding on the circle's v^2/r along the normal included
+            a += n * (float(xdd_d @ n) + self.approach_effort)
             f_d, f_d_rate = self.force_reference(k, ref, g)
             err = f_d - f_n
             self.integral += err * self.dt
-            self.push = max(0.0, f_d + g.force_kp * err + g.force_ki * self.integral)
-            rate = 0.0 if self.last_force is None else (f_n - self.last_force) / self.dt
-            # damp the normal speed relative to the one the force ramp asks for (v_n = -dF/dt / k)
+            self.push = f_d + g.force_kp * err + g.force_ki * self.integral
+            # the normal speed from the exact force rate while touching (v_n = -dF/dt / k; the
+            # encoders' 0.1 deg steps make it far too noisy), from the encoders when not
+            touching = f_n > 0.0 and self.last_force is not None and self.last_force > 0.0
+            rate = (f_n - self.last_force) / self.dt if touching else -self.contact_stiffness * v_n
+            # damp the normal speed relative to the one the force ramp asks for
             a += n * (g.normal_damping * (rate - f_d_rate) / self.contact_stiffness)
         self.last_force = f_n
         self.normal = n
