@@ -296,7 +296,8 @@ def test_busy_goal_is_rejected_and_abort_stops_within_10_ms(graph, controller):
     pick = probe.wait_final("pick", start, 10)
     assert abort["state"] == "succeeded" and pick["state"] == "failed" and pick["reason"] == "aborted"
     probe.spin_until(lambda: probe.plant[-1].startswith("paused"), 10, "the hold to end")
-    probe.spin_for(0.3)
+    t_paused = probe.plant_ticks[-1]
+    probe.spin_until(lambda: max(probe.states) >= t_paused, 10, "the states up to the hold's end")
     t_abort = round(abort["stamp"] * 1000)  # the tick the sequencer was at when it stopped the goal
     speed_at_abort = np.abs(probe.states[t_abort][1]).max()
     later = sorted(t for t in probe.states if t >= t_abort + 10)
