@@ -321,16 +321,18 @@ def test_killed_node_brakes_the_arm_and_a_restart_resumes(graph, victim):
     probe.send("pick")
     probe.wait_running("pick")
     probe.spin_for(0.4)
-    start = len(probe.statuses)
+    start, plant_start = len(probe.statuses), len(probe.plant)
     nodes.kill(victim)
     t_kill = max(probe.states)  # the plant is at this tick or later: nothing answers it now
     assert np.abs(probe.states[t_kill][1]).max() > 0.1, "the arm was not moving"
     pick = probe.wait_final("pick", start, 10)
     assert pick["state"] == "failed" and "braking" in pick["reason"], pick
-    t_brake = next(t for m, t in zip(probe.plant, probe.plant_ticks, strict=True) if m.startswith("braking"))
+    t_brake = next(t for m, t in zip(probe.plant[plant_start:], probe.plant_ticks[plant_start:], strict=True)
+                   if m.startswith("braking"))
     assert t_brake >= t_kill, "braked before the kill"
-    # the braking plant publishes its held ticks at wall-clock pace; wait for 0.3 s of them
-    # (a late DDS repair can hold this reader back a while: the plant's ticks say what happened)
+    # the braking plant publishes its held ticks at wall-clock pace; wait for 0.3 s of them.
+    # Its first write after a reader's process died can block ~1 s (measured 1.0016 s: Fast
+    # DDS checks the dead process's shared-memory port, healthy_check_timeout_ms = 1000)
     probe.spin_until(lambda: max(probe.states) >= t_brake + 300, 10, "the braking plant's states")
     after = sorted(t for t in probe.states if t > t_brake)
     still = [t for t in after if not np.any(probe.states[t][1])]
