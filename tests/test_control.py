@@ -219,8 +219,8 @@ def test_controller_stop_starts_from_the_running_reference(robot, pick_traj):
 def test_hybrid_law_presses_with_the_reference_force_under_an_unmodelled_payload(angle_deg):
     """The arm holds the 2 kg workpiece 1 mm off the pulley at either end of the polishing
     arc; the controller's model carries no payload. At -45 deg the weight presses the
-    workpiece on by ~14 N, more than the 5 N asked for: the law must pull. At +45 deg the
-    weight pulls it off: the approach must still reach the pulley."""
+    workpiece on by ~14 N, more than the 5 N asked for: the law must hold it back. At +45 deg
+    the weight pulls it off: the approach must still reach the pulley."""
     from irb1200_tasks.planning import Planner
 
     plant_robot = Robot()
@@ -231,9 +231,8 @@ def test_hybrid_law_presses_with_the_reference_force_under_an_unmodelled_payload
     ctrl_robot = Robot()
     planner = Planner(ctrl_robot)
     pose, normal, *_ = planner.polish_geometry()
-    touching = float(ctrl_robot.params.cell["pulley"]["radius"]) + 0.5 * ctrl_robot.params.payload.diameter
     theta = math.radians(angle_deg)
-    q0 = ctrl_robot.ikine(pose(theta, touching + 0.001), ctrl_robot.ikine(planner.poses["polish"]))
+    q0 = ctrl_robot.ikine(pose(theta, planner.polish_reach() + 0.001), ctrl_robot.ikine(planner.poses["polish"]))
     plant.reset(q0)
     gravity = ctrl_robot.params.robot.gravity
     # the weight's share towards the pulley (the normal points away from its axis)
@@ -243,7 +242,8 @@ def test_hybrid_law_presses_with_the_reference_force_under_an_unmodelled_payload
     n_ticks = 1500
     hold = np.tile(q0, (n_ticks, 1))
     zeros = np.zeros_like(hold)
-    gains = Gains(law="hybrid", force_reference=5.0)
+    force = float(ctrl_robot.params.tasks["polish"]["force"])
+    gains = Gains(law="hybrid", force_reference=force)
     ctrl = JointController(ctrl_robot, DT)
     ctrl.set_reference(Reference(0, hold, zeros, zeros, gains))
     quantize = Quantizer(STEP)
@@ -254,9 +254,9 @@ def test_hybrid_law_presses_with_the_reference_force_under_an_unmodelled_payload
         ctrl.observe(plant.tick, quantize(plant.q))
         plant.step(ctrl.command(plant.tick))
     forces = np.array(forces)
-    touching = np.flatnonzero(forces > 0.0)
-    assert len(touching), "never reached the pulley"
-    first = int(touching[0])
+    in_contact = np.flatnonzero(forces > 0.0)
+    assert len(in_contact), "never reached the pulley"
+    first = int(in_contact[0])
     ramp_down = n_ticks - 1 - round(gains.force_ramp / DT)
     settled = forces[800:ramp_down]
     print(f"\n{angle_deg:+.0f} deg: weight towards the pulley {weight_on:+.1f} N; first contact at {first} ms, "
@@ -264,4 +264,4 @@ def test_hybrid_law_presses_with_the_reference_force_under_an_unmodelled_payload
           f"{settled.mean():.3f} N ({settled.min():.3f}-{settled.max():.3f})")
     assert first < 800
     assert np.all(forces[first:ramp_down] > 0.0), "the workpiece left the pulley"
-    assert np.abs(settled - 5.0).max() <= 0.25
+    assert np.abs(settled - force).max() <= 0.25

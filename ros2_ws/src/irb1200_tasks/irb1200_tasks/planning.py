@@ -157,19 +157,20 @@ class Planner:
 
         return pose, normal, u0, w0, along
 
+    def polish_reach(self) -> float:
+        """Centre-to-axis distance at which the workpiece touches the pulley."""
+        p = self.robot.params
+        return float(p.cell["pulley"]["radius"]) + 0.5 * p.payload.diameter
+
     def polish_radius(self) -> float:
         """Centre-to-axis distance under the polishing force: touching distance minus F / k."""
         p = self.robot.params
-        pulley = p.cell["pulley"]
-        reach = float(pulley["radius"]) + 0.5 * p.payload.diameter
-        return reach - float(p.tasks["polish"]["force"]) / float(pulley["contact_stiffness"])
+        return self.polish_reach() - float(p.tasks["polish"]["force"]) / float(p.cell["pulley"]["contact_stiffness"])
 
     def polish_approach(self, q: np.ndarray, duration: float | None = None) -> tr.JointTrajectory:
         pose, *_ = self.polish_geometry()
         cfg = self.robot.params.tasks["polish"]
-        pulley = self.robot.params.cell["pulley"]
-        reach = float(pulley["radius"]) + 0.5 * self.robot.params.payload.diameter
-        T = pose(0.0, reach + float(cfg["standoff"]))
+        T = pose(0.0, self.polish_reach() + float(cfg["standoff"]))
         # a straight line from the laser would cut through the pulley: come in from the side,
         # along the pulley axis, the workpiece clear of the pulley's width until the last leg
         axis = self.robot.params.cell_vector("pulley", "axis")
