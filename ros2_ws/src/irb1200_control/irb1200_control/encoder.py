@@ -13,3 +13,9 @@ class Quantizer:
 
     def __call__(self, q: np.ndarray) -> np.ndarray:
         return np.round(np.asarray(q, dtype=float) / self.step) * self.step
+
+    def values(self, q) -> list[float]:
+        """The same quantization of a short sequence (a JointState's six angles) on Python
+        floats, where numpy's per-call cost exceeds the arithmetic; both round half to even."""
+        step = self.step
+        return [round(x / step) * step for x in q]

@@ -12,6 +12,7 @@ which limits were hit. `effort` in the state is the torque each joint actually e
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -37,24 +38,26 @@ class Command:
     @classmethod
     def from_arrays(cls, n: int, position, velocity, effort) -> Command:
         """Decode JointState-style arrays: each may be empty (unused) or length n; for every
-        joint exactly one of the three holds a finite number (NaN marks "not this interface")."""
-        stacked = np.full((len(INTERFACES), n), np.nan)
-        for row, (name, arr) in enumerate(zip(INTERFACES, (position, velocity, effort), strict=True)):
+        joint exactly one of the three holds a finite number (NaN marks "not this interface").
+        Plain Python: a JointState's arrays arrive as array.array, and numpy's per-call cost
+        is more than the checks of six joints."""
+        arrays = (position, velocity, effort)
+        for name, arr in zip(INTERFACES, arrays, strict=True):
             if len(arr) == 0:
                 continue
             if len(arr) != n:
                 raise CommandError(f"{name} has {len(arr)} values for {n} joints")
-            stacked[row] = arr
-            if np.isinf(stacked[row]).any():
+            if any(map(math.isinf, arr)):
                 raise CommandError(f"{name} holds an infinite value")
-        finite = np.isfinite(stacked)
-        count = finite.sum(axis=0)
-        if (count != 1).any():
-            j = int(np.argmax(count != 1))
-            what = "no finite value" if count[j] == 0 else "values on several interfaces"
-            raise CommandError(f"joint {j + 1} has {what}")
-        interface = np.argmax(finite, axis=0)
-        return cls(interface, stacked[interface, np.arange(n)])
+        used = [(row, arr) for row, arr in enumerate(arrays) if len(arr)]
+        interface, value = [0] * n, [0.0] * n
+        for j in range(n):
+            found = [(row, arr[j]) for row, arr in used if math.isfinite(arr[j])]
+            if len(found) != 1:
+                what = "no finite value" if not found else "values on several interfaces"
+                raise CommandError(f"joint {j + 1} has {what}")
+            interface[j], value[j] = found[0]
+        return cls(np.array(interface), np.array(value, dtype=float))
 
 
 @dataclass
@@ -73,6 +76,8 @@ class Plant:
         self.substeps = substeps
         self.q_min, self.q_max = r.q_min, r.q_max
         self.v_max, self.tau_max = r.v_max, r.tau_max
+        self._q_min, self._q_max = r.q_min.tolist(), r.q_max.tolist()
+        self._v_max, self._tau_max = r.v_max.tolist(), r.tau_max.tolist()
         self.q = np.zeros(self.n)
         self.v = np.zeros(self.n)
         self.tau = robot.gravload(self.q)  # at rest the servos hold gravity
@@ -114,57 +119,80 @@ class Plant:
         self.tick += 1
 
     def step(self, cmd: Command) -> StepReport:
-        """Integrate one tick under `cmd`; the state is untouched if the command is bad."""
-        if cmd.interface.shape != (self.n,) or not np.all(np.isfinite(cmd.value)):
+        """Integrate one tick under `cmd`; the state is untouched if the command is bad.
+        The per-joint logic runs on Python floats (cheaper than numpy for six joints); the
+        dynamics on Pinocchio."""
+        n, dt = self.n, self.dt
+        interface, value = cmd.interface.tolist(), cmd.value.tolist()
+        if len(interface) != n or len(value) != n or not all(map(math.isfinite, value)):
             raise CommandError("command must hold one finite value per joint")
+        if not all(kind in _KINDS for kind in interface):
+            raise CommandError(f"command interfaces must be {POSITION}, {VELOCITY} or {EFFORT}, got {interface}")
         report = StepReport()
-        dt = self.dt
-        effort = cmd.interface == EFFORT
-        pos = cmd.interface == POSITION
-        vel = cmd.interface == VELOCITY
+        q0, v0 = self.q.tolist(), self.v.tolist()
+        v_max, tau_max = self._v_max, self._tau_max
+        effort = [kind == EFFORT for kind in interface]
         # kinematic joints: the velocity they will have over this tick
-        v_kin = np.zeros(self.n)
-        v_kin[pos] = (cmd.value[pos] - self.q[pos]) / dt
-        v_kin[vel] = cmd.value[vel]
-        kin = ~effort
-        over = kin & (np.abs(v_kin) > self.v_max)
-        if over.any():
-            v_kin[over] = np.clip(v_kin[over], -self.v_max[over], self.v_max[over])
-            report.limited.append("speed:" + ",".join(str(j + 1) for j in np.flatnonzero(over)))
-        tau_cmd = np.zeros(self.n)
-        tau_cmd[effort] = cmd.value[effort]
-        sat = effort & (np.abs(tau_cmd) > self.tau_max)
-        if sat.any():
-            tau_cmd[sat] = np.clip(tau_cmd[sat], -self.tau_max[sat], self.tau_max[sat])
-            report.limited.append("torque:" + ",".join(str(j + 1) for j in np.flatnonzero(sat)))
+        v_kin, tau_cmd, over, sat = [0.0] * n, [0.0] * n, [], []
+        for j, (kind, x) in enumerate(zip(interface, value, strict=True)):
+            if kind == EFFORT:
+                if abs(x) > tau_max[j]:
+                    x = math.copysign(tau_max[j], x)
+                    sat.append(j)
+                tau_cmd[j] = x
+                continue
+            vk = (x - q0[j]) / dt if kind == POSITION else x
+            if abs(vk) > v_max[j]:
+                vk = math.copysign(v_max[j], vk)
+                over.append(j)
+            v_kin[j] = vk
+        if over:
+            report.limited.append(_limit("speed", over))
+        if sat:
+            report.limited.append(_limit("torque", sat))
         h = dt / self.substeps
         # kinematic joints move at v_kin through the tick (so a position command is met
         # exactly); the dynamic joints feel the tick-average acceleration of that change
-        qdd_kin = np.where(kin, (v_kin - self.v) / dt, 0.0)
+        qdd_kin = [0.0 if e else (vk - v) / dt for e, vk, v in zip(effort, v_kin, v0, strict=True)]
+        kin = [j for j in range(n) if not effort[j]]
+        v_kin_kin = [v_kin[j] for j in kin]
         q, v = self.q.copy(), self.v.copy()
-        tau_sum = np.zeros(self.n)
+        tau_sum = np.zeros(n)
         for substep in range(self.substeps):
             fresh = substep > 0 or self.sensed is None or self.sensed[:2] != (self.tick, self.holding)
             fext = self.contact_force(q, v) if fresh else self.sensed[2]
             qdd, tau_act = self.robot.accel_prescribed(q, v, tau_cmd, qdd_kin, effort, fext)
             tau_sum += tau_act
-            v = v + qdd * h
-            v[kin] = v_kin[kin]
-            q = q + v * h
+            v += qdd * h
+            v[kin] = v_kin_kin
+            q += v * h
         self.tau = tau_sum / self.substeps
         # speed and joint limits on the dynamic joints
-        fast = effort & (np.abs(v) > self.v_max)
-        if fast.any():
-            v[fast] = np.clip(v[fast], -self.v_max[fast], self.v_max[fast])
-            report.limited.append("speed:" + ",".join(str(j + 1) for j in np.flatnonzero(fast)))
-        out = (q < self.q_min) | (q > self.q_max)
-        if out.any():
-            q[out] = np.clip(q[out], self.q_min[out], self.q_max[out])
-            v[out] = 0.0
-            report.limited.append("position:" + ",".join(str(j + 1) for j in np.flatnonzero(out)))
-        self.q, self.v = q, v
+        qs, vs = q.tolist(), v.tolist()
+        fast, out = [], []
+        for j in range(n):
+            if effort[j] and abs(vs[j]) > v_max[j]:
+                vs[j] = math.copysign(v_max[j], vs[j])
+                fast.append(j)
+            if not self._q_min[j] <= qs[j] <= self._q_max[j]:
+                qs[j] = min(max(qs[j], self._q_min[j]), self._q_max[j])
+                vs[j] = 0.0
+                out.append(j)
+        if fast:
+            report.limited.append(_limit("speed", fast))
+        if out:
+            report.limited.append(_limit("position", out))
+        self.q, self.v = np.array(qs), np.array(vs)
         self.tick += 1
         return report
+
+
+_KINDS = (POSITION, VELOCITY, EFFORT)
+
+
+def _limit(kind: str, joints: list[int]) -> str:
+    """A StepReport entry: the limit and the joints (1-based) that hit it."""
+    return kind + ":" + ",".join(str(j + 1) for j in joints)
 
 
 class Gripper:
@@ -225,6 +253,10 @@ class PulleyContact:
         self.half_height = 0.5 * p.payload.height
         self.normal_force = 0.0
         self.wrench_tool = np.zeros(6)  # [force; torque] on the workpiece, tool axes, about tool0
+        # the external forces Pinocchio takes, one per joint: only body 6's is ever set
+        self.fext = pin.StdVec_Force()
+        for _ in range(robot.model.njoints):
+            self.fext.append(pin.Force.Zero())
 
     def clear(self) -> None:
         self.normal_force = 0.0
@@ -265,8 +297,5 @@ class PulleyContact:
         oMi = data.oMi[6]
         f_local = oMi.rotation.T @ force
         t_local = oMi.rotation.T @ cross(point - oMi.translation, force)
-        fext = pin.StdVec_Force()
-        for _ in range(model.njoints):
-            fext.append(pin.Force.Zero())
-        fext[6] = pin.Force(f_local, t_local)
-        return fext
+        self.fext[6] = pin.Force(f_local, t_local)
+        return self.fext

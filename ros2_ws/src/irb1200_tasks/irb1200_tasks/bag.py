@@ -34,6 +34,7 @@ from pathlib import Path
 
 import yaml
 import zstandard
+from irb1200_control.cdr import leading_stamp_ns
 from mcap.exceptions import McapError
 from mcap.reader import SeekingReader
 from mcap.records import Channel, Header, Message, Schema
@@ -594,35 +595,52 @@ def recover(path: str | os.PathLike) -> BagInfo:
 # Log time of messages taken in batches
 
 
-def clock_message_ns(cdr: bytes) -> int:
-    """The time in a serialized rosgraph_msgs/Clock (CDR: 4-byte header, int32 sec, uint32 nanosec)."""
-    endian = "<" if cdr[1] & 1 else ">"
-    sec, nanosec = struct.unpack_from(endian + "iI", cdr, 4)
-    return sec * 1_000_000_000 + nanosec
+STAMP_TYPES = ("std_msgs/Header", "builtin_interfaces/Time")
+
+
+def opens_with_stamp(type_name: str) -> bool:
+    """Whether a message type's first field is a std_msgs/Header or a builtin_interfaces/Time
+    (rosgraph_msgs/Clock): then its serialized form opens with that stamp."""
+    for line in _interface_file(type_name, ".msg").read_text().splitlines():
+        line = line.split("#", 1)[0].strip()
+        if line:
+            return line.split()[0] in STAMP_TYPES
+    return False
 
 
 class LogClock:
-    """The node clock's reading at each message's reception, for messages taken in batches.
+    """Log times for messages taken in batches (DESIGN.md §7).
 
-    The recorder takes messages in batches (waking the executor per message costs more than the
-    message), so "now" at take time would be up to a batch late. On wall time the middleware's
-    reception stamp is exactly the node clock at reception. On sim time the node clock then read
-    the last /clock message received before the message, so /clock is merged, in reception
-    order, with the data.
+    On sim time a message's log time is its own stamp where it opens with one (a header's stamp,
+    /clock's time): exact and deterministic whatever the rate of /clock. Other messages get the
+    node clock at their reception. The recorder takes messages in batches (waking the executor
+    per message costs more than the message), so "now" at take time would be up to a batch late:
+    on wall time the middleware's reception stamp is exactly the node clock at reception; on sim
+    time the node clock then read the last /clock message received before the message, so /clock
+    is merged, in reception order, with the data. Per channel, log times never go backwards.
     """
 
     def __init__(self, sim_time: bool, now_ns: Callable[[], int]):
         self.sim_time = sim_time
         self._now_ns = now_ns
         self._sim_ns: int | None = None
+        self._last: dict[int, int] = {}
 
     def on_clock(self, cdr: bytes) -> None:
-        self._sim_ns = clock_message_ns(cdr)
+        self._sim_ns = leading_stamp_ns(cdr)
 
     def stamp(self, received_ns: int) -> int:
+        """The node clock at a message's reception."""
         if self.sim_time:
             return self._now_ns() if self._sim_ns is None else self._sim_ns
         return received_ns or self._now_ns()
+
+    def log_time(self, channel: int, received_ns: int, stamped_cdr: bytes | None = None) -> int:
+        """A message's log time on `channel`; stamped_cdr: the message, if it opens with a stamp."""
+        own = leading_stamp_ns(stamped_cdr) if stamped_cdr is not None and self.sim_time else 0
+        t = max(own or self.stamp(received_ns), self._last.get(channel, 0))
+        self._last[channel] = t
+        return t
 
 
 # ----------------------------------------------------------------------------------------

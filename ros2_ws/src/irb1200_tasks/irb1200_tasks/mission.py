@@ -1,9 +1,15 @@
 """`irb1200 mission`: start the whole graph, record it, run the mission, shut down.
 
 Every node runs as its own process (the executables `ros2 run` starts), or with
---inprocess all in this process on one executor. The plant does not tick until every
-recorded topic has all its readers, the bag recorder among them, so a recording starts at
-tick 0 every time; the exit code is 0 only when the mission succeeded.
+--inprocess all in this process on one executor, the 1 kHz streams on the intra-process
+bus (the recorder too: it serializes them itself). The plant does not
+tick until every recorded topic has all its readers, the bag recorder among them, so a
+recording starts at tick 0 every time; the exit code is 0 only when the mission succeeded.
+
+On a machine with two CPUs or more the lockstep chain (plant, encoder, controller: three
+hops a tick, one after the other) is pinned to one CPU and everything else to the others
+(--no-pin leaves the scheduler alone): handing a message to a process on the same core is
+much cheaper than waking one on another, and the chain never waits for a core the recorder holds.
 """
 
 from __future__ import annotations
@@ -40,6 +46,7 @@ GRAPH_READERS = {
     "/payload/status": 1,  # task_sequencer
     "/ft_sensor/wrench": 1,  # joint_controller
 }
+CHAIN = ("plant_simulator", "encoder_quantizer", "joint_controller")
 FINAL_STATES = ("succeeded", "failed", "rejected")
 EXIT_INTERRUPTED = 130
 
@@ -162,18 +169,50 @@ def make_client_node(progress: Progress, goal: str, **node_options):
     return MissionClient()
 
 
+def cpu_sets(pin: bool) -> tuple[set[int], set[int]] | None:
+    """(the chain's CPU, everyone else's) when pinning applies: at least two CPUs to use."""
+    cpus = sorted(os.sched_getaffinity(0))
+    if not pin or len(cpus) < 2:
+        return None
+    return {cpus[0]}, set(cpus[1:])
+
+
+def start_process(name: str, params: dict, log_dir: Path | None, cpus: set[int] | None) -> subprocess.Popen:
+    out = open(log_dir / f"{name}.log", "w") if log_dir else subprocess.DEVNULL  # noqa: SIM115
+    # the affinity is set in the child before it starts, so every thread it makes inherits it
+    pin = (lambda: os.sched_setaffinity(0, cpus)) if cpus else None
+    return subprocess.Popen([executable(name), *ros_args(params[name])], stdout=out, stderr=out, preexec_fn=pin)
+
+
+def stop_processes(procs: dict[str, subprocess.Popen]) -> None:
+    """Producers first so the recorder sees everything, the recorder last."""
+    order = ("task_sequencer", "payload_estimator", "joint_controller", "encoder_quantizer", "plant_simulator",
+             "bag_recorder")
+    for name in order:
+        proc = procs.get(name)
+        if proc and proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+            try:
+                proc.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+
+
 def run_separate(args, bag: Path, progress: Progress, stop: threading.Event) -> int:
     import rclpy
     from irb1200_control.nodes.common import spin_nodes, use_discovery_profile
 
     use_discovery_profile()  # for this process and the node processes it starts
     params = node_parameters(args, bag)
+    pinning = cpu_sets(args.pin)
     procs: dict[str, subprocess.Popen] = {}
     log_dir = Path(args.log_dir) if args.log_dir else None
     try:
         for name in EXECUTABLES:
-            out = open(log_dir / f"{name}.log", "w") if log_dir else subprocess.DEVNULL  # noqa: SIM115
-            procs[name] = subprocess.Popen([executable(name), *ros_args(params[name])], stdout=out, stderr=out)
+            cpus = (pinning[0] if name in CHAIN else pinning[1]) if pinning else None
+            procs[name] = start_process(name, params, log_dir, cpus)
+        if pinning:
+            os.sched_setaffinity(0, pinning[1])
         rclpy.init(signal_handler_options=_no_signal_handlers())
         client = make_client_node(progress, goal_text(args))
         watcher = threading.Thread(target=_watch, args=(procs, progress, stop), daemon=True)
@@ -181,16 +220,7 @@ def run_separate(args, bag: Path, progress: Progress, stop: threading.Event) -> 
         spin_nodes([client], stop)
         client.destroy_node()
     finally:
-        # stop producers first so the recorder sees everything, the recorder last
-        for name in ("task_sequencer", "payload_estimator", "joint_controller", "encoder_quantizer", "plant_simulator",
-                     "bag_recorder"):
-            proc = procs.get(name)
-            if proc and proc.poll() is None:
-                proc.send_signal(signal.SIGINT)
-                try:
-                    proc.wait(timeout=20)
-                except subprocess.TimeoutExpired:
-                    proc.kill()
+        stop_processes(procs)
         if rclpy.ok():
             rclpy.shutdown()
     return 0
@@ -198,7 +228,7 @@ def run_separate(args, bag: Path, progress: Progress, stop: threading.Event) -> 
 
 def run_inprocess(args, bag: Path, progress: Progress, stop: threading.Event) -> int:
     import rclpy
-    from irb1200_control.nodes.common import spin_nodes
+    from irb1200_control.nodes.common import spin_nodes, use_discovery_profile
     from irb1200_control.nodes.encoder_quantizer import EncoderQuantizer
     from irb1200_control.nodes.intra import IntraProcess
     from irb1200_control.nodes.joint_controller import JointControllerNode
@@ -217,30 +247,29 @@ def run_inprocess(args, bag: Path, progress: Progress, stop: threading.Event) ->
         "task_sequencer": TaskSequencer,
         "bag_recorder": BagRecorder,
     }
+    use_discovery_profile()
     params = node_parameters(args, bag)
+    saved_affinity = os.sched_getaffinity(0)
+    pinning = cpu_sets(args.pin)
+    if pinning:
+        os.sched_setaffinity(0, pinning[0])  # one executor: one core; DDS's threads stay near it
     rclpy.init(signal_handler_options=_no_signal_handlers())
     nodes = []
     bus = IntraProcess()  # the 1 kHz streams between these nodes skip DDS
     try:
         for name, cls in classes.items():
             overrides = [Parameter(k, value=v) for k, v in params[name].items()]
-            # the recorder reads through DDS, so the bag holds the bytes DDS carries, as in
-            # a separate-process run
-            options = {"events_executor": True} if cls is BagRecorder else {"intra_process": bus}
-            nodes.append(cls(parameter_overrides=overrides, **options))
+            nodes.append(cls(parameter_overrides=overrides, intra_process=bus))
         bus.attach(nodes[0])  # before the first spin: nothing is published on the bus until then
         nodes.append(make_client_node(progress, goal_text(args)))
-        spin_nodes(nodes, stop)
-        # what was published in the last callbacks is still on its way to the recorder
-        landed = threading.Event()
-        threading.Timer(0.3, landed.set).start()
-        spin_nodes(nodes, landed)
+        spin_nodes(nodes, stop, drain=True)  # the recorder gets what the last callbacks published
     finally:
         for node in reversed(nodes):
             if isinstance(node, BagRecorder):
                 node.close()  # finalize the bag
             node.destroy_node()
         rclpy.shutdown()
+        os.sched_setaffinity(0, saved_affinity)
     return 0
 
 
@@ -349,5 +378,7 @@ def add_commands(commands) -> None:
     parser.add_argument("--belt-friction", type=float, help="belt friction coefficient on the plant (default: config)")
     parser.add_argument("--real-time-factor", type=float, default=0.0, help="0 = as fast as possible")
     parser.add_argument("--inprocess", action="store_true", help="all nodes in this process on one executor")
+    parser.add_argument("--no-pin", dest="pin", action="store_false",
+                        help="do not pin the lockstep chain to one CPU and the other nodes to the others")
     parser.add_argument("--log-dir", help="write each node's output to DIR/<node>.log")
     parser.set_defaults(func=run)

@@ -10,6 +10,7 @@ import time
 
 import rclpy
 from builtin_interfaces.msg import Time
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.parameter import Parameter
@@ -74,14 +75,17 @@ def default_to_sim_time(node) -> None:
         node.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, True)])
 
 
-def spin_nodes(nodes, stop: threading.Event | None = None, timeout_sec: float = 0.1, batch_period: float = 0.0) -> None:
+def spin_nodes(nodes, stop: threading.Event | None = None, timeout_sec: float = 0.1, batch_period: float = 0.0,
+               drain: bool = False) -> None:
     """Spin until SIGINT/SIGTERM or `stop`.
 
     EventsExecutor dispatches about 5x faster than SingleThreadedExecutor here; its spin()
     busy-loops and ignores SIGINT in this rclpy, so spin_once with a timeout instead.
     batch_period > 0: sleep that long, then handle everything that came meanwhile, for a node
     off the lockstep chain that reads 1 kHz streams (one wake per message costs its process
-    about twice the CPU of a batch)."""
+    about twice the CPU of a batch).
+    drain: once stopped, wait until every reader has what the nodes published, and handle
+    what reached these nodes meanwhile (a graph in one process recording itself)."""
     executor = EventsExecutor()
     for node in nodes:
         executor.add_node(node)
@@ -90,18 +94,30 @@ def spin_nodes(nodes, stop: threading.Event | None = None, timeout_sec: float = 
         while rclpy.ok() and not stop.is_set():
             if batch_period > 0.0:
                 time.sleep(batch_period)
-                # a marker queued behind what is there now: spinning until it has run takes all of that
-                marker = Future()
-                executor.create_task(lambda marker=marker: marker.set_result(None))
-                executor.spin_until_future_complete(marker)
+                run_queued(executor)
             else:
                 executor.spin_once(timeout_sec=timeout_sec)
+        if drain and rclpy.ok():
+            for node in nodes:
+                for publisher in node.publishers:
+                    publisher.wait_for_all_acked(Duration(seconds=DRAIN_TIMEOUT_S))
+            run_queued(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         for node in nodes:
             executor.remove_node(node)
         executor.shutdown(timeout_sec=0.0)
+
+
+DRAIN_TIMEOUT_S = 5.0
+
+
+def run_queued(executor) -> None:
+    """Handle everything queued on the executor now: a marker queued behind it is done last."""
+    marker = Future()
+    executor.create_task(lambda: marker.set_result(None))
+    executor.spin_until_future_complete(marker)
 
 
 def use_discovery_profile() -> None:

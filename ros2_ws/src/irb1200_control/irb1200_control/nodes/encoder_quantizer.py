@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
+import array
 import math
 
-import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
@@ -29,7 +29,7 @@ class EncoderQuantizer(Node):
         self.out.header.frame_id = msg.header.frame_id
         if self.out.name != msg.name:
             self.out.name = list(msg.name)
-        self.out.position = self.quantize(np.asarray(msg.position)).tolist()
+        self.out.position = array.array("d", self.quantize.values(msg.position))
         self.pub.publish(self.out)
 
 

@@ -12,6 +12,9 @@ then holds for `settle_time`. A stamped stop (the sequencer's abort) is at rest
 
 from __future__ import annotations
 
+import array
+import math
+
 import numpy as np
 from geometry_msgs.msg import WrenchStamped
 from irb1200_description import params as params_mod
@@ -22,6 +25,7 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
+from irb1200_control.cdr import leading_stamp_ns, wrench_stamped_values
 from irb1200_control.laws import GAIN_NAMES, Gains, JointController, Reference
 from irb1200_control.nodes.common import (
     ENCODER_STATES,
@@ -41,6 +45,10 @@ from irb1200_control.nodes.common import (
 )
 from irb1200_control.nodes.intra import DDS, IntraProcess
 from irb1200_control.plant import EFFORT, POSITION, VELOCITY
+
+WRENCH_TICKS = 128  # F/T readings kept (the answer waits for its tick's reading: one or two ticks)
+NAN = math.nan
+EMPTY = array.array("d")
 
 GAIN_DESCRIPTIONS = {
     "law": "control law: angle | rate | torque | hybrid",
@@ -85,10 +93,17 @@ class JointControllerNode(Node):
         bus.create_subscription(self, JointState, ENCODER_STATES, self.on_state, STATE_QOS)
         self.create_subscription(JointTrajectory, TRAJECTORY, self.on_trajectory, EVENT_QOS)
         self.create_subscription(WrenchStamped, PAYLOAD_ESTIMATE, self.on_payload, LATCHED_QOS)
-        bus.create_subscription(self, WrenchStamped, FT_WRENCH, self.on_wrench, STATE_QOS)
+        # the F/T reading matters to the hybrid law only: through DDS it is taken as CDR bytes
+        # and decoded when the law asks for it (WrenchStamped's five nested messages cost
+        # more to build every tick than the reading is worth outside polishing)
+        if intra_process is not None and intra_process.carries(FT_WRENCH):
+            bus.create_subscription(self, WrenchStamped, FT_WRENCH, self.on_wrench, STATE_QOS)
+        else:
+            self.create_subscription(WrenchStamped, FT_WRENCH, self.on_wrench_cdr, STATE_QOS, raw=True)
         self.create_subscription(WrenchStamped, FORCE_REFERENCE, self.on_force_reference, EVENT_QOS)
-        # F/T readings by tick: the hybrid law answers a tick only with that tick's reading
-        self.wrenches: dict[int, np.ndarray] = {}
+        # F/T readings of the last WRENCH_TICKS ticks, by tick % WRENCH_TICKS: the hybrid law
+        # answers a tick only with that tick's reading
+        self.wrenches: list[tuple[int, list[float]] | None] = [None] * WRENCH_TICKS
         self.cmd = JointState()
         self.cmd.name = self.joint_names
         self.latest_tick: int | None = None
@@ -122,22 +137,31 @@ class JointControllerNode(Node):
 
     # -- inputs --------------------------------------------------------------------
     def on_state(self, msg: JointState) -> None:
-        if list(msg.name) != self.joint_names or len(msg.position) != len(self.joint_names):
+        if msg.name != self.joint_names or len(msg.position) != len(self.joint_names):
             self.get_logger().error(f"ignoring encoder state with joints {list(msg.name)[:8]}")
             return
         tick = stamp_tick(msg.header.stamp, self.dt_ns)
-        self.core.observe(tick, np.asarray(msg.position))
+        self.core.observe(tick, np.array(msg.position))
         self.latest_tick = tick
         self.answer()
 
     def on_wrench(self, msg: WrenchStamped) -> None:
         f, t = msg.wrench.force, msg.wrench.torque
-        tick = stamp_tick(msg.header.stamp, self.dt_ns)
-        self.wrenches[tick] = np.array([f.x, f.y, f.z, t.x, t.y, t.z])
-        for old in [k for k in self.wrenches if k < tick - 100]:
-            del self.wrenches[old]
+        self.keep_wrench(stamp_tick(msg.header.stamp, self.dt_ns), [f.x, f.y, f.z, t.x, t.y, t.z])
+
+    def on_wrench_cdr(self, data: bytes) -> None:
+        self.keep_wrench(round(leading_stamp_ns(data) / self.dt_ns), data)
+
+    def keep_wrench(self, tick: int, reading: list[float] | bytes) -> None:
+        self.wrenches[tick % WRENCH_TICKS] = (tick, reading)
         if self.waiting_for_wrench and tick == self.latest_tick:
             self.answer()
+
+    def wrench_of(self, tick: int) -> list[float] | None:
+        entry = self.wrenches[tick % WRENCH_TICKS]
+        if entry is None or entry[0] != tick:
+            return None
+        return wrench_stamped_values(entry[1]) if isinstance(entry[1], bytes) else entry[1]
 
     def on_force_reference(self, msg: WrenchStamped) -> None:
         """A user's force reference: its normal force (force.z, frame "contact") for later segments."""
@@ -192,19 +216,22 @@ class JointControllerNode(Node):
     def answer(self) -> None:
         ref = self.core.reference
         if ref is not None and ref.gains.law == "hybrid" and ref.covers(self.latest_tick):
-            wrench = self.wrenches.get(self.latest_tick)
+            wrench = self.wrench_of(self.latest_tick)
             self.waiting_for_wrench = wrench is None
             if wrench is None:
                 return  # answered from on_wrench when this tick's reading arrives
-            self.core.wrench = wrench
+            self.core.wrench[:] = wrench
         cmd = self.core.command(self.latest_tick)
         tick_stamp(self.latest_tick, self.dt_ns, self.cmd.header.stamp)
         if cmd is None:
-            self.cmd.position, self.cmd.velocity, self.cmd.effort = [], [], []
+            self.cmd.position, self.cmd.velocity, self.cmd.effort = EMPTY, EMPTY, EMPTY
             self.held_latest = True
         else:
-            for field, iface in (("position", POSITION), ("velocity", VELOCITY), ("effort", EFFORT)):
-                setattr(self.cmd, field, np.where(cmd.interface == iface, cmd.value, np.nan).tolist())
+            # per joint, its interface's array holds the value and the others NaN
+            pairs = list(zip(cmd.interface.tolist(), cmd.value.tolist(), strict=True))
+            self.cmd.position = array.array("d", [x if i == POSITION else NAN for i, x in pairs])
+            self.cmd.velocity = array.array("d", [x if i == VELOCITY else NAN for i, x in pairs])
+            self.cmd.effort = array.array("d", [x if i == EFFORT else NAN for i, x in pairs])
             self.held_latest = False
         self.cmd_pub.publish(self.cmd)
 

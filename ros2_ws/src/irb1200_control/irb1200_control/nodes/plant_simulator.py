@@ -70,6 +70,11 @@ class PlantSimulator(Node):
         self.timeout = declare(self, "command_timeout", 0.5, "wall seconds without a command before braking")
         payload_mass = declare(self, "payload_mass", p.payload.mass, "true workpiece mass, kg (no other node reads it)")
         q0 = declare(self, "initial_positions", [0.0] * n, "joint angles at start, rad")
+        self.clock_period = declare(
+            self, "clock_period", 10, "publish /clock every N ticks (and on every pause and brake tick)"
+        )
+        if self.clock_period < 1:
+            raise ValueError("clock_period must be >= 1")
         gate = declare(
             self,
             "wait_for_subscribers",
@@ -111,6 +116,7 @@ class PlantSimulator(Node):
             setattr(self.state, field, array.array("d", bytes(8 * n)))
             self.state_arrays.append(np.frombuffer(getattr(self.state, field), dtype=float))
         self.clock = Clock()
+        self.clock_tick: int | None = None  # the tick /clock last said
         self.phase = STARTING
         self.problem = ""
         self.limits = ""
@@ -127,15 +133,22 @@ class PlantSimulator(Node):
         tick_stamp(pl.tick, self.dt_ns, self.state.header.stamp)
         for out, value in zip(self.state_arrays, (pl.q, pl.v, pl.tau), strict=True):
             out[:] = value
-        self.clock.clock = self.state.header.stamp
+        if pl.tick % self.clock_period == 0:
+            self.publish_clock()
         w = pl.sense_contact()
         self.wrench.header.stamp = self.state.header.stamp
         f, t = self.wrench.wrench.force, self.wrench.wrench.torque
-        f.x, f.y, f.z, t.x, t.y, t.z = (float(x) for x in w)
-        self.clock_pub.publish(self.clock)
+        f.x, f.y, f.z, t.x, t.y, t.z = w.tolist()
         self.wrench_pub.publish(self.wrench)  # before the state: the controller needs both
         self.state_pub.publish(self.state)
         self.last_publish_wall = self.waiting_since = time.monotonic()
+
+    def publish_clock(self) -> None:
+        """/clock for the current tick, once: every clock_period ticks and where it pauses or brakes."""
+        if self.clock_tick != self.plant.tick:
+            self.clock_tick = self.plant.tick
+            tick_stamp(self.clock_tick, self.dt_ns, self.clock.clock)
+            self.clock_pub.publish(self.clock)
 
     def pace(self) -> None:
         if self.rtf <= 0.0:
@@ -153,13 +166,15 @@ class PlantSimulator(Node):
             if phase == BRAKING:
                 self.get_logger().warning(f"{phase}: {problem}")
             self.phase, self.problem = phase, problem
+            if phase in (PAUSED, BRAKING):
+                self.publish_clock()  # sim time as it stands while nothing moves
             self.publish_status()
 
     def on_command(self, msg: JointState) -> None:
         if self.phase == STARTING or stamp_tick(msg.header.stamp, self.dt_ns) != self.plant.tick:
             return  # not an answer to the state we published: never integrate it
         n = self.plant.n
-        if list(msg.name) != self.joint_names:
+        if msg.name != self.joint_names:
             self.set_phase(BRAKING, f"command names {list(msg.name)[:8]} are not {self.joint_names}")
             return
         if not (msg.position or msg.velocity or msg.effort):
@@ -214,6 +229,7 @@ class PlantSimulator(Node):
             for _ in range(due):
                 self.plant.hold()
             if due:
+                self.publish_clock()
                 self.publish_state()
 
     def on_gripper(self, msg: Bool) -> None:

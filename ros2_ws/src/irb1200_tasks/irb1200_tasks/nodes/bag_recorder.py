@@ -2,8 +2,16 @@
 
 Subscribes raw (CDR bytes, no deserialization) with each topic's publishers' reliability and
 durability and keep-all history, so a reliable stream loses nothing. Topics appearing later
-are picked up by periodic discovery. SIGINT/SIGTERM finalize the bag; after a SIGKILL,
-`irb1200 bag recover` rebuilds it up to the last closed chunk.
+are picked up by periodic discovery. Off the lockstep chain, it never wakes per message: every
+BATCH_PERIOD_S it takes everything queued. On sim time a message's log time is its own header
+stamp where it has one (/clock's time for /clock), else the sim time /clock said when it
+arrived. SIGINT/SIGTERM finalize the bag; after a SIGKILL, `irb1200 bag recover` rebuilds it
+up to the last closed chunk.
+
+In a graph sharing one process and one executor (`irb1200 mission --inprocess`), the 1 kHz
+streams of the intra-process bus (irb1200_control/nodes/intra.py) come by reference and are
+serialized here to the bytes a DDS writer sends (irb1200_control/cdr.py), without a DDS
+delivery per message (across processes each costs the writer as much as a tick's arithmetic).
 """
 
 from __future__ import annotations
@@ -16,7 +24,9 @@ import time
 from dataclasses import dataclass, field
 
 import rclpy
+from irb1200_control import cdr
 from irb1200_control.nodes.common import init_ros
+from irb1200_control.nodes.intra import IntraProcess
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import NameValidationException, ParameterException
@@ -27,7 +37,16 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.subscription import Subscription
 from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
 
-from irb1200_tasks.bag import CLOCK_TOPIC, BagError, BagWriter, LogClock, message_class, qos_profile, request_qos
+from irb1200_tasks.bag import (
+    CLOCK_TOPIC,
+    BagError,
+    BagWriter,
+    LogClock,
+    message_class,
+    opens_with_stamp,
+    qos_profile,
+    request_qos,
+)
 
 DISCOVERY_PERIOD_S = 0.1  # rosbag2's topic polling interval
 # One executor wake costs rclpy ~0.1-0.5 ms, more than taking a message, so the loop wakes at
@@ -38,18 +57,18 @@ BATCH_PERIOD_S = 0.01
 @dataclass
 class Recording:
     topic: str
-    subscription: Subscription
+    subscription: Subscription | None  # None: a bus reader
     channel_id: int | None  # None: /clock taken only to know the sim time
+    stamped: bool  # the message opens with its stamp: that is its log time on sim time
     taken: list = field(default_factory=list)  # (recording, CDR bytes, message info)
 
 
 class BagRecorder(Node):
-    def __init__(self, events_executor: bool = False, **node_options):
-        """events_executor: the node will spin on an EventsExecutor shared with other nodes (a
-        whole graph in one process). That executor hands every message to the callbacks,
-        without its MessageInfo, and the batches are written from a timer instead of main()."""
+    def __init__(self, intra_process: IntraProcess | None = None, **node_options):
+        """intra_process: the bus of the graph whose executor this node shares; everything
+        then comes to callbacks one message at a time, and a timer writes the batches."""
         super().__init__("bag_recorder", **node_options)
-        self.events_executor = events_executor
+        self.bus = intra_process
         output = self.declare_parameter("output", "", ParameterDescriptor(
             description="bag directory to create (refused if it exists); empty: rosbag2_<date>-<time>")).value
         topics = self.declare_parameter("topics", Parameter.Type.STRING_ARRAY, ParameterDescriptor(
@@ -65,7 +84,7 @@ class BagRecorder(Node):
         # wall-clock timer: sim time may stand still (lockstep start-up) while topics appear
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(DISCOVERY_PERIOD_S, self.on_discovery_timer, clock=steady)
-        if events_executor:
+        if self.bus is not None:
             self.create_timer(BATCH_PERIOD_S, self.write_taken, clock=steady)
         self.discover()
         self.get_logger().info(f"recording to {self.bag.path}")
@@ -87,21 +106,29 @@ class BagRecorder(Node):
                 continue
             try:
                 msg_type = message_class(types[0])
+                stamped = opens_with_stamp(types[0])
                 channel_id = self.bag.add_topic(topic, types[0], offers) if record else None
             except (BagError, ImportError, AttributeError, ValueError) as err:
                 self.unrecordable.add(topic)
                 self.get_logger().warning(f"not recording {topic} ({types[0]}): {err}")
                 continue
-            self.subscribe(topic, msg_type, offers, channel_id)
+            self.subscribe(topic, msg_type, offers, channel_id, stamped)
 
-    def subscribe(self, topic: str, msg_type, offers: list[dict], channel_id: int | None) -> None:
+    def subscribe(self, topic: str, msg_type, offers: list[dict], channel_id: int | None, stamped: bool) -> None:
         reliability, durability = request_qos(offers)
         qos = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1,
                          reliability=ReliabilityPolicy[reliability.upper()],
                          durability=DurabilityPolicy[durability.upper()])
-        callback = self.on_event if self.events_executor else self.on_message
-        subscription = self.create_subscription(msg_type, topic, functools.partial(callback, topic), qos, raw=True)
-        self.recordings[topic] = Recording(topic, subscription, channel_id)
+        if self.bus is None:
+            subscription = self.create_subscription(msg_type, topic, functools.partial(self.on_message, topic), qos,
+                                                    raw=True)
+        elif self.bus.carries(topic):
+            writer = functools.partial(self.on_bus_message, topic, cdr.WRITERS[msg_type_name(msg_type)])
+            subscription = self.bus.create_subscription(self, msg_type, topic, writer, qos)
+        else:
+            subscription = self.create_subscription(msg_type, topic, functools.partial(self.on_event, topic), qos,
+                                                    raw=True)
+        self.recordings[topic] = Recording(topic, subscription, channel_id, stamped)
         self.get_logger().info(f"subscribed to {topic} ({reliability}, {durability})")
 
     def on_message(self, topic: str, data: bytes, info: dict) -> None:
@@ -110,16 +137,18 @@ class BagRecorder(Node):
         recording.taken.append((recording, data, info))
 
     def on_event(self, topic: str, data: bytes) -> None:
-        """On an EventsExecutor every message comes here, in arrival order: stamp it now."""
+        """On a shared executor every message comes here (without its MessageInfo): stamp it now."""
         recording = self.recordings[topic]
         recording.taken.append((recording, data, {"received_timestamp": time.time_ns()}))
 
-    def write_taken(self) -> None:
-        """Take everything queued on every subscription and write it in reception order.
+    def on_bus_message(self, topic: str, serialize, msg) -> None:
+        """A bus message, which is not ours to keep: its bytes are."""
+        self.on_event(topic, serialize(msg))
 
-        An EventsExecutor delivers every message to on_event itself and must be the only
-        one taking them."""
-        for recording in () if self.events_executor else self.recordings.values():
+    def write_taken(self) -> None:
+        """Take everything queued on every subscription and write it in reception order
+        (on a shared executor the callbacks have taken it all already)."""
+        for recording in () if self.bus is not None else self.recordings.values():
             handle = recording.subscription.handle
             with handle:
                 while (taken := handle.take_message(recording.subscription.msg_type, True)) is not None:
@@ -130,8 +159,10 @@ class BagRecorder(Node):
             if recording.topic == CLOCK_TOPIC and self.log_clock.sim_time:
                 self.log_clock.on_clock(data)
             if recording.channel_id is not None:
-                self.bag.write(recording.channel_id, self.log_clock.stamp(info["received_timestamp"]), data,
-                               info.get("source_timestamp") or 0, info.get("publication_sequence_number") or 0)
+                log_time = self.log_clock.log_time(recording.channel_id, info["received_timestamp"],
+                                                   data if recording.stamped else None)
+                self.bag.write(recording.channel_id, log_time, data, info.get("source_timestamp") or 0,
+                               info.get("publication_sequence_number") or 0)
         for batch in batches:
             batch.clear()
 
@@ -143,6 +174,11 @@ class BagRecorder(Node):
         self.write_taken()
         info = self.bag.close()
         self.get_logger().info(f"{self.bag.path}: {info.message_count} messages on {len(info.topics)} topics")
+
+
+def msg_type_name(msg_type) -> str:
+    """pkg/msg/Name of a generated message class"""
+    return f"{msg_type.__module__.split('.')[0]}/msg/{msg_type.__name__}"
 
 
 def main(args=None) -> int:

@@ -117,6 +117,12 @@ class TaskSequencer(Node):
             self, "controller_node", "joint_controller", "node whose gains are set per segment"
         )
         self.stall_timeout = declare(self, "stall_timeout", 5.0, "wall seconds without progress before a task fails")
+        # off the lockstep chain: /joint_states in batches. An abort is stamped with the latest
+        # tick taken, and the controller is at rest abort_stop_time after that stamp only if
+        # the stamp trails the plant by less than that: keep the batch well below it
+        self.batch_period = declare(
+            self, "batch_period", 0.002, "s between batches of input when run alone (0: each message as it comes)"
+        )
         self.robot = Robot(p)
         self.planner = Planner(self.robot)
         self.joint_names = list(p.robot.joint_names)
