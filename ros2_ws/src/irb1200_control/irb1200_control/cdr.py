@@ -72,14 +72,30 @@ def _float64s(out: bytearray, values) -> None:
             f"<{len(values)}d", *values)
 
 
+def _names(names: tuple[str, ...]) -> bytes:
+    """A string sequence that starts 4-aligned: its bytes do not depend on where it starts."""
+    out = bytearray(LITTLE)
+    out += _U32.pack(len(names))
+    for name in names:
+        _string(out, name)
+    return bytes(out[4:])
+
+
+_NAMES_CACHE: dict[tuple[str, ...], bytes] = {}
+
+
 def joint_state(msg) -> bytes:
     """sensor_msgs/msg/JointState"""
     out = bytearray(LITTLE)
     _header(out, msg.header)
     _align(out, 4)
-    out += _U32.pack(len(msg.name))
-    for name in msg.name:
-        _string(out, name)
+    names = tuple(msg.name)
+    block = _NAMES_CACHE.get(names)
+    if block is None:
+        block = _names(names)
+        if len(_NAMES_CACHE) < 64:  # a graph has a few name lists; anything else is built each time
+            _NAMES_CACHE[names] = block
+    out += block
     for values in (msg.position, msg.velocity, msg.effort):
         _float64s(out, values)
     return bytes(out)

@@ -103,8 +103,7 @@ class Plant:
         if not self.holding:
             self.contact.clear()
             return None
-        pin.forwardKinematics(self.robot.model, self.robot.data, q, v)
-        return self.contact.update()
+        return self.contact.update(q, v)
 
     def sense_contact(self) -> np.ndarray:
         """The contact wrench at the current state (tool axes, about tool0): the F/T reading.
@@ -243,6 +242,7 @@ class PulleyContact:
         self.centre = p.cell_vector("pulley", "centre")
         axis = p.cell_vector("pulley", "axis")
         self.axis = axis / np.linalg.norm(axis)
+        self._centre, self._axis = self.centre.tolist(), self.axis.tolist()
         self.half_width = 0.5 * float(pulley["width"])
         self.reach = float(pulley["radius"]) + 0.5 * p.payload.diameter  # axis-to-axis distance at touch
         self.radius = float(pulley["radius"])
@@ -262,23 +262,30 @@ class PulleyContact:
         self.normal_force = 0.0
         self.wrench_tool[:] = 0.0
 
-    def update(self) -> object | None:
-        """Contact force on body 6 for the state in robot.data (forwardKinematics done with
-        velocities); None when not touching. Also sets normal_force and wrench_tool."""
+    def update(self, q: np.ndarray, v: np.ndarray) -> object | None:
+        """Contact force on body 6 at the state (q, v); None when not touching. Also sets
+        normal_force and wrench_tool. Whether it touches is judged on Python floats from the
+        placement alone (the velocities only matter in contact)."""
         self.clear()
         model, data, frame = self.robot.model, self.robot.data, self.robot.tool_id
-        pin.updateFramePlacement(model, data, frame)
+        pin.framesForwardKinematics(model, data, q)
         tool = data.oMf[frame]
-        centre = tool.act(self.com_in_tool)
-        rel = centre - self.centre
-        along = rel @ self.axis
-        radial = rel - along * self.axis
-        dist = float(np.linalg.norm(radial))
+        cx, cy, cz = tool.act(self.com_in_tool).tolist()
+        px, py, pz = self._centre
+        ax, ay, az = self._axis
+        rx, ry, rz = cx - px, cy - py, cz - pz
+        along = rx * ax + ry * ay + rz * az
+        rx, ry, rz = rx - along * ax, ry - along * ay, rz - along * az
+        dist = math.sqrt(rx * rx + ry * ry + rz * rz)
         overlap = self.half_width + self.half_height - abs(along)
         delta = self.reach - dist
         if delta <= 0.0 or overlap <= 0.0 or dist < 1e-9:
             return None
-        n = radial / dist  # from the pulley axis out to the workpiece
+        pin.forwardKinematics(model, data, q, v)
+        pin.updateFramePlacement(model, data, frame)
+        tool = data.oMf[frame]
+        centre = np.array([cx, cy, cz])
+        n = np.array([rx, ry, rz]) / dist  # from the pulley axis out to the workpiece
         twist = pin.getFrameVelocity(model, data, frame, pin.LOCAL_WORLD_ALIGNED)
         v_centre = twist.linear + cross(twist.angular, centre - tool.translation)
         f_n = max(0.0, self.k * delta - self.c * (v_centre @ n))

@@ -8,8 +8,6 @@ The public methods return fresh arrays; hot loops may call pinocchio on `model`/
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pinocchio as pin
 
@@ -17,42 +15,10 @@ from . import params as params_mod
 from .kinematics import IKError, Kinematics
 from .urdf import generate
 
-__all__ = ["IKError", "Robot", "solve_spd"]
+__all__ = ["IKError", "Robot"]
 
 TOOL_FRAME = "tool0"
 PAYLOAD_JOINT = 6  # the payload rides on body 6 (Pinocchio joint index 6; 0 is the universe)
-
-
-def solve_spd(A: list[list[float]], b: list[float]) -> list[float]:
-    """x with A x = b for a small symmetric positive-definite A (lists), by Cholesky."""
-    k = len(b)
-    L = [[0.0] * k for _ in range(k)]
-    for i in range(k):
-        Li = L[i]
-        for j in range(i + 1):
-            Lj = L[j]
-            s = A[i][j]
-            for m in range(j):
-                s -= Li[m] * Lj[m]
-            if i == j:
-                if s <= 0.0:
-                    raise ValueError("matrix is not positive definite")
-                Li[i] = math.sqrt(s)
-            else:
-                Li[j] = s / Lj[j]
-    y = [0.0] * k
-    for i in range(k):
-        s = b[i]
-        for m in range(i):
-            s -= L[i][m] * y[m]
-        y[i] = s / L[i][i]
-    x = [0.0] * k
-    for i in reversed(range(k)):
-        s = y[i]
-        for m in range(i + 1, k):
-            s -= L[m][i] * x[m]
-        x[i] = s / L[i][i]
-    return x
 
 
 class Robot:
@@ -162,29 +128,20 @@ class Robot:
     ) -> tuple[np.ndarray, np.ndarray]:
         """Mixed forward dynamics: joints with `effort` True take `tau`, the others follow
         `qdd_prescribed`. Solves M_ee qdd_e = tau_e - h_e - M_ek qdd_k; returns (qdd, tau_actual),
-        where tau_actual holds, for the prescribed joints, the torque their servos supply.
-        Pinocchio does the work (RNEA for h and for tau_actual, CRBA for M, ABA when every
-        joint is effort-driven); the small SPD block is solved in plain Python, as numpy's
-        per-call cost exceeds the arithmetic of a 3 x 3."""
-        model, data = self.model, self.data
+        where tau_actual holds, for the prescribed joints, the torque their servos supply."""
         q = np.asarray(q, float)
         qd = np.asarray(qd, float)
-        e = [j for j, driven in enumerate(effort) if driven]
-        if len(e) == self.n:
-            tau = np.asarray(tau, float)
-            qdd = (pin.aba(model, data, q, qd, tau, fext) if fext is not None else pin.aba(model, data, q, qd, tau))
-            return qdd.copy(), tau.copy()
+        args = (self.model, self.data, q, qd, self._zeros)
+        h = pin.rnea(*args, fext) if fext is not None else pin.rnea(*args)
         qdd = np.array(qdd_prescribed, dtype=float)
-        if e:
-            h = (pin.rnea(model, data, q, qd, self._zeros, fext) if fext is not None
-                 else pin.rnea(model, data, q, qd, self._zeros)).tolist()
-            M = self.inertia(q).tolist()
-            prescribed = [(j, a) for j, a in enumerate(qdd.tolist()) if not effort[j]]
-            tau = np.asarray(tau, float).tolist()
-            rhs = [tau[i] - h[i] - sum(M[i][j] * a for j, a in prescribed) for i in e]
-            qdd[e] = solve_spd([[M[i][j] for j in e] for i in e], rhs)
-        tau_actual = pin.rnea(model, data, q, qd, qdd, fext) if fext is not None else pin.rnea(model, data, q, qd, qdd)
-        return qdd, tau_actual.copy()
+        e = np.flatnonzero(effort)
+        if e.size:
+            rhs = np.asarray(tau, float)[e] - h[e]  # h is Pinocchio's buffer: taken before the next call
+            M = self.inertia(q)
+            qdd[e] = 0.0  # so that (M qdd)_e = M_ek qdd_k
+            qdd[e] = np.linalg.solve(M[e[:, None], e], rhs - (M @ qdd)[e])
+        tau_actual = self.rne(q, qd, qdd, fext)
+        return qdd, tau_actual
 
     def energy(self, q: np.ndarray, qd: np.ndarray) -> float:
         """Total mechanical energy: 1/2 qd^T M qd (rotors included) + potential."""

@@ -17,6 +17,8 @@ message published after it is delivered.
 
 from __future__ import annotations
 
+import math
+import time
 from collections import deque
 from collections.abc import Callable
 
@@ -28,6 +30,7 @@ STREAMS = frozenset({CLOCK, JOINT_STATES, ENCODER_STATES, JOINT_COMMANDS, FT_WRE
 # deliveries per executor turn: the executor serves goals, services and timers between
 DELIVERIES_PER_TURN = 200
 WAKE_PERIOD_S = 1e-6
+OUTSIDE_READERS_PERIOD_S = 0.05
 
 
 class DDS:
@@ -51,22 +54,33 @@ class DDS:
 
 
 class IntraPublisher:
-    """A node's publisher on a bus topic; `publish` as rclpy's."""
+    """A node's publisher on a bus topic; `publish` as rclpy's. Whether a reader outside the
+    bus is matched is asked of DDS every OUTSIDE_READERS_PERIOD_S (asking costs more than the
+    rest of a publish): a reader that joins later misses at most that much, as it would miss
+    what was published before discovery matched it."""
 
     def __init__(self, bus: IntraProcess, publisher, topic: str):
         self.bus = bus
         self.publisher = publisher
         self.readers = bus.readers.setdefault(topic, [])
+        self.outside_readers = 0
+        self.asked = -math.inf
 
     def publish(self, msg) -> None:
-        if self.publisher.get_subscription_count():
+        if time.monotonic() - self.asked >= OUTSIDE_READERS_PERIOD_S:
+            self.ask_outside_readers()
+        if self.outside_readers:
             self.publisher.publish(msg)
         if self.readers:
             self.bus.queue.extend((reader, msg) for reader in self.readers)
             self.bus.wake()
 
+    def ask_outside_readers(self) -> int:
+        self.outside_readers, self.asked = self.publisher.get_subscription_count(), time.monotonic()
+        return self.outside_readers
+
     def get_subscription_count(self) -> int:
-        return self.publisher.get_subscription_count() + len(self.readers)
+        return self.ask_outside_readers() + len(self.readers)
 
 
 class IntraProcess:

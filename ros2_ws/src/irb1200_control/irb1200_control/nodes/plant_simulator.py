@@ -224,13 +224,17 @@ class PlantSimulator(Node):
             self.last_publish_wall = now  # the held ticks start now: the arm stops at the next tick
             self.set_phase(BRAKING, f"no command for {self.timeout:.2f} s")
         if self.phase == BRAKING:
-            # time runs at wall-clock pace with the joints held
-            due = int((now - self.last_publish_wall) / self.plant.dt)
+            # time runs at wall-clock pace with the joints held, and every held tick has its
+            # state, also after this process was held up (a write to a dead reader's port can
+            # block for up to a second)
+            held_until = self.last_publish_wall
+            due = int((now - held_until) / self.plant.dt)
             for _ in range(due):
                 self.plant.hold()
+                self.publish_state()
             if due:
                 self.publish_clock()
-                self.publish_state()
+                self.last_publish_wall = held_until + due * self.plant.dt
 
     def on_gripper(self, msg: Bool) -> None:
         self.gripper.command(bool(msg.data), self.robot.kin.fkine(self.plant.q))
