@@ -9,7 +9,7 @@ PKGS := irb1200_description irb1200_control irb1200_tasks
 SRC := $(shell find ros2_ws/src -type f \( -name '*.py' -o -name '*.yaml' -o -name '*.xml' -o -name '*.urdf' -o -name 'setup.cfg' -o -path '*/resource/*' \) 2>/dev/null)
 PYTEST_ARGS ?=
 
-.PHONY: all setup test lint demo clean
+.PHONY: all setup test test-unit lint demo clean
 
 all: setup
 
@@ -36,6 +36,10 @@ lint: $(VENV)/.deps
 
 test: setup lint
 	$(PY) -m pytest tests $(PYTEST_ARGS)
+
+# the ROS-free unit tests of the cores: no node, no DDS, no subprocess
+test-unit: setup lint
+	$(PY) -m pytest tests -m "not ros and not mission and not cli" $(PYTEST_ARGS)
 
 demo: setup
 	$(VENV)/bin/irb1200 mission

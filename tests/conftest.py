@@ -19,6 +19,16 @@ def next_domain() -> int:
     return next(_domains)
 
 
+def pytest_collection_modifyitems(items):
+    """What a test needs, from the fixtures it takes: the missions (and so ROS), or a ROS domain."""
+    for item in items:
+        names = getattr(item, "fixturenames", ())
+        if "missions" in names:
+            item.add_marker(pytest.mark.mission)
+        if "missions" in names or "ros_env" in names or item.get_closest_marker("mission"):
+            item.add_marker(pytest.mark.ros)
+
+
 @pytest.fixture
 def ros_env(tmp_path):
     """Environment for child processes: a private ROS domain, localhost discovery only."""

@@ -39,7 +39,7 @@ from rosbags.rosbag2.metadata import parse_qos
 from rosbags.typesys import Stores, get_typestore
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64, String
+from std_msgs.msg import Float64, Header, String
 
 BIN = Path(sys.executable).parent
 PUBLISHER = Path(__file__).with_name("bag_publisher.py")
@@ -217,12 +217,37 @@ def test_log_clock_is_reception_time_or_last_sim_clock():
     assert sim.stamp(99999) == 12_000_000_500
 
 
+def test_log_times_are_header_stamps_on_sim_time_and_never_go_back_per_channel():
+    """DESIGN §7: a message's own stamp where it opens with one; else the node clock (the last
+    /clock) at reception; per channel never backwards."""
+    def state(ns: int) -> bytes:
+        return serialize_message(WrenchStamped(header=Header(stamp=Time(sec=ns // 10**9, nanosec=ns % 10**9))))
+
+    sim = bagcore.LogClock(True, lambda: 7)
+    sim.on_clock(serialize_message(Clock(clock=Time(sec=1))))  # /clock every 10 ms: behind the stamps
+    assert sim.log_time(0, 555, state(1_004_000_000)) == 1_004_000_000
+    assert sim.log_time(0, 556, state(1_003_000_000)) == 1_004_000_000  # an older stamp: held
+    assert sim.log_time(1, 557) == 1_000_000_000  # no stamp of its own: the last /clock
+    assert sim.log_time(0, 558, state(0)) == 1_004_000_000  # unstamped (0): the clock, but never back
+    assert sim.log_time(2, 559, state(0)) == 1_000_000_000
+    wall = bagcore.LogClock(False, lambda: 5)
+    assert wall.log_time(0, 1234, state(1_004_000_000)) == 1234  # on wall time: reception time
+
+
+@pytest.mark.parametrize("type_name, stamped", [
+    ("sensor_msgs/msg/JointState", True), ("rosgraph_msgs/msg/Clock", True), ("geometry_msgs/msg/WrenchStamped", True),
+    ("std_msgs/msg/String", False), ("diagnostic_msgs/msg/DiagnosticStatus", False)])
+def test_types_that_open_with_a_stamp(type_name, stamped):
+    assert bagcore.opens_with_stamp(type_name) is stamped
+
+
 def write_numbered(writer: bagcore.BagWriter, n: int) -> None:
     channel = writer.add_topic("/numbers", "std_msgs/msg/Float64", [])
     for i in range(n):
         writer.write(channel, 1_000_000_000 + i * MS, serialize_message(Float64(data=float(i))))
 
 
+@pytest.mark.cli
 def test_kill_leaves_closed_chunks_and_recover_rebuilds_the_bag(tmp_path):
     writer = bagcore.BagWriter(tmp_path / "live", chunk_size=4096)
     file = tmp_path / "live" / "live_0.mcap"
@@ -279,7 +304,7 @@ def recorded(tmp_path_factory):
     return bag, counts
 
 
-@pytest.mark.slow
+@pytest.mark.ros
 def test_recorder_keeps_every_message_and_three_readers_agree(recorded):
     bag, counts = recorded
     assert counts["/bag_test/joint_states"] == 5000 and counts["/bag_test/string"] > 10
@@ -310,7 +335,7 @@ def test_recorder_keeps_every_message_and_three_readers_agree(recorded):
         assert yaml.safe_load(rosbag2.metadata["serialized_metadata"]) == meta
 
 
-@pytest.mark.slow
+@pytest.mark.ros
 def test_bag_info_lists_duration_counts_and_types(recorded):
     bag, counts = recorded
     out = run(BIN / "irb1200", "bag", "info", bag)
@@ -326,7 +351,7 @@ def test_bag_info_lists_duration_counts_and_types(recorded):
         assert f"Type: {msg_type.__module__.split('.')[0]}/msg/{msg_type.__name__} " in line
 
 
-@pytest.mark.slow
+@pytest.mark.ros
 def test_sigterm_finalizes_a_filtered_sim_time_recording(tmp_path):
     wanted = ["/bag_test2/joint_states", "/bag_test2/wrench", "/clock"]
     counts = record(tmp_path / "bag", ["--prefix", "/bag_test2", "--duration", "2", "--clock", "1000",
@@ -344,7 +369,7 @@ def test_sigterm_finalizes_a_filtered_sim_time_recording(tmp_path):
     assert 1000 * 10**9 <= info.start_ns <= info.end_ns < 1010 * 10**9
 
 
-@pytest.mark.slow
+@pytest.mark.ros
 def test_sigkill_then_recover_keeps_everything_up_to_the_last_chunk(tmp_path):
     bag = tmp_path / "bag"
     topics = ["/bag_test3/joint_states", "/bag_test3/wrench", "/bag_test3/float64"]
@@ -427,7 +452,7 @@ def play(bag: Path, listener: Listener, **params) -> str | None:
     return durability
 
 
-@pytest.mark.slow
+@pytest.mark.ros
 def test_player_reproduces_bytes_order_and_timing_at_rate_2(recorded):
     bag, counts = recorded
     topics = list(counts)
@@ -446,7 +471,7 @@ def test_player_reproduces_bytes_order_and_timing_at_rate_2(recorded):
     assert played_span == pytest.approx(recorded_span / 2.0, rel=0.10)
 
 
-@pytest.mark.slow
+@pytest.mark.ros
 def test_player_topic_filter_start_offset_and_clock(recorded):
     bag, _ = recorded
     info = bagcore.Bag(bag).info
@@ -496,6 +521,7 @@ def assert_one_line_error(result, names: Path, case: str = "") -> None:
     assert len(lines) == 1 and str(names) in lines[0], (case, result.stderr)
 
 
+@pytest.mark.ros
 @pytest.mark.parametrize("tool", ["player", "info"])
 def test_missing_or_corrupt_bag_is_a_one_line_error(tool, tmp_path):
     good = tmp_path / "good"
@@ -510,6 +536,7 @@ def test_missing_or_corrupt_bag_is_a_one_line_error(tool, tmp_path):
         assert_one_line_error(result, names, name)
 
 
+@pytest.mark.ros
 def test_player_rejects_a_rate_that_is_not_positive(tmp_path):
     writer = bagcore.BagWriter(tmp_path / "bag")
     write_numbered(writer, 3)
@@ -518,6 +545,7 @@ def test_player_rejects_a_rate_that_is_not_positive(tmp_path):
                           tmp_path / "bag")
 
 
+@pytest.mark.ros
 def test_recorder_refuses_an_existing_output_directory(tmp_path):
     (tmp_path / "bag").mkdir()
     (tmp_path / "bag" / "precious.txt").write_text("keep me")

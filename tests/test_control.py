@@ -265,3 +265,65 @@ def test_hybrid_law_presses_with_the_reference_force_under_an_unmodelled_payload
     assert first < 800
     assert np.all(forces[first:ramp_down] > 0.0), "the workpiece left the pulley"
     assert np.abs(settled - force).max() <= 0.25
+
+
+def test_quantizer_values_are_the_array_quantization_bit_for_bit():
+    """The encoder node's float path and the numpy core round alike (half to even)."""
+    quantize = Quantizer(STEP)
+    rng = np.random.default_rng(3)
+    q = np.concatenate([rng.uniform(-7, 7, 3000), (np.arange(-50, 50) + 0.5) * STEP])  # ties included
+    assert quantize.values(q.tolist()) == quantize(q).tolist()
+
+
+@pytest.mark.parametrize("arrays, reason", [
+    (([1] * 5, [], []), "position has 5 values for 6 joints"),
+    (([1, 2, 3, 4, 5, float("inf")], [], []), "position holds an infinite value"),
+    (([float("nan")] * 6, [], []), "joint 1 has no finite value"),
+    (([1] * 6, [1] * 6, []), "joint 1 has values on several interfaces"),
+    (([], [], []), "joint 1 has no finite value"),
+])
+def test_command_decoding_names_the_problem(arrays, reason):
+    with pytest.raises(CommandError, match=reason):
+        Command.from_arrays(6, *arrays)
+
+
+def test_plant_saturates_at_exactly_the_limits(robot):
+    """Torque saturates at tau_max itself; a joint driven past its position limit stops there
+    with zero speed."""
+    p = robot.params.robot
+    plant = Plant(robot, DT)
+    plant.reset(np.array([0.2, -0.3, -0.4, 0.1, -0.6, 0.2]))
+    asked = np.array([1e6, -1e6, 1e6, 0.0, 0.0, 0.0])
+    interface = np.array([EFFORT] * 3 + [POSITION] * 3)
+    report = plant.step(Command(interface, np.where(interface == EFFORT, asked, plant.q)))
+    np.testing.assert_allclose(plant.tau[:3], np.sign(asked[:3]) * p.tau_max[:3], rtol=1e-12)
+    assert report.limited == ["torque:1,2,3"]
+    plant.reset(p.q_max - 1e-4)
+    report = plant.step(Command(np.full(6, VELOCITY), p.v_max * 0.5))
+    np.testing.assert_array_equal(plant.q, p.q_max)
+    np.testing.assert_array_equal(plant.v, np.zeros(6))
+    assert report.limited == ["position:1,2,3,4,5,6"]
+
+
+def test_pulley_contact_force_is_stiffness_times_penetration_at_rest(robot):
+    """At rest (no slip, no penetration rate) the normal force is k delta, along the normal from
+    the pulley axis to the workpiece centre; no force without penetration."""
+    r = Robot()
+    contact = PulleyContact(r)
+    r.attach_payload(2.0)
+    pose = r.params.pose("polish_pose")
+    q = r.ikine(pose, np.zeros(6))
+    centre = r.fkine(q)[:3, :3] @ r.params.payload.com_in_tool + r.fkine(q)[:3, 3]
+    rel = centre - contact.centre
+    radial = rel - (rel @ contact.axis) * contact.axis
+    gap = np.linalg.norm(radial) - contact.reach
+    assert gap > 0 and contact.update(q, np.zeros(6)) is None and contact.normal_force == 0.0
+    # move the tool along the normal into the pulley by 1 mm
+    n = radial / np.linalg.norm(radial)
+    inside = pose.copy()
+    inside[:3, 3] -= n * (gap + 1e-3)
+    q_in = r.ikine(inside, q)
+    assert contact.update(q_in, np.zeros(6)) is not None
+    assert contact.normal_force == pytest.approx(contact.k * 1e-3, rel=1e-6)
+    R = r.fkine(q_in)[:3, :3]
+    np.testing.assert_allclose(R @ contact.wrench_tool[:3], contact.k * 1e-3 * n, atol=1e-9)  # no friction at rest

@@ -15,14 +15,10 @@ from irb1200_description.kinematics import Kinematics
 from irb1200_tasks import bag as bag_mod
 from irb1200_tasks.report import load_run, metrics
 
-pytestmark = pytest.mark.slow
+pytestmark = pytest.mark.ros
 IRB1200 = str(Path(sys.executable).parent / "irb1200")
 P = params_mod.load()
 KIN = Kinematics(P.robot)
-
-
-def joint_states_bytes(bag: Path) -> list[bytes]:
-    return [data for _, _, data in bag_mod.Bag(bag).messages(["/joint_states"])]
 
 
 @pytest.mark.parametrize("controller", ["angle", "rate", "torque"])
@@ -73,16 +69,62 @@ def test_encoder_output_is_quantized_truth(missions):
         np.testing.assert_allclose(y / step, np.round(y / step), atol=1e-9)
 
 
+LOCKSTEP = ("/joint_states", "/encoder/joint_states", "/joint_commands", "/ft_sensor/wrench")
+
+
+def lockstep_records(bag: Path) -> dict[str, list[tuple[int, bytes]]]:
+    records = {topic: [] for topic in LOCKSTEP}
+    for topic, log_time, data in bag_mod.Bag(bag).messages(LOCKSTEP):
+        records[topic].append((log_time, data))
+    return records
+
+
 def test_runs_are_bit_identical(missions):
     """The same mission as separate processes alone, and twice in one process each, both at
-    once on two ROS domains: the same /joint_states, byte for byte (no cross-talk)."""
-    first = joint_states_bytes(missions["torque"])
-    assert len(first) > 5000
-    assert joint_states_bytes(missions["torque_inprocess"]) == first
-    assert joint_states_bytes(missions["torque_twin"]) == first
+    once on two ROS domains: the same lockstep streams, byte for byte and with the same log
+    times (no cross-talk; the in-process recorder writes what DDS carries), the same statuses."""
+    first = lockstep_records(missions["torque"])
+    ticks = len(load_run(missions["torque"]).ticks)
+    assert len(first["/joint_states"]) == ticks  # one state per tick
+    assert lockstep_records(missions["torque_inprocess"]) == first
+    assert lockstep_records(missions["torque_twin"]) == first
     statuses = load_run(missions["torque"]).statuses
+    assert load_run(missions["torque_inprocess"]).statuses == statuses
     assert load_run(missions["torque_twin"]).statuses == statuses
     assert sum(s["task"] == "mission" and s["state"] == "succeeded" for s in statuses) == 1
+
+
+@pytest.mark.parametrize("name", ["torque", "torque_inprocess"])
+def test_log_times_are_header_stamps_and_clock_follows_every_tenth_tick(missions, name):
+    """DESIGN §5/§7: the bag's log time of a stamped message is its stamp; /clock comes every
+    clock_period (10) ticks and on the ticks where the plant pauses, never for a tick twice."""
+    from irb1200_control.cdr import leading_stamp_ns
+
+    records = lockstep_records(missions[name])
+    for topic, messages in records.items():
+        assert all(t == leading_stamp_ns(data) for t, data in messages), topic
+    clock = [t for _, t, _ in bag_mod.Bag(missions[name]).messages(["/clock"])]
+    state_ticks = [t // 1_000_000 for t, _ in records["/joint_states"]]
+    assert clock == sorted(set(clock)), "a tick's /clock twice, or out of order"
+    ticks = {t // 1_000_000 for t in clock}
+    pauses = pause_ticks(missions[name])
+    assert pauses, "the mission never paused: the test proves nothing about pause ticks"
+    assert {t for t in state_ticks if t % 10 == 0} <= ticks  # every tenth tick
+    assert pauses <= ticks  # and every pause
+    assert all(t % 10 == 0 or t in pauses for t in ticks)  # and nothing else
+
+
+def pause_ticks(bag: Path) -> set[int]:
+    """Ticks at which the plant said it paused (/plant/status)."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+    from rclpy.serialization import deserialize_message
+
+    ticks = set()
+    for _, _, data in bag_mod.Bag(bag).messages(["/plant/status"]):
+        msg = deserialize_message(data, DiagnosticStatus)
+        if msg.message.startswith("paused"):
+            ticks.add(int(next(kv.value for kv in msg.values if kv.key == "tick")))
+    return ticks
 
 
 def test_no_tick_skipped_or_doubled(missions):

@@ -46,6 +46,7 @@ def test_executable_installed_for_ros2_run_and_venv(pkg, exe):
     assert (BIN / exe).is_file()
 
 
+@pytest.mark.cli
 def test_commands_run():
     for pkg, exe in console_scripts():
         if exe in COMMANDS:

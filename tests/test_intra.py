@@ -15,6 +15,8 @@ from rclpy.experimental import EventsExecutor
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
+pytestmark = pytest.mark.ros
+
 
 @pytest.fixture
 def graph():

@@ -24,7 +24,7 @@ from irb1200_tasks.goal import goal_label
 from irb1200_tasks.mission import executable, ros_args
 from irb1200_tasks.tasks import COMMANDS, TASKS
 
-pytestmark = pytest.mark.slow
+pytestmark = pytest.mark.ros
 GRAPH = ("plant_simulator", "encoder_quantizer", "joint_controller", "payload_estimator", "task_sequencer")
 FINAL = ("succeeded", "failed", "rejected")
 # the plant's first tick waits for every reader: encoder, sequencer and the probe on

@@ -143,7 +143,7 @@ def raw(mission_bag) -> dict:
 
 
 # -- the recorded mission --------------------------------------------------------------------
-@pytest.mark.slow
+@pytest.mark.mission
 def test_report_files(report, raw):
     out, elapsed = report
     print(f"irb1200 report took {elapsed:.1f} s")
@@ -164,7 +164,7 @@ def test_report_files(report, raw):
     assert page.rstrip().endswith("</html>")
 
 
-@pytest.mark.slow
+@pytest.mark.mission
 def test_report_images(report):
     out, _ = report
     for path in sorted(out.glob("*.png")):
@@ -185,7 +185,7 @@ def test_report_images(report):
         assert path.stat().st_size <= 3_000_000
 
 
-@pytest.mark.slow
+@pytest.mark.mission
 def test_report_metrics_match_bag(report, raw):
     out, _ = report
     data = json.loads((out / "metrics.json").read_text())
