@@ -26,7 +26,7 @@ CALLBACKS = {
     "payload_estimator": ("payload_estimator.py", ("on_state", "on_command", "on_task_status")),
     "task_sequencer": ("task_sequencer.py", ("on_state", "on_goal", "on_plant_status", "on_payload_status",
                                              "on_gains_set", "watchdog")),
-    "bag_recorder": ("bag_recorder.py", ("on_event", "write_taken", "on_discovery_timer")),
+    "bag_recorder": ("bag_recorder.py", ("on_event", "on_bus_message", "write_taken", "on_discovery_timer")),
 }
 
 
