@@ -327,3 +327,79 @@ def test_pulley_contact_force_is_stiffness_times_penetration_at_rest(robot):
     assert contact.normal_force == pytest.approx(contact.k * 1e-3, rel=1e-6)
     R = r.fkine(q_in)[:3, :3]
     np.testing.assert_allclose(R @ contact.wrench_tool[:3], contact.k * 1e-3 * n, atol=1e-9)  # no friction at rest
+
+
+def test_substeps_integrate_semi_implicit_euler_on_the_sub_step(robot):
+    """substeps = 4: four semi-implicit Euler steps of dt/4 under the same torque, by hand."""
+    q0 = np.array([0.2, -0.3, -0.4, 0.1, -0.6, 0.2])
+    tau = robot.gravload(q0) + np.array([5.0, -3.0, 1.0, 0.5, -0.2, 0.1])
+    plant = Plant(robot, DT, substeps=4)
+    plant.reset(q0)
+    plant.step(Command(np.full(6, EFFORT), tau))
+    q, v, h = q0.copy(), np.zeros(6), DT / 4
+    for _ in range(4):
+        v = v + robot.accel(q, v, tau) * h
+        q = q + v * h
+    np.testing.assert_allclose(plant.v, v, rtol=1e-9)
+    np.testing.assert_allclose(plant.q, q, rtol=1e-12)
+
+
+def test_hold_stops_the_joints_where_they_are(robot):
+    plant = Plant(robot, DT)
+    plant.step(Command(np.full(6, VELOCITY), np.full(6, 0.5)))
+    q = plant.q.copy()
+    plant.hold()
+    assert plant.tick == 2
+    np.testing.assert_array_equal(plant.q, q)
+    np.testing.assert_array_equal(plant.v, np.zeros(6))
+    np.testing.assert_allclose(plant.tau, robot.gravload(q))  # the servos hold gravity
+
+
+def pressed_contact(k_delta_mm: float = 1.0):
+    """A PulleyContact and a pose 1 mm into the pulley along its normal n."""
+    r = Robot()
+    r.attach_payload(2.0)
+    contact = PulleyContact(r)
+    pose = r.params.pose("polish_pose")
+    q = r.ikine(pose, np.zeros(6))
+    centre = r.fkine(q)[:3, :3] @ r.params.payload.com_in_tool + r.fkine(q)[:3, 3]
+    rel = centre - contact.centre
+    radial = rel - (rel @ contact.axis) * contact.axis
+    n = radial / np.linalg.norm(radial)
+    inside = pose.copy()
+    inside[:3, 3] -= n * (np.linalg.norm(radial) - contact.reach + k_delta_mm * 1e-3)
+    return r, contact, r.ikine(inside, q), n
+
+
+def test_pulley_contact_never_pulls():
+    """Leaving fast (c |v_n| > k delta) the damping would pull: the force is 0, not negative."""
+    r, contact, q, n = pressed_contact()
+    J = r.jacob0(q)
+    v_out = contact.k * 1e-3 / contact.c * 2  # twice the speed at which damping cancels stiffness
+    qd = np.linalg.lstsq(J, np.concatenate([n * v_out, np.zeros(3)]), rcond=None)[0]
+    contact.update(q, qd)
+    assert contact.normal_force == 0.0
+    R = r.fkine(q)[:3, :3]
+    assert (R @ contact.wrench_tool[:3]) @ n >= 0.0
+
+
+def test_belt_friction_opposes_the_slip_with_mu_times_the_normal_force():
+    """Sliding along the pulley axis at 10 mm/s (well above the 1 mm/s regularisation)."""
+    r, contact, q, n = pressed_contact()
+    J = r.jacob0(q)
+    slip = 0.01 * contact.axis
+    qd = np.linalg.lstsq(J, np.concatenate([slip, np.zeros(3)]), rcond=None)[0]
+    contact.update(q, qd)
+    f = r.fkine(q)[:3, :3] @ contact.wrench_tool[:3]
+    tangential = f - (f @ n) * n
+    assert contact.normal_force == pytest.approx(contact.k * 1e-3, rel=1e-3)
+    np.testing.assert_allclose(tangential, -contact.mu * contact.normal_force * contact.axis, rtol=1e-3, atol=1e-9)
+
+
+def test_gains_refuse_what_the_laws_do_not_have():
+    with pytest.raises(ValueError, match="torque_joints must be 3 or 6"):
+        Gains(torque_joints=4).validated()
+    with pytest.raises(ValueError, match="unknown controller"):
+        Gains(law="pid").validated()
+    with pytest.raises(ValueError, match="kp must be a positive finite number"):
+        Gains(kp=-1.0).validated()

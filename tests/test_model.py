@@ -375,3 +375,13 @@ def test_payload_regressor_is_linear_in_payload(robot):
     Y = robot.payload_regressor(q, qd, qdd)
     np.testing.assert_allclose(tau2 - tau0, Y @ robot.payload_parameters(2.0), atol=1e-9)
     np.testing.assert_allclose(robot.rne(q, qd, qdd), tau0)  # detach restores the robot
+
+
+def test_within_limits_checks_both_ends(robot):
+    p = robot.params.robot
+    assert robot.kin.within_limits(p.q_min) and robot.kin.within_limits(p.q_max)
+    for j in range(6):  # 1e-6 rad past either end of any joint, beyond the 1e-9 tolerance
+        above, below = p.q_max.copy(), p.q_min.copy()
+        above[j] += 1e-6
+        below[j] -= 1e-6
+        assert not robot.kin.within_limits(above) and not robot.kin.within_limits(below)

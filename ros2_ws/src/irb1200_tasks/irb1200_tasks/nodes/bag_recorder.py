@@ -80,6 +80,7 @@ class BagRecorder(Node):
         self.log_clock = LogClock(self.get_parameter("use_sim_time").value,
                                   lambda: self.get_clock().now().nanoseconds)
         self.recordings: dict[str, Recording] = {}
+        self.arrived: list[tuple[Recording, bytes, int]] = []  # on a shared executor: (recording, CDR, received)
         self.unrecordable: set[str] = set()
         # wall-clock timer: sim time may stand still (lockstep start-up) while topics appear
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -132,23 +133,27 @@ class BagRecorder(Node):
         self.get_logger().info(f"subscribed to {topic} ({reliability}, {durability})")
 
     def on_message(self, topic: str, data: bytes, info: dict) -> None:
-        """The executor takes a message now and then; it joins the next batch."""
+        """The executor of the recorder's own process takes a message now and then; it joins the
+        next batch."""
         recording = self.recordings[topic]
         recording.taken.append((recording, data, info))
 
     def on_event(self, topic: str, data: bytes) -> None:
-        """On a shared executor every message comes here (without its MessageInfo): stamp it now."""
-        recording = self.recordings[topic]
-        recording.taken.append((recording, data, {"received_timestamp": time.time_ns()}))
+        """On a shared executor every message comes here (without its MessageInfo), in the
+        order of arrival: the order to write them in."""
+        self.arrived.append((self.recordings[topic], data, time.time_ns()))
 
     def on_bus_message(self, topic: str, serialize, msg) -> None:
         """A bus message, which is not ours to keep: its bytes are."""
         self.on_event(topic, serialize(msg))
 
     def write_taken(self) -> None:
-        """Take everything queued on every subscription and write it in reception order
-        (on a shared executor the callbacks have taken it all already)."""
-        for recording in () if self.bus is not None else self.recordings.values():
+        """Write everything received so far in reception order: on a shared executor what the
+        callbacks were handed, else everything queued on every subscription, taken now."""
+        for recording, data, received_ns in self.arrived:
+            self.write(recording, data, received_ns)
+        self.arrived.clear()
+        for recording in self.recordings.values() if self.bus is None else ():
             handle = recording.subscription.handle
             with handle:
                 while (taken := handle.take_message(recording.subscription.msg_type, True)) is not None:
@@ -156,15 +161,18 @@ class BagRecorder(Node):
         batches = [r.taken for r in self.recordings.values() if r.taken]
         # merge, not sort: each topic keeps its own order even if the wall clock steps back
         for recording, data, info in heapq.merge(*batches, key=lambda m: m[2]["received_timestamp"]):
-            if recording.topic == CLOCK_TOPIC and self.log_clock.sim_time:
-                self.log_clock.on_clock(data)
-            if recording.channel_id is not None:
-                log_time = self.log_clock.log_time(recording.channel_id, info["received_timestamp"],
-                                                   data if recording.stamped else None)
-                self.bag.write(recording.channel_id, log_time, data, info.get("source_timestamp") or 0,
-                               info.get("publication_sequence_number") or 0)
+            self.write(recording, data, info["received_timestamp"], info.get("source_timestamp") or 0,
+                       info.get("publication_sequence_number") or 0)
         for batch in batches:
             batch.clear()
+
+    def write(self, recording: Recording, data: bytes, received_ns: int, publish_time: int = 0,
+              sequence: int = 0) -> None:
+        if recording.topic == CLOCK_TOPIC and self.log_clock.sim_time:
+            self.log_clock.on_clock(data)
+        if recording.channel_id is not None:
+            log_time = self.log_clock.log_time(recording.channel_id, received_ns, data if recording.stamped else None)
+            self.bag.write(recording.channel_id, log_time, data, publish_time, sequence)
 
     def on_discovery_timer(self) -> None:
         self.discover()
