@@ -376,7 +376,16 @@ def test_sigkill_then_recover_keeps_everything_up_to_the_last_chunk(tmp_path):
     recorder = start_node("bag_recorder", output=bag, topics=f"[{','.join(topics)}]")
     publisher = Publisher("--prefix", "/bag_test3", "--duration", "6", "--string-every", "0")
     publisher.wait_started()
-    time.sleep(2.5)
+    # kill it mid-recording, once the file has grown twice past its header: chunks (~0.75 s of
+    # these streams each) are closed behind the one still open
+    mcap_file = bag / f"{bag.name}_0.mcap"
+    deadline = time.monotonic() + 30
+    sizes = set()
+    while len(sizes) < 3:
+        assert time.monotonic() < deadline and publisher.proc.poll() is None, f"the bag grew only to {sizes}"
+        if mcap_file.exists():
+            sizes.add(mcap_file.stat().st_size)
+        time.sleep(0.01)  # polling the file's size: the event is a write by another process
     recorder.kill()
     recorder.wait()
     publisher.proc.send_signal(signal.SIGINT)
@@ -427,6 +436,13 @@ class Listener:
         while not self._stop.is_set():
             self.executor.spin_once(timeout_sec=0.05)
 
+    def wait_for(self, counts: dict[str, int], timeout: float = 10.0) -> None:
+        """Until every topic has its count of messages (the time-out only bounds a hang)."""
+        deadline = time.monotonic() + timeout
+        while any(len(self.received[t]) < n for t, n in counts.items()):
+            assert time.monotonic() < deadline, f"received {[len(self.received[t]) for t in counts]} of {counts}"
+            time.sleep(0.01)  # the listener's own thread takes them
+
     def close(self) -> None:
         self._stop.set()
         self._thread.join()
@@ -459,7 +475,7 @@ def test_player_reproduces_bytes_order_and_timing_at_rate_2(recorded):
     listener = Listener(topics, {t: TYPES[t.rsplit("/", 1)[1]] for t in topics})
     try:
         durability = play(bag, listener, rate=2.0, topics=f"[{','.join(topics)}]")
-        time.sleep(0.2)
+        listener.wait_for({topic: len(bag_messages(bag, topic)) for topic in topics})
     finally:
         listener.close()
     for topic in topics:
@@ -480,7 +496,7 @@ def test_player_topic_filter_start_offset_and_clock(recorded):
     start = info.start_ns + int(4.5e9)
     try:
         play(bag, listener, rate=2.0, topics="[/bag_test/float64]", start_offset=4.5, clock="true")
-        time.sleep(0.2)
+        listener.wait_for({"/bag_test/float64": len(bag_messages(bag, "/bag_test/float64", start))})
     finally:
         listener.close()
     expected = bag_messages(bag, "/bag_test/float64", start)

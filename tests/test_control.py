@@ -29,7 +29,7 @@ def test_quantizer_error_and_grid():
     assert np.abs(y - q).max() <= STEP / 2 + 1e-15
     steps = y / STEP
     np.testing.assert_allclose(steps, np.round(steps), atol=1e-9)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="encoder step must be positive"):
         Quantizer(0.0)
 
 
@@ -38,17 +38,7 @@ def test_command_decoding():
     nan = float("nan")
     cmd = Command.from_arrays(n, [1, 2, 3, nan, nan, nan], [], [nan, nan, nan, 4, 5, 6])
     assert cmd.interface.tolist() == [POSITION] * 3 + [EFFORT] * 3
-    assert cmd.value.tolist() == [1, 2, 3, 4, 5, 6]
-    bad = [
-        ([1] * 5, [], []),  # wrong length
-        ([1, 2, 3, 4, 5, float("inf")], [], []),  # infinite
-        ([nan] * 6, [], []),  # a joint with no value
-        ([1] * 6, [1] * 6, []),  # two interfaces for one joint
-        ([], [], []),  # nothing at all
-    ]
-    for arrays in bad:
-        with pytest.raises(CommandError):
-            Command.from_arrays(n, *arrays)
+    assert cmd.value.tolist() == [1, 2, 3, 4, 5, 6]  # bad commands: test_command_decoding_names_the_problem
 
 
 def test_plant_position_and_velocity_interfaces(robot):

@@ -13,7 +13,7 @@ import pytest
 from irb1200_description import params as params_mod
 from irb1200_description.kinematics import Kinematics
 from irb1200_tasks import bag as bag_mod
-from irb1200_tasks.report import load_run, metrics
+from irb1200_tasks.report import load_run, metrics, tracking
 
 pytestmark = pytest.mark.ros
 IRB1200 = str(Path(sys.executable).parent / "irb1200")
@@ -146,6 +146,27 @@ def test_tracking_table(missions):
             assert max(seg["tracking_after_50ms"]["max_deg"]) <= 0.2, seg
 
 
+def test_angle_law_tracks_exactly_and_the_rate_law_lags_by_speed_over_gain(missions):
+    """Angle law: each tick's state is the position sent for it (the plant's position interface
+    meets it), so the error is rounding. Rate law v = -k (q_enc - q_d): in steady state it lags
+    by |qd_d| / k (a first-order lag, no overshoot), and it feeds back the encoder, which may be
+    off by half a step (0.05 deg); each segment starts after the previous one's settle hold."""
+    rate_gain = params_mod.load().tasks["rate_gain"]
+    angle, rate = load_run(missions["angle"]), load_run(missions["rate"])
+    angle_segments = [seg for seg in angle.segments if seg.law == "angle"]
+    assert angle_segments
+    for seg in angle_segments:
+        assert max(tracking(angle, seg)["max_deg"]) <= 1e-9, seg.label
+    rate_segments = [seg for seg in rate.segments if seg.law == "rate"]
+    assert rate_segments
+    for seg in rate_segments:
+        k = float(rate_gain[seg.label.split("/")[0]])
+        speed = np.abs(np.diff(seg.q, axis=0)).max(axis=0) / rate.dt
+        bound = np.degrees(speed / k) + 0.05
+        worst = np.array(tracking(rate, seg)["max_deg"])
+        assert np.all(worst <= bound + 1e-9), (seg.label, worst, bound)
+
+
 def payload_status(bag: Path) -> dict:
     statuses = load_run(bag).statuses
     return next(s for s in statuses if s["task"] == "estimate_payload" and s["state"] == "succeeded")
@@ -216,13 +237,14 @@ def test_controller_feedback_is_encoder_and_ft_only(ros_env):
     try:
         node = JointControllerNode()
         probe = rclpy.create_node("probe")
-        deadline = time.monotonic() + 5.0
+        # until both feedback topics are in the graph (the time-out only bounds a hang); any
+        # other subscription the node made at the same time is there by then too
+        deadline = time.monotonic() + 30.0
         topics = set()
-        while time.monotonic() < deadline:
+        while not {"/encoder/joint_states", "/ft_sensor/wrench"} <= topics:
+            assert time.monotonic() < deadline, f"joint_controller's subscriptions seen: {topics}"
             topics = {t for t, _ in probe.get_subscriber_names_and_types_by_node("joint_controller", "/")}
-            if "/ft_sensor/wrench" in topics:
-                break
-            time.sleep(0.1)
+            time.sleep(0.05)
         feedback = topics - {"/joint_controller/joint_trajectory", "/joint_controller/force_reference",
                              "/payload/estimate", "/parameter_events", "/clock"}
         assert feedback == {"/encoder/joint_states", "/ft_sensor/wrench"}
@@ -301,7 +323,6 @@ def test_plant_integrates_only_the_command_for_its_tick(ros_env):
 def test_sigint_of_the_mission_cli_finalizes_everything(ros_env, tmp_path):
     """Ctrl-C mid-mission: every node stops, the bag is finalized, the exit code says so."""
     import signal
-    import time
 
     bag = tmp_path / "bag"
     proc = subprocess.Popen(
@@ -309,9 +330,8 @@ def test_sigint_of_the_mission_cli_finalizes_everything(ros_env, tmp_path):
         env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
     )
     for line in proc.stdout:
-        if "laser: running" in line:
+        if "laser: running" in line:  # mid-mission: the arm is moving
             break
-    time.sleep(0.5)
     proc.send_signal(signal.SIGINT)
     out, _ = proc.communicate(timeout=60)
     assert proc.returncode == 130, out

@@ -11,6 +11,8 @@ import time
 from pathlib import Path
 
 import pytest
+import rclpy
+from rclpy.context import Context
 
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / "ros2_ws" / "src"
@@ -67,7 +69,20 @@ def test_nodes_start_and_stop_cleanly(ros_env):
         if exe == "bag_recorder":
             args += ["--ros-args", "-p", f"output:={ros_env['TMP']}/install_bag"]
         procs[exe] = subprocess.Popen(args, env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(3.0)
+    # until every node is in the graph (it is up and spinning), as a probe on their domain sees it
+    context = Context()
+    rclpy.init(context=context, domain_id=int(ros_env["ROS_DOMAIN_ID"]))
+    try:
+        probe = rclpy.create_node("install_probe", context=context)
+        deadline = time.monotonic() + 60
+        while not set(procs) <= set(probe.get_node_names()):
+            for exe, proc in procs.items():
+                assert proc.poll() is None, f"{exe} exited early: {proc.communicate()[1]}"
+            assert time.monotonic() < deadline, f"nodes seen: {probe.get_node_names()}"
+            time.sleep(0.05)
+        probe.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
     for exe, proc in procs.items():
         assert proc.poll() is None, f"{exe} exited early: {proc.communicate()[1]}"
         proc.send_signal(signal.SIGINT)

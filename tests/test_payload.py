@@ -130,7 +130,7 @@ def test_savgol_error_on_a_sine_is_the_cubic_fit_bias():
 
 
 def test_savgol_needs_order_plus_two_samples():
-    with pytest.raises(EstimationError):
+    with pytest.raises(EstimationError, match="need at least 5 samples for an order-3 fit, got 4"):
         savgol_derivatives(np.zeros((4, 6)), DT, 201, order=3)
     value, _, _ = savgol_derivatives(np.ones((5, 6)), DT, 201, order=3)
     np.testing.assert_allclose(value, 1.0)
@@ -244,20 +244,20 @@ def bad_inputs(batch: Batch):
     nan_q[100, 4] = np.nan
     inf_tau = tau.copy()
     inf_tau[200, 1] = np.inf
-    return [
-        ("nan angle", nan_q, tau, driven, None),
-        ("inf torque on a driven joint", q, inf_tau, driven, None),
-        ("no driven joint", q, tau, np.zeros(6, bool), None),
-        ("shape mismatch", q, tau[:, :3], driven, None),
-        ("one sample", q, tau, driven, 1),
-        ("batch shorter than the fit", q[:4], tau[:4], driven, None),
+    return [  # with the reason each must give
+        ("nan angle", nan_q, tau, driven, None, "non-finite"),
+        ("inf torque on a driven joint", q, inf_tau, driven, None, "non-finite"),
+        ("no driven joint", q, tau, np.zeros(6, bool), None, "at least one driven joint"),
+        ("shape mismatch", q, tau[:, :3], driven, None, "matching"),
+        ("one sample", q, tau, driven, 1, "at least 2 samples"),
+        ("batch shorter than the fit", q[:4], tau[:4], driven, None, "at least 5 samples"),
     ]
 
 
 def test_bad_input_raises_estimation_error(robot, batches):
     estimator = PayloadEstimator(robot, DT)
-    for name, q, tau, driven, samples in bad_inputs(batches[2.0]):
-        with pytest.raises(EstimationError):
+    for name, q, tau, driven, samples, reason in bad_inputs(batches[2.0]):
+        with pytest.raises(EstimationError, match=reason):
             estimator.estimate(q, tau, driven, samples)
             pytest.fail(f"accepted: {name}")
 
@@ -267,9 +267,9 @@ def test_a_robot_model_carrying_a_payload_is_refused():
     loaded.attach_payload(2.0)
     with pytest.raises(ValueError, match="no payload"):
         PayloadEstimator(loaded, DT)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="unknown payload model 'inertia'"):
         PayloadEstimator(Robot(), DT, model="inertia")
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="unknown smoother 'kalman'"):
         PayloadEstimator(Robot(), DT, smoother="kalman")
 
 
@@ -281,7 +281,7 @@ def static_batch(robot: Robot, n: int = 50):
 
 def test_an_unexcited_batch_is_refused(robot):
     q, tau = static_batch(robot)
-    with pytest.raises(EstimationError):
+    with pytest.raises(EstimationError, match="does not excite the payload"):
         # joint 1's axis is vertical: at rest its torque carries no trace of the payload
         PayloadEstimator(robot, DT).estimate(q, tau, np.array([True] + [False] * 5))
 
@@ -289,6 +289,6 @@ def test_an_unexcited_batch_is_refused(robot):
 @pytest.mark.parametrize("ticks", [0, 1])
 def test_lowpass_refuses_a_too_short_batch(robot, ticks):
     q, tau = static_batch(robot, ticks)
-    with pytest.raises(EstimationError):
+    with pytest.raises(EstimationError, match="need at least 5 samples"):
         PayloadEstimator(robot, DT, smoother="lowpass").estimate(q.reshape(-1, 6), tau.reshape(-1, 6),
                                                                  np.array([True] * 3 + [False] * 3))

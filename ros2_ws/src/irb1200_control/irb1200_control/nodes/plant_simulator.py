@@ -7,6 +7,9 @@ pauses the simulation at k (time stands still, nothing moves). No answer within
 runs on at wall-clock pace, the state keeps being published. Lockstep resumes with a hold
 (an empty command for the current stamp): a controller that was cut off must drop its
 stale reference before it moves the arm again.
+
+/clock follows every `clock_period`-th tick and every tick where the simulation pauses or
+brakes: the handshake rides on the stamped states and commands, never on /clock.
 """
 
 from __future__ import annotations

@@ -11,6 +11,8 @@ its reference to rest `abort_stop_time` after that stamp under the law already r
 encoder went silent, or a command was refused) fails the running task and stops the
 controller's segment the same way, so a restarted node resumes by holding, never mid-segment.
 A callback that raises fails the running task; the node stays up.
+Run as its own process it takes /joint_states in batches (`batch_period`), off the lockstep
+chain: its ticks, and so an abort's stamp, trail the plant by at most that much.
 """
 
 from __future__ import annotations
