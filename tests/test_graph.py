@@ -23,9 +23,15 @@ KIN = Kinematics(P.robot)
 
 @pytest.mark.parametrize("controller", ["angle", "rate", "torque"])
 def test_grip_pose(missions, controller):
+    """The angle law meets the planned joints exactly, so the grip pose is the IK's to rounding.
+    The feedback laws settle within half an encoder step per joint, which at the pick pose
+    bounds the tool's error by sum_j |J_v,j| 0.05 deg = 1.36 mm and 6 x 0.05 deg: looser than
+    the pick task's own tolerance (1 mm, 0.5 deg), which a succeeded mission has met."""
     m = metrics(load_run(missions[controller]))
-    assert m["grip"]["position_error_mm"] <= 1.0
-    assert m["grip"]["angle_error_deg"] <= 0.5
+    if controller == "angle":
+        assert m["grip"]["position_error_mm"] <= 1e-6 and m["grip"]["angle_error_deg"] <= 1e-6
+    else:
+        assert m["grip"]["position_error_mm"] <= 1.0 and m["grip"]["angle_error_deg"] <= 0.5
 
 
 def _laser_poses(run):
@@ -148,22 +154,30 @@ def test_tracking_table(missions):
 
 def test_angle_law_tracks_exactly_and_the_rate_law_lags_by_speed_over_gain(missions):
     """Angle law: each tick's state is the position sent for it (the plant's position interface
-    meets it), so the error is rounding. Rate law v = -k (q_enc - q_d): in steady state it lags
+    meets it), so the error is rounding once the segment's start is behind it: its first state
+    is where the segment before (under torque or hybrid control) left the arm, and the first
+    commands take that error up at the joints' speed limits (>= 240 deg/s: 2.4 deg in 10 ms).
+    Rate law v = -k (q_enc - q_d): in steady state it lags
     by |qd_d| / k (a first-order lag, no overshoot), and it feeds back the encoder, which may be
-    off by half a step (0.05 deg); each segment starts after the previous one's settle hold."""
+    off by half a step (0.05 deg); what the segment before left decays as exp(-k t) (judged
+    from 50 ms on)."""
     rate_gain = params_mod.load().tasks["rate_gain"]
     angle, rate = load_run(missions["angle"]), load_run(missions["rate"])
     angle_segments = [seg for seg in angle.segments if seg.law == "angle"]
     assert angle_segments
     for seg in angle_segments:
-        assert max(tracking(angle, seg)["max_deg"]) <= 1e-9, seg.label
+        assert max(tracking(angle, seg, skip=0.01)["max_deg"]) <= 1e-9, seg.label
     rate_segments = [seg for seg in rate.segments if seg.law == "rate"]
     assert rate_segments
+    skip = 0.05
     for seg in rate_segments:
         k = float(rate_gain[seg.label.split("/")[0]])
         speed = np.abs(np.diff(seg.q, axis=0)).max(axis=0) / rate.dt
-        bound = np.degrees(speed / k) + 0.05
-        worst = np.array(tracking(rate, seg)["max_deg"])
+        # what the segment before left (a hybrid sweep's error, say) has decayed as exp(-k t)
+        ticks, q = rate.states_between(seg.start, seg.start)
+        left = np.degrees(np.abs(q[0] - seg.q[0])) * math.exp(-k * skip)
+        bound = np.degrees(speed / k) + 0.05 + left
+        worst = np.array(tracking(rate, seg, skip)["max_deg"])
         assert np.all(worst <= bound + 1e-9), (seg.label, worst, bound)
 
 
