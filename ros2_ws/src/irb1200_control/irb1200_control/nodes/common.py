@@ -98,9 +98,10 @@ def spin_nodes(nodes, stop: threading.Event | None = None, timeout_sec: float = 
             else:
                 executor.spin_once(timeout_sec=timeout_sec)
         if drain and rclpy.ok():
+            deadline = time.monotonic() + DRAIN_TIMEOUT_S  # for all of them: a stuck reader only delays
             for node in nodes:
                 for publisher in node.publishers:
-                    publisher.wait_for_all_acked(Duration(seconds=DRAIN_TIMEOUT_S))
+                    publisher.wait_for_all_acked(Duration(seconds=max(deadline - time.monotonic(), 0.0)))
             run_queued(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
