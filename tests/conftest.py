@@ -4,12 +4,17 @@ recorded missions that test_graph.py and test_report.py check are run once per s
 from __future__ import annotations
 
 import itertools
+import math
 import os
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+from irb1200_description import params as params_mod
+
+DT = 1.0 / float(params_mod.load().tasks["rate"])  # the lockstep tick, s
+STEP = math.radians(0.1)  # encoder_quantizer's default resolution_deg (DESIGN §5)
 
 # Domains 0-99 are free for the graph tests; 100-149 are test_bag.py's; 150-232 for the rest.
 _domains = itertools.cycle(range(20 + (os.getpid() % 8) * 10, 20 + (os.getpid() % 8) * 10 + 10))
@@ -27,6 +32,14 @@ def pytest_collection_modifyitems(items):
             item.add_marker(pytest.mark.mission)
         if "missions" in names or "ros_env" in names or item.get_closest_marker("mission"):
             item.add_marker(pytest.mark.ros)
+
+
+@pytest.fixture(scope="module")
+def robot():
+    """A fresh model for each test module (a test that attaches a payload detaches it again)."""
+    from irb1200_description.model import Robot
+
+    return Robot()
 
 
 @pytest.fixture

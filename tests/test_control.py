@@ -6,20 +6,13 @@ import math
 
 import numpy as np
 import pytest
+from conftest import DT, STEP
 from irb1200_control.encoder import Quantizer
 from irb1200_control.laws import Gains, JointController, Reference
 from irb1200_control.plant import EFFORT, POSITION, VELOCITY, Command, CommandError, Gripper, Plant, PulleyContact
 from irb1200_control.state_estimation import LowPassDifferentiator, VelocityObserver
 from irb1200_description import trajectory as tr
 from irb1200_description.model import Robot
-
-DT = 1e-3
-STEP = math.radians(0.1)
-
-
-@pytest.fixture(scope="module")
-def robot():
-    return Robot()
 
 
 def test_quantizer_error_and_grid():

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 import subprocess
 import sys
@@ -13,12 +14,14 @@ import pytest
 from irb1200_description import params as params_mod
 from irb1200_description.kinematics import Kinematics
 from irb1200_tasks import bag as bag_mod
-from irb1200_tasks.report import load_run, metrics, tracking
+from irb1200_tasks.report import load_run as read_run
+from irb1200_tasks.report import metrics, tracking
 
 pytestmark = pytest.mark.ros
 IRB1200 = str(Path(sys.executable).parent / "irb1200")
 P = params_mod.load()
 KIN = Kinematics(P.robot)
+load_run = functools.cache(read_run)  # each mission's bag read once per session; tests only read the runs
 
 
 @pytest.mark.parametrize("controller", ["angle", "rate", "torque"])

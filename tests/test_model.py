@@ -10,15 +10,9 @@ import pytest
 from irb1200_description import params as params_mod
 from irb1200_description import trajectory as tr
 from irb1200_description.kinematics import IKError, rotation_error, wrap
-from irb1200_description.model import Robot
 from irb1200_description.urdf import generate, urdf_path
 
 REPORT_PICK_Q = np.array([0.0, -0.2191, -0.5523, 0.0, -0.7994, 0.0])
-
-
-@pytest.fixture(scope="module")
-def robot() -> Robot:
-    return Robot()
 
 
 def random_q(rng: np.random.Generator, r) -> np.ndarray:

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 import pytest
+from conftest import DT, STEP
 from irb1200_control.encoder import Quantizer
 from irb1200_control.laws import Gains, JointController, Reference
 from irb1200_control.payload import (
@@ -23,8 +24,6 @@ from irb1200_control.plant import Gripper, Plant
 from irb1200_description.model import Robot
 from irb1200_tasks.planning import Planner
 
-DT = 1e-3
-STEP = math.radians(0.1)
 MASSES = (0.5, 2.0, 5.0)
 
 
@@ -35,11 +34,6 @@ class Batch:
     q: np.ndarray  # (N, 6) rad, as the encoders report them
     tau: np.ndarray  # (N, 6) commanded values: N m on the driven joints, rad on the others
     driven: np.ndarray  # (6,) bool
-
-
-@pytest.fixture(scope="module")
-def robot():
-    return Robot()
 
 
 @pytest.fixture(scope="module")

@@ -7,10 +7,9 @@ import math
 
 import numpy as np
 import pytest
+from conftest import DT
 from irb1200_description.model import Robot
 from irb1200_tasks.planning import Planner
-
-DT = 1e-3
 
 
 @pytest.fixture(scope="module")
