@@ -240,16 +240,15 @@ def test_polishing_force_and_arc(missions, name):
     assert polish["radius_error_max_mm"] <= 1.0
 
 
-def test_controller_feedback_is_encoder_and_ft_only(ros_env):
+def test_controller_feedback_is_encoder_and_ft_only(ros_env, monkeypatch):
     """The joint controller's inputs: references and parameters aside, only the quantized
     angles and the F/T wrench; never the plant's true /joint_states."""
-    import os
     import time
 
     import rclpy
     from irb1200_control.nodes.joint_controller import JointControllerNode
 
-    os.environ["ROS_DOMAIN_ID"] = ros_env["ROS_DOMAIN_ID"]
+    monkeypatch.setenv("ROS_DOMAIN_ID", ros_env["ROS_DOMAIN_ID"])
     rclpy.init()
     try:
         node = JointControllerNode()
@@ -271,11 +270,10 @@ def test_controller_feedback_is_encoder_and_ft_only(ros_env):
         rclpy.shutdown()
 
 
-def test_plant_integrates_only_the_command_for_its_tick(ros_env):
+def test_plant_integrates_only_the_command_for_its_tick(ros_env, monkeypatch):
     """A slow controller that first sends a stale command (last tick's stamp, wrong values),
     then, 20 ms later, the real one: the plant waits, ignores the stale one, and each state
     k+1 is exactly the position commanded for tick k."""
-    import os
     import time
 
     import rclpy
@@ -285,7 +283,7 @@ def test_plant_integrates_only_the_command_for_its_tick(ros_env):
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Header
 
-    os.environ["ROS_DOMAIN_ID"] = ros_env["ROS_DOMAIN_ID"]
+    monkeypatch.setenv("ROS_DOMAIN_ID", ros_env["ROS_DOMAIN_ID"])
     rclpy.init()
     names = list(P.robot.joint_names)
 

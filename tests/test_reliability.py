@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import signal
 import subprocess
 import time
@@ -148,12 +147,12 @@ class Probe:
 
 
 @pytest.fixture
-def graph(ros_env, tmp_path):
+def graph(ros_env, tmp_path, monkeypatch):
     """The graph up, paused at tick 0 (no reference yet), with the probe listening."""
     import rclpy
 
-    os.environ["ROS_DOMAIN_ID"] = ros_env["ROS_DOMAIN_ID"]
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    monkeypatch.setenv("ROS_DOMAIN_ID", ros_env["ROS_DOMAIN_ID"])
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     rclpy.init()
     probe = Probe()
     nodes = Graph(ros_env, tmp_path)

@@ -28,7 +28,7 @@ from PIL import Image
 
 BIN = Path(sys.executable).parent
 IRB1200 = str(BIN / "irb1200")
-DOMAIN = 140 + os.getpid() % 10
+DOMAIN = 150 + os.getpid() % 10  # conftest: 100-149 are test_bag.py's, 150-232 the rest
 ENV = {**os.environ, "ROS_DOMAIN_ID": str(DOMAIN), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
 CONFIG = yaml.safe_load(
     (Path(__file__).resolve().parents[1] / "ros2_ws/src/irb1200_description/config/irb1200.yaml").read_text()
