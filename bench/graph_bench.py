@@ -50,7 +50,7 @@ from irb1200_control.nodes.common import CLOCK, CLOCK_QOS, EVENT_QOS, LATCHED_QO
 from irb1200_tasks.nodes.task_sequencer import trajectory_msg
 from irb1200_description.model import Robot
 from irb1200_tasks.planning import Planner
-ticks, pin = int(sys.argv[1]), sys.argv[2] == "pin"
+ticks, pin, BENCH = int(sys.argv[1]), sys.argv[2] == "pin", sys.argv[3]
 BIN = Path(sys.executable).parent
 cpu = sorted(os.sched_getaffinity(0))
 def pinned():
@@ -78,10 +78,11 @@ try:
     while (not clock or clock[-1][1] < ticks * 1_000_000) and time.monotonic() < end:
         ex.spin_once(timeout_sec=0.05)
 finally:  # never leave a graph running on the domain
+    sys.path.insert(0, BENCH)
+    from graph_bench import cpu_seconds
     cpu_s = []
     for p in procs:
-        stat = Path(f"/proc/{p.pid}/stat").read_text().rsplit(")", 1)[1].split()
-        cpu_s.append((int(stat[11]) + int(stat[12])) / os.sysconf("SC_CLK_TCK"))
+        cpu_s.append(cpu_seconds(p.pid))
         p.send_signal(signal.SIGINT)
         p.wait()
 moving = [(w, s) for w, s in clock if s > 0]
@@ -95,8 +96,9 @@ print(json.dumps({"tick_ms": round((w1 - w0) / ((s1 - s0) / 1e6) * 1e3, 4), "tic
 def chain_tick(ticks: int, pin: bool, domain: int) -> dict:
     """The project's plant, encoder and controller holding a pose under the angle law; the
     tick period from an outside /clock listener (every clock_period ticks)."""
-    out = subprocess.run([sys.executable, "-c", CHAIN_TICKS, str(ticks), "pin" if pin else "free"],
-                         env=env(domain), capture_output=True, text=True, timeout=600)
+    args = [str(ticks), "pin" if pin else "free", str(Path(__file__).parent)]
+    out = subprocess.run([sys.executable, "-c", CHAIN_TICKS, *args], env=env(domain), capture_output=True, text=True,
+                         timeout=600)
     if out.returncode:
         raise RuntimeError(out.stderr[-2000:])
     result = json.loads(out.stdout.strip().splitlines()[-1])

@@ -288,30 +288,6 @@ def test_plant_saturates_at_exactly_the_limits(robot):
     assert report.limited == ["position:1,2,3,4,5,6"]
 
 
-def test_pulley_contact_force_is_stiffness_times_penetration_at_rest(robot):
-    """At rest (no slip, no penetration rate) the normal force is k delta, along the normal from
-    the pulley axis to the workpiece centre; no force without penetration."""
-    r = Robot()
-    contact = PulleyContact(r)
-    r.attach_payload(2.0)
-    pose = r.params.pose("polish_pose")
-    q = r.ikine(pose, np.zeros(6))
-    centre = r.fkine(q)[:3, :3] @ r.params.payload.com_in_tool + r.fkine(q)[:3, 3]
-    rel = centre - contact.centre
-    radial = rel - (rel @ contact.axis) * contact.axis
-    gap = np.linalg.norm(radial) - contact.reach
-    assert gap > 0 and contact.update(q, np.zeros(6)) is None and contact.normal_force == 0.0
-    # move the tool along the normal into the pulley by 1 mm
-    n = radial / np.linalg.norm(radial)
-    inside = pose.copy()
-    inside[:3, 3] -= n * (gap + 1e-3)
-    q_in = r.ikine(inside, q)
-    assert contact.update(q_in, np.zeros(6)) is not None
-    assert contact.normal_force == pytest.approx(contact.k * 1e-3, rel=1e-6)
-    R = r.fkine(q_in)[:3, :3]
-    np.testing.assert_allclose(R @ contact.wrench_tool[:3], contact.k * 1e-3 * n, atol=1e-9)  # no friction at rest
-
-
 def test_substeps_integrate_semi_implicit_euler_on_the_sub_step(robot):
     """substeps = 4: four semi-implicit Euler steps of dt/4 under the same torque, by hand."""
     q0 = np.array([0.2, -0.3, -0.4, 0.1, -0.6, 0.2])
@@ -338,8 +314,9 @@ def test_hold_stops_the_joints_where_they_are(robot):
     np.testing.assert_allclose(plant.tau, robot.gravload(q))  # the servos hold gravity
 
 
-def pressed_contact(k_delta_mm: float = 1.0):
-    """A PulleyContact and a pose 1 mm into the pulley along its normal n."""
+def pressed_contact(depth_mm: float = 1.0):
+    """A PulleyContact and joints that put the workpiece depth_mm into the pulley along its
+    normal n from the polishing pose (which is short of touching)."""
     r = Robot()
     r.attach_payload(2.0)
     contact = PulleyContact(r)
@@ -350,8 +327,22 @@ def pressed_contact(k_delta_mm: float = 1.0):
     radial = rel - (rel @ contact.axis) * contact.axis
     n = radial / np.linalg.norm(radial)
     inside = pose.copy()
-    inside[:3, 3] -= n * (np.linalg.norm(radial) - contact.reach + k_delta_mm * 1e-3)
+    gap = np.linalg.norm(radial) - contact.reach
+    assert gap > 0
+    inside[:3, 3] -= n * (gap + depth_mm * 1e-3)
     return r, contact, r.ikine(inside, q), n
+
+
+def test_pulley_contact_force_is_stiffness_times_penetration_at_rest():
+    """At rest (no slip, no penetration rate) the normal force is k delta, along the normal from
+    the pulley axis to the workpiece centre; none at the polishing pose itself, short of touching."""
+    r, contact, q_in, n = pressed_contact()
+    q = r.ikine(r.params.pose("polish_pose"), np.zeros(6))
+    assert contact.update(q, np.zeros(6)) is None and contact.normal_force == 0.0
+    assert contact.update(q_in, np.zeros(6)) is not None
+    assert contact.normal_force == pytest.approx(contact.k * 1e-3, rel=1e-6)
+    R = r.fkine(q_in)[:3, :3]
+    np.testing.assert_allclose(R @ contact.wrench_tool[:3], contact.k * 1e-3 * n, atol=1e-9)  # no friction at rest
 
 
 def test_pulley_contact_never_pulls():
