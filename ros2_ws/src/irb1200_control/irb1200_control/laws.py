@@ -49,7 +49,7 @@ class Gains:
     torque_joints: int = 3
     force_reference: float = 0.0  # N pressing along the contact normal (hybrid law)
     force_ramp: float = 0.2  # s
-    force_kp: float = 0.5
+    force_kp: float = 2.0
     force_ki: float = 30.0  # 1/s
     normal_damping: float = 40.0  # 1/s
     approach_speed: float = 0.005  # m/s
@@ -279,6 +279,11 @@ class HybridForceLaw:
         v_n = float(xd @ n)
         if self.contact_tick is None and f_n > g.contact_threshold:
             self.contact_tick, self.contact_force = k, f_n
+        # along the normal only the sliding: on the circle of this distance at the path's speed
+        # (the reference's own normal motion, e.g. leaving the belt at the end, is not fed forward:
+        # the force decides the normal while touching, and pushing it out would press it back in)
+        v_t = P @ xd_d
+        centripetal = -(v_t @ v_t) / distance
         if self.contact_tick is None:
             # towards the pulley on a distance ramp, not a speed: a load the model lacks
             # (the workpiece unmodelled) then costs a lag of load / kp, not a drift away
@@ -288,12 +293,10 @@ class HybridForceLaw:
             # what holding the ramp takes (averaged over the damping's time constant) carries
             # on once in contact: the force loop then starts from the load it was balancing
             self.approach_effort += g.normal_damping * self.dt * (feedback - self.approach_effort)
-            v_t = P @ xd_d
-            a += n * (feedback - (v_t @ v_t) / distance)  # on the circle of this distance at the path's speed
+            a += n * (feedback + centripetal)
             self.push = 0.0
         else:
-            # the whole path acceleration, sliding on the circle's v^2/r along the normal included
-            a += n * (float(xdd_d @ n) + self.approach_effort)
+            a += n * (centripetal + self.approach_effort)
             f_d, f_d_rate = self.force_reference(k, ref, g)
             err = f_d - f_n
             self.integral += err * self.dt

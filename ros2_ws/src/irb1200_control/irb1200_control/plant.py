@@ -7,7 +7,9 @@ command names (ros2_control style):
 - effort:   torque; accelerations from the dynamics with the other joints' motion prescribed
             (M_ee qdd_e = tau_e - h_e - M_ek qdd_k), semi-implicit Euler over `substeps`.
 Joint limits stop a joint (velocity zeroed), speeds and torques saturate; each tick reports
-which limits were hit. `effort` in the state is the torque each joint actually exerts.
+which limits were hit, and, with a collision `guard` (irb1200_description.scene.Guard), the
+pair of bodies the tick brought into an unplanned contact. `effort` in the state is the
+torque each joint actually exerts.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import numpy as np
 import pinocchio as pin
 from irb1200_description.kinematics import cross
 from irb1200_description.model import Robot
+from irb1200_description.scene import Guard, Scene
 
 POSITION, VELOCITY, EFFORT = 0, 1, 2
 INTERFACES = ("position", "velocity", "effort")
@@ -63,6 +66,7 @@ class Command:
 @dataclass
 class StepReport:
     limited: list[str] = field(default_factory=list)  # limits hit during the tick
+    collision: tuple[str, str] | None = None  # the pair that touched, if the guard saw one
 
 
 class Plant:
@@ -83,6 +87,7 @@ class Plant:
         self.tau = robot.gravload(self.q)  # at rest the servos hold gravity
         self.tick = 0
         self.contact: PulleyContact | None = None  # set to simulate the belt contact
+        self.guard: Guard | None = None  # set to watch for collisions
         self.holding = False  # the contact acts on the workpiece only while it is gripped
         self.sensed = None  # (tick, holding, contact force) of the last F/T reading
 
@@ -92,6 +97,14 @@ class Plant:
         self.tau = self.robot.gravload(self.q)
         self.tick = 0
         self.sensed = None
+        if self.guard is not None:
+            self.guard.reset(self.q, self.holding)
+
+    def set_holding(self, holding: bool, grip_pose: np.ndarray | None = None) -> None:
+        """The gripper's state changed (grip_pose: where tool0 would grip a free workpiece)."""
+        self.holding = holding
+        if self.guard is not None:
+            self.guard.reset(self.q, holding, grip_pose)
 
     @property
     def time(self) -> float:
@@ -181,6 +194,8 @@ class Plant:
             report.limited.append(_limit("speed", fast))
         if out:
             report.limited.append(_limit("position", out))
+        if self.guard is not None:
+            report.collision = self.guard.step(q0, qs)
         self.q, self.v = np.array(qs), np.array(vs)
         self.tick += 1
         return report
@@ -206,11 +221,15 @@ class Gripper:
         self.robot = robot
         self.payload_mass = float(payload_mass)
         self.reach = reach
-        p = robot.params
-        top = p.cell_vector("workpiece_base") + np.array([0.0, 0.0, p.payload.height])
-        self.workpiece_top = top  # world position of the top-face centre while not held
+        # while not held: the tool0 pose that grips it (on its top face, z into it)
+        self.grip_pose = Scene.desk_grip_pose(robot.params)
         self.closed = False
         self.holding = False
+
+    @property
+    def workpiece_top(self) -> np.ndarray:
+        """World position of the top-face centre while not held."""
+        return self.grip_pose[:3, 3]
 
     def command(self, close: bool, tool_pose: np.ndarray) -> None:
         if close and not self.closed:
@@ -220,7 +239,7 @@ class Gripper:
                 self.robot.attach_payload(self.payload_mass)
         elif not close and self.closed:
             if self.holding:
-                self.workpiece_top = tool_pose[:3, 3].copy()
+                self.grip_pose = np.array(tool_pose, dtype=float)
                 self.robot.detach_payload()
             self.closed = False
             self.holding = False

@@ -36,6 +36,30 @@ robot:
   # Torque saturation of the simulated drives, N m
   effort_limit: [600.0, 600.0, 300.0, 100.0, 100.0, 100.0]
   gravity: [0.0, 0.0, -9.81]
+  # Collision (and visual) geometry: simple primitives sized to the IRB 1200-5/0.9's drawings
+  # (base footprint ~0.21 m, upper arm 0.448 m, forearm 0.451 m, wrist to flange 0.083 m).
+  # Each body's primitives are in DH frame i like its COM (base_link: the world frame);
+  # a cylinder runs from one point to another, a box has a centre and a size. The URDF's
+  # <collision> elements and the collision scene are both generated from this list.
+  geometry:
+    base_link:
+      - {name: base, cylinder: {radius: 0.11, from: [0.0, 0.0, 0.0], to: [0.0, 0.0, 0.2]}}
+    link_1:
+      - {name: link_1, cylinder: {radius: 0.09, from: [0.0, -0.199, 0.0], to: [0.0, 0.0, 0.0]}}
+      - {name: link_1, cylinder: {radius: 0.085, from: [0.0, 0.0, -0.09], to: [0.0, 0.0, 0.09]}}
+    link_2:
+      - {name: link_2, cylinder: {radius: 0.06, from: [-0.448, 0.0, 0.0], to: [0.0, 0.0, 0.0]}}
+      - {name: link_2, cylinder: {radius: 0.06, from: [0.0, 0.0, -0.07], to: [0.0, 0.0, 0.07]}}
+    link_3:
+      - {name: link_3, cylinder: {radius: 0.065, from: [0.0, 0.0, -0.1], to: [0.0, 0.0, 0.15]}}
+    link_4:
+      - {name: link_4, cylinder: {radius: 0.05, from: [0.0, 0.301, 0.0], to: [0.0, 0.07, 0.0]}}
+    link_5:
+      - {name: link_5, cylinder: {radius: 0.04, from: [0.0, -0.045, 0.0], to: [0.0, 0.045, 0.0]}}
+      - {name: link_5, cylinder: {radius: 0.04, from: [0.0, 0.0, 0.0], to: [0.0, 0.0, 0.06]}}
+    link_6:
+      - {name: link_6, cylinder: {radius: 0.032, from: [0.0, 0.0, -0.023], to: [0.0, 0.0, -0.015]}}
+      - {name: gripper, cylinder: {radius: 0.04, from: [0.0, 0.0, -0.015], to: [0.0, 0.0, 0.0]}}
 
 payload:
   # The workpiece: a solid cylinder gripped with its axis on tool z.
@@ -48,12 +72,13 @@ payload:
 cell:
   desk:
     top_z: 0.35
-    size: [0.30, 0.40]        # x, y extent of the desk top, for drawing
-    centre_xy: [0.45, 0.0]
+    size: [0.20, 0.15]        # x, y extent of the desk top; for collisions a solid block from the floor up
+    centre_xy: [0.45, -0.04]  # off-centre: the wrist passes over its +y edge at the low end of the polishing sweep
   workpiece_base: [0.45, 0.0, 0.35]   # base centre of the upright workpiece on the desk
   laser:
     position: [0.400, 0.400, 0.600]
     direction: [-1.0, 0.0, 0.0]
+    body_size: [0.20, 0.08, 0.08]   # the laser head: a box behind the aperture, against the beam (along, across, across)
   pulley:
     centre: [0.650, 0.200, 0.450]
     axis: [1.0, 0.0, 0.0]
@@ -62,6 +87,13 @@ cell:
     contact_stiffness: 5000.0   # N/m
     contact_damping: 50.0       # N s/m
     friction: 0.3
+    belt_length: 0.35         # m: the belt leaves the pulley along belt_direction (a box as wide and high as the pulley)
+    belt_direction: [0.0, 1.0, 0.0]
+  # Collision checks: a contact the task does not plan is a collision (clearance <= 0).
+  collision:
+    rest_tolerance: 0.005     # m: a contact a state starts in (the workpiece just gripped on the desk) rests within this,
+                              # pressing no deeper than this beyond it (an arm sags ~2 mm under a 5 kg load it does not model yet)
+    path_tolerance: 0.0001    # m: conservative advancement along a path stops this close to an obstacle
 
 tasks:
   # Tool (DH frame 6) target poses in the world, 4x4 rows.
@@ -78,6 +110,7 @@ tasks:
     - [0.0, -1.0, 0.0, 0.07]
     - [1.0, 0.0, 0.0, 0.45]
   laser_stroke: 0.12        # m, along tool -z
+  laser_standoff: 0.10      # m: the laser approach comes in along the beam from this far out
   polish:
     force: 5.0              # N along the contact normal
     arc_deg: 45.0           # sweep ±45° around the pulley axis
@@ -86,7 +119,10 @@ tasks:
     approach_time: 1.0      # s: approach at the controller's speed, touch, ramp the force up
     sweep_durations: [1.0, 2.0, 1.0]   # s: 0 -> -arc -> +arc -> 0
     tail_time: 0.4          # s at the end of the sweep: the force ramps down
-    retract: 0.01           # m away from the pulley afterwards
+    release_time: 0.2       # s: the tail's last part, the reference leaves the belt along the normal to the standoff
+    retract: 0.01           # m away from the pulley afterwards, along the contact normal
+    exit_rise: 0.10         # m: then out along the pulley axis by side_entry, rising this much
+  pick_lift: {height: 0.05, duration: 0.5}   # m, s: straight up off the desk after the grip
   segment_duration: 1.0     # s, default duration of one motion segment
   settle_time: 0.1          # s, hold at a segment's end before checking the pose
   abort_stop_time: 0.008    # s: an abort's reference is at rest this long after the abort was issued, then holds settle_time

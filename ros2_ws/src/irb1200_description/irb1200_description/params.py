@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import logging
+import math
 import os
 import sys
 from dataclasses import dataclass
@@ -45,6 +46,63 @@ log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
+class Primitive:
+    """A collision/visual primitive of a body: a cylinder from one point to another, or a box."""
+
+    name: str
+    kind: str  # "cylinder" | "box"
+    size: tuple[float, ...]  # cylinder: (radius, length); box: (x, y, z)
+    pose: np.ndarray  # 4x4 in the body's frame; a cylinder's axis is the pose's z
+
+    @classmethod
+    def cylinder(cls, name: str, radius: float, start, end) -> Primitive:
+        start, end = np.asarray(start, dtype=float), np.asarray(end, dtype=float)
+        axis = end - start
+        length = float(np.linalg.norm(axis))
+        if radius <= 0 or length <= 0:
+            raise ValueError(f"cylinder {name!r} needs a positive radius and length")
+        return cls(name, "cylinder", (float(radius), length), frame_along(axis / length, 0.5 * (start + end)))
+
+    @classmethod
+    def box(cls, name: str, size, centre) -> Primitive:
+        size = tuple(float(x) for x in size)
+        if len(size) != 3 or min(size) <= 0:
+            raise ValueError(f"box {name!r} needs three positive sizes")
+        pose = np.eye(4)
+        pose[:3, 3] = centre
+        return cls(name, "box", size, pose)
+
+    def bounding_radius(self) -> float:
+        """The farthest any point of it lies from its body frame's origin (a bound)."""
+        centre = float(np.linalg.norm(self.pose[:3, 3]))
+        if self.kind == "cylinder":
+            radius, length = self.size
+            return centre + math.hypot(radius, 0.5 * length)
+        return centre + 0.5 * math.sqrt(sum(x * x for x in self.size))
+
+
+def frame_along(z: np.ndarray, origin) -> np.ndarray:
+    """A pose whose z axis is the unit vector z, at origin."""
+    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x)
+    T = np.eye(4)
+    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, np.cross(z, x), z, origin
+    return T
+
+
+def parse_primitive(entry: dict) -> Primitive:
+    name = str(entry["name"])
+    if "cylinder" in entry:
+        c = entry["cylinder"]
+        return Primitive.cylinder(name, float(c["radius"]), c["from"], c["to"])
+    if "box" in entry:
+        b = entry["box"]
+        return Primitive.box(name, b["size"], b["centre"])
+    raise ValueError(f"geometry {name!r} is neither a cylinder nor a box")
+
+
+@dataclass(frozen=True)
 class RobotParams:
     joint_names: tuple[str, ...]
     alpha: np.ndarray
@@ -60,6 +118,7 @@ class RobotParams:
     v_max: np.ndarray
     tau_max: np.ndarray
     gravity: np.ndarray
+    geometry: dict  # link name -> tuple of Primitive (base_link: world frame; link_i: DH frame i)
 
     @property
     def n(self) -> int:
@@ -141,6 +200,7 @@ def _robot(raw: dict) -> RobotParams:
         v_max=np.radians(arr(raw["velocity_limits_deg_s"])),
         tau_max=arr(raw["effort_limit"]),
         gravity=arr(raw["gravity"]),
+        geometry={link: tuple(parse_primitive(e) for e in entries) for link, entries in raw["geometry"].items()},
     )
 
 

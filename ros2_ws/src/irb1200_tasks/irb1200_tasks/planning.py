@@ -1,7 +1,8 @@
-"""Task planning (no ROS): joint references for pick, laser, home from the current joints.
+"""Task planning (no ROS): joint references for every task from the current joints.
 
 Every plan is checked before it is used: joint limits, and speeds below `speed_margin` of
-the limits. An unreachable pose or a plan that breaks a limit raises PlanError.
+the limits. An unreachable pose or a plan that breaks a limit raises PlanError. Collisions
+are checked where the segments are made (tasks.Context.move), against `scene`.
 """
 
 from __future__ import annotations
@@ -9,9 +10,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pinocchio as pin
 from irb1200_description import trajectory as tr
 from irb1200_description.kinematics import IKError, rotation_error
 from irb1200_description.model import Robot
+from irb1200_description.scene import Scene
 
 
 class PlanError(ValueError):
@@ -28,6 +31,7 @@ def translate_tool(T: np.ndarray, dz: float) -> np.ndarray:
 class Planner:
     def __init__(self, robot: Robot):
         self.robot = robot
+        self.scene = Scene(robot)
         p = robot.params
         self.rate = float(p.tasks["rate"])
         self.duration = float(p.tasks["segment_duration"])
@@ -85,8 +89,23 @@ class Planner:
         traj = self.cartesian(q, self.poses["pick"], duration or self.duration, "pick")
         return traj.then(self.hold(traj.q[-1], self.settle))
 
+    def lift(self, q: np.ndarray) -> tr.JointTrajectory:
+        """Straight up off the desk after the grip, so that nothing later drags the workpiece."""
+        cfg = self.robot.params.tasks["pick_lift"]
+        T = self.robot.kin.fkine(q)
+        T[2, 3] += float(cfg["height"])
+        traj = self.cartesian(q, T, float(cfg["duration"]), "pick lift")
+        return traj.then(self.hold(traj.q[-1], self.settle))
+
     def laser_approach(self, q: np.ndarray, duration: float | None = None) -> tr.JointTrajectory:
-        traj = self.cartesian(q, self.poses["laser"], duration or self.duration, "laser approach")
+        """To a pose out along the beam, turned as at the laser, then straight in against the
+        beam (turning the workpiece near the laser head would sweep it through the head)."""
+        p = self.robot.params
+        beam = p.cell_vector("laser", "direction")
+        out = self.poses["laser"].copy()
+        out[:3, 3] += float(p.tasks["laser_standoff"]) * beam / np.linalg.norm(beam)
+        traj = self.cartesian(q, out, duration or self.duration, "laser approach")
+        traj = traj.then(self.cartesian(traj.q[-1], self.poses["laser"], duration or self.duration, "laser approach"))
         return traj.then(self.hold(traj.q[-1], self.settle))
 
     def laser_strokes(self, q: np.ndarray, duration: float | None = None) -> list[tr.JointTrajectory]:
@@ -176,8 +195,16 @@ class Planner:
         axis = self.robot.params.cell_vector("pulley", "axis")
         aside = T.copy()
         aside[:3, 3] -= float(cfg["side_entry"]) * axis / np.linalg.norm(axis)
-        traj = self.cartesian(q, aside, duration or self.duration, "polish approach")
-        traj = traj.then(self.cartesian(traj.q[-1], T, duration or self.duration, "polish approach"))
+        # first straight down (or up) to the pulley's height, turning nothing: from the laser,
+        # turning the workpiece at the laser's height would swing it through the laser head
+        level = self.robot.kin.fkine(q)
+        legs = [aside, T]
+        if abs(level[2, 3] - aside[2, 3]) > 1e-6:
+            level[2, 3] = aside[2, 3]
+            legs.insert(0, level)
+        traj = self.cartesian(q, legs[0], duration or self.duration, "polish approach")
+        for leg in legs[1:]:
+            traj = traj.then(self.cartesian(traj.q[-1], leg, duration or self.duration, "polish approach"))
         return traj.then(self.hold(traj.q[-1], self.settle))
 
     def polish_sweep(self, q: np.ndarray) -> tr.JointTrajectory:
@@ -209,14 +236,49 @@ class Planner:
                 raise PlanError(f"polish sweep: {err}") from err
             out = out.then(seg)
             q_on = seg.q[-1]
-        out = out.then(self.hold(q_on, float(cfg["tail_time"])))
+        # the tail: the force ramps down; over its last `release_time` the reference leaves the
+        # belt along the normal to the standoff, so the next segment starts clear of it
+        release = float(cfg["release_time"])
+        out = out.then(self.hold(q_on, float(cfg["tail_time"]) - release))
+        T_off = pose(0.0, self.polish_reach() + float(cfg["standoff"]))
+        path = tr.ctraj(self.robot.kin.fkine(q_on), T_off, release, self.rate)
+        try:
+            out = out.then(tr.cartesian_to_joint(self.robot, path, q_on))
+        except IKError as err:
+            raise PlanError(f"polish sweep: {err}") from err
         return self.check(out, "polish sweep")
 
     def polish_retract(self, q: np.ndarray, duration: float | None = None) -> tr.JointTrajectory:
+        """Away from the belt along the contact normal, then out along the pulley axis the way
+        the approach came in, rising by `exit_rise` (the wrist is wound up here: the way home
+        unwinds it, and needs the room)."""
         pose, normal, *_ = self.polish_geometry()
+        cfg = self.robot.params.tasks["polish"]
         T = self.robot.kin.fkine(q)
-        T[:3, 3] += float(self.robot.params.tasks["polish"]["retract"]) * normal(0.0)
-        return self.cartesian(q, T, duration or self.duration, "polish retract")
+        T[:3, 3] += float(cfg["retract"]) * normal(0.0)
+        traj = self.cartesian(q, T, duration or self.duration, "polish retract")
+        axis = self.robot.params.cell_vector("pulley", "axis")
+        T[:3, 3] -= float(cfg["side_entry"]) * axis / np.linalg.norm(axis)
+        T[2, 3] += float(cfg["exit_rise"])
+        return traj.then(self.cartesian(traj.q[-1], T, duration or self.duration, "polish retract"))
 
     def home(self, q: np.ndarray, duration: float | None = None) -> tr.JointTrajectory:
         return self.joint(q, np.zeros_like(q), duration, "home")
+
+    def move_joints(self, q: np.ndarray, joints, duration: float | None = None) -> tr.JointTrajectory:
+        return self.joint(q, np.asarray(joints, dtype=float), duration, "move")
+
+    def move_pose(self, q: np.ndarray, pose, path: str, duration: float | None = None) -> tr.JointTrajectory:
+        """tool0 to pose = (position, quaternion x y z w) in the base frame: a joint path to the
+        IK solution nearest q, or a straight line (ctraj)."""
+        position, (x, y, z, w) = pose
+        T = np.eye(4)
+        T[:3, :3] = pin.Quaternion(w, x, y, z).toRotationMatrix()
+        T[:3, 3] = position
+        if path == "line":
+            return self.cartesian(q, T, duration or self.duration, "move")
+        try:
+            q1 = self.robot.ikine(T, q)
+        except IKError as err:
+            raise PlanError(f"move: {err}") from err
+        return self.joint(q, q1, duration, "move")

@@ -17,10 +17,11 @@ from dataclasses import dataclass, field
 import numpy as np
 from irb1200_control.laws import LAWS, Gains
 from irb1200_description import trajectory as tr
+from irb1200_description.scene import Collision
 
 from .planning import PlanError, Planner
 
-TASKS = ("pick", "estimate_payload", "laser", "polish", "home", "mission")
+TASKS = ("pick", "estimate_payload", "laser", "polish", "home", "move", "mission")
 COMMANDS = ("abort",)
 MAX_GOAL_LENGTH = 4096
 # option name -> (type, lower bound, upper bound) for numbers
@@ -31,6 +32,7 @@ NUMBER_OPTIONS = {
     "kd": (1.0, 1e4),
 }
 BOOL_OPTIONS = ("rate_feedforward",)
+MOVE_PATHS = ("joint", "line")  # a pose goal: jtraj to the nearest IK solution, or ctraj
 PAYLOAD_CHOICES = ("estimate", "none")  # or a known mass in kg
 MAX_PAYLOAD = 20.0
 DEFAULT_CONTROLLER = "torque"
@@ -100,9 +102,46 @@ def parse_goal(text: str) -> Goal:
             if not isinstance(value, bool):
                 raise GoalError(f"{key} must be true or false")
             options[key] = value
+        elif key in ("joints", "pose", "path") and task == "move":
+            options[key] = value
         else:
             raise GoalError(f"unknown option {str(key)[:40]!r}")
+    if task == "move":
+        options.update(_move_target(options))
     return Goal(task, controller, options)
+
+
+def _numbers(value, count: int, what: str) -> tuple[float, ...]:
+    if (
+        not isinstance(value, list)
+        or len(value) != count
+        or any(isinstance(x, bool) or not isinstance(x, int | float) or not math.isfinite(x) for x in value)
+    ):
+        raise GoalError(f"{what} must be a list of {count} finite numbers")
+    return tuple(float(x) for x in value)
+
+
+def _move_target(options: dict) -> dict:
+    """A move goal's target: six joint angles (rad), or a tool0 pose in the base frame
+    ({"position": [x, y, z], "orientation": [qx, qy, qz, qw]}) reached along `path`."""
+    if ("joints" in options) == ("pose" in options):
+        raise GoalError('a move goal needs either "joints" or "pose"')
+    path = options.get("path", "joint")
+    if path not in MOVE_PATHS:
+        raise GoalError(f"path must be one of {', '.join(MOVE_PATHS)}")
+    if "joints" in options:
+        if "path" in options and path != "joint":
+            raise GoalError('a "joints" target moves along a joint path')
+        return {"joints": _numbers(options["joints"], 6, "joints"), "path": "joint"}
+    pose = options["pose"]
+    if not isinstance(pose, dict) or set(pose) != {"position", "orientation"}:
+        raise GoalError('pose must be {"position": [x, y, z], "orientation": [qx, qy, qz, qw]}')
+    position = _numbers(pose["position"], 3, "pose position")
+    quat = _numbers(pose["orientation"], 4, "pose orientation")
+    norm = math.sqrt(sum(x * x for x in quat))
+    if abs(norm - 1.0) > 1e-3:
+        raise GoalError(f"pose orientation must be a unit quaternion (its norm is {norm:.4g})")
+    return {"pose": (position, tuple(x / norm for x in quat)), "path": path}
 
 
 def _reject_constant(name: str):
@@ -124,6 +163,8 @@ class Move:
     traj: tr.JointTrajectory
     gains: Gains
     payload_mass: float  # what the controller's model carries during the segment
+    clearance: float = math.inf  # m: the planned path's smallest distance outside the planned contacts
+    closest: tuple[str, str] | None = None  # the pair at that distance
 
 
 @dataclass
@@ -153,13 +194,21 @@ class Context:
     """What the tasks need: the planner, the goal's options, the tolerances, and where the
     reference stands: each segment starts where the previous one's reference ended (the
     controller takes up the tracking error), so a goal's plans do not depend on how well
-    the arm tracked, and the plans made by `dry_run` are the ones the run uses."""
+    the arm tracked, and the plans made by `dry_run` are the ones the run uses.
+    It also follows the gripper as planned (holding, and where a free workpiece stands:
+    `workpiece` is the tool0 pose that grips it), so that every path is checked against the
+    scene as it will be."""
 
-    def __init__(self, planner: Planner, goal: Goal, q: np.ndarray):
+    def __init__(
+        self, planner: Planner, goal: Goal, q: np.ndarray, holding: bool = False, workpiece: np.ndarray | None = None
+    ):
         self.planner = planner
         self.goal = goal
         self.q_ref = np.array(q, dtype=float)
+        self.holding = holding
+        self.workpiece = planner.scene.desk_grip_pose(planner.robot.params) if workpiece is None else workpiece
         self._plans: dict = {}
+        self._checks: dict = {}
         # what the controller's model carries: a goal may name a mass (or "none"); a mission
         # always identifies the payload, then carries the estimate unless told otherwise
         self.payload_choice = goal.options.get("payload", "estimate")
@@ -183,10 +232,29 @@ class Context:
             self._plans[key] = getattr(self.planner, method)(self.q_ref.copy(), *args)
         return self._plans[key]
 
-    def move(self, label: str, traj: tr.JointTrajectory, task: str, law: str | None = None) -> Move:
+    def move(self, label: str, traj: tr.JointTrajectory, task: str, law: str | None = None, allowed=()) -> Move:
+        """The segment, checked for collisions along its whole path: only the `allowed`
+        contacts (pairs of names) may happen (PlanError names the pair and the time)."""
+        key = (label, id(traj), self.holding, self.workpiece.tobytes(), tuple(allowed))
+        if key not in self._checks:
+            scene = self.planner.scene
+            scene.set_workpiece(self.workpiece)
+            try:
+                self._checks[key] = scene.check_path(traj.q, 1.0 / self.planner.rate, self.holding, allowed)
+            except Collision as err:
+                raise PlanError(f"{label}: {err}") from None
+        check = self._checks[key]
         self.q_ref = traj.q[-1].copy()
         gains = self.gains(task) if law is None else self.gains(task).with_(law=law)
-        return Move(label, traj, gains, self.payload_mass)
+        return Move(label, traj, gains, self.payload_mass, check.clearance, check.closest)
+
+    def grip(self, close: bool) -> Grip:
+        """The gripper action; what the plan assumes from here on (a release leaves the
+        workpiece where the tool is)."""
+        if not close and self.holding:
+            self.workpiece = self.planner.robot.kin.fkine(self.q_ref)
+        self.holding = close
+        return Grip(close)
 
     def gains(self, task: str) -> Gains:
         o = self.goal.options
@@ -201,17 +269,19 @@ class Context:
 
 
 def pick(ctx: Context, obs: Observation) -> Task:
-    obs = yield Grip(False)
-    obs = yield ctx.move("pick", ctx.plan("pick", ctx.duration), "pick")
+    """To the workpiece's top (the gripper may touch it), close, lift it off the desk."""
+    obs = yield ctx.grip(False)
+    obs = yield ctx.move("pick", ctx.plan("pick", ctx.duration), "pick", allowed=[("gripper", "workpiece")])
     dp, da = ctx.planner.pose_error(obs.q, ctx.planner.poses["pick"])
     if dp > ctx.grip_position or da > ctx.grip_angle:
         raise TaskFailed(
             f"tool is {1000 * dp:.2f} mm / {math.degrees(da):.2f} deg from the pick pose "
             f"(allowed {1000 * ctx.grip_position:.1f} mm / {math.degrees(ctx.grip_angle):.1f} deg): gripper left open"
         )
-    obs = yield Grip(True)
+    obs = yield ctx.grip(True)
     if not obs.holding:
         raise TaskFailed("gripper closed but holds no workpiece")
+    obs = yield ctx.move("pick/lift", ctx.plan("lift"), "pick")
     return obs
 
 
@@ -239,7 +309,8 @@ def polish(ctx: Context, obs: Observation) -> Task:
     """To a standoff short of the pulley, then the hybrid law approaches, presses with the
     polishing force and slides the workpiece over the arc; then retract."""
     obs = yield ctx.move("polish/approach", ctx.plan("polish_approach", ctx.duration), "polish")
-    obs = yield ctx.move("polish/sweep", ctx.plan("polish_sweep"), "polish", law="hybrid")
+    sweep = ctx.plan("polish_sweep")
+    obs = yield ctx.move("polish/sweep", sweep, "polish", law="hybrid", allowed=[("workpiece", "pulley")])
     obs = yield ctx.move("polish/retract", ctx.plan("polish_retract"), "polish")
     return obs
 
@@ -249,8 +320,27 @@ def home(ctx: Context, obs: Observation) -> Task:
     return obs
 
 
+def move(ctx: Context, obs: Observation) -> Task:
+    """Anywhere in the cell: to six joint angles, or to a tool0 pose along a joint path (to
+    the IK solution nearest the current joints) or a straight line."""
+    o = ctx.goal.options
+    if "joints" in o:
+        traj = ctx.plan("move_joints", o["joints"], ctx.duration)
+    else:
+        traj = ctx.plan("move_pose", o["pose"], o["path"], ctx.duration)
+    obs = yield ctx.move("move", traj, "move")
+    return obs
+
+
 MISSION = ("pick", "estimate_payload", "laser", "polish", "home")
-TASK_FUNCTIONS = {"pick": pick, "estimate_payload": estimate_payload, "laser": laser, "polish": polish, "home": home}
+TASK_FUNCTIONS = {
+    "pick": pick,
+    "estimate_payload": estimate_payload,
+    "laser": laser,
+    "polish": polish,
+    "home": home,
+    "move": move,
+}
 
 
 def run_task(ctx: Context, obs: Observation) -> Task:

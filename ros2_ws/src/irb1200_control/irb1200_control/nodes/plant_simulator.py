@@ -22,6 +22,7 @@ from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from irb1200_description import params as params_mod
 from irb1200_description.model import Robot
+from irb1200_description.scene import Guard, Scene, pair_name
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -90,10 +91,13 @@ class PlantSimulator(Node):
         )
         self.ready_since: float | None = None
         reach = declare(self, "gripper_reach", 0.002, "grip succeeds within this distance of the workpiece top, m")
+        collisions = declare(self, "collision_check", True, "brake on any contact the cell does not simulate")
         if self.rtf < 0:
             raise ValueError("real_time_factor must be >= 0")
 
         self.plant = Plant(self.robot, 1.0 / rate, substeps)
+        if collisions:
+            self.plant.guard = Guard(Scene(self.robot))
         self.plant.reset(np.asarray(q0, dtype=float))
         self.plant.contact = PulleyContact(self.robot)
         friction = declare(self, "belt_friction", self.plant.contact.mu, "belt friction coefficient mu")
@@ -191,6 +195,11 @@ class PlantSimulator(Node):
             self.set_phase(BRAKING, f"rejected command: {err}")
             return
         report = self.plant.step(cmd)
+        if report.collision is not None:
+            # the state that touched is published (it happened); nothing integrates past it
+            self.set_phase(BRAKING, f"collision: {pair_name(report.collision)}")
+            self.publish_state()
+            return
         limits = " ".join(report.limited)
         if limits != self.limits:
             self.limits = limits
@@ -241,7 +250,7 @@ class PlantSimulator(Node):
 
     def on_gripper(self, msg: Bool) -> None:
         self.gripper.command(bool(msg.data), self.robot.kin.fkine(self.plant.q))
-        self.plant.holding = self.gripper.holding
+        self.plant.set_holding(self.gripper.holding, self.gripper.grip_pose)
         self.publish_status()
 
     def publish_status(self) -> None:

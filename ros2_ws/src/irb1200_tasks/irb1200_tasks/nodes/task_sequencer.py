@@ -45,6 +45,7 @@ from irb1200_control.nodes.common import (
 from irb1200_control.nodes.intra import DDS, IntraProcess
 from irb1200_description import params as params_mod
 from irb1200_description.model import Robot
+from irb1200_description.scene import pair_name
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -147,6 +148,8 @@ class TaskSequencer(Node):
         self.gripper_closed = False
         self.payload: tuple[float, float] | None = None
         self.payload_tick = -1  # last tick of the batch behind self.payload
+        # where tool0 would grip the workpiece while it is not held (moved by a release)
+        self.workpiece = self.planner.scene.desk_grip_pose(p)
         self.goal = None  # the running goal's name
         self.task = None  # its generator
         self.waiting = None  # what the running action waits for: ("move", end_tick) | ("grip", bool) | ("params",)
@@ -221,7 +224,7 @@ class TaskSequencer(Node):
     def start_goal(self, text: str) -> None:
         goal = parse_goal(text)
         obs = self.observation()
-        ctx = Context(self.planner, goal, obs.q)
+        ctx = Context(self.planner, goal, obs.q, self.holding, self.workpiece)
         try:
             dry_run(ctx, obs)
         except (PlanError, TaskFailed, ValueError) as err:
@@ -260,6 +263,8 @@ class TaskSequencer(Node):
                 obs = self.observation()
                 continue
             if isinstance(action, Grip):
+                if not action.close and self.holding:
+                    self.workpiece = self.robot.kin.fkine(self.position)  # let go where it is
                 self.grip_pub.publish(Bool(data=action.close))
                 if self.gripper_closed == action.close:
                     obs = self.observation()
@@ -317,8 +322,16 @@ class TaskSequencer(Node):
         start = self.tick
         # announce first: whoever collects the segment (the payload estimator) must know
         # before its ticks come
+        clearance = {}
+        if move.closest is not None:
+            clearance = {"clearance": round(move.clearance, 5), "closest": pair_name(move.closest)}
         self.publish_status(
-            move.label.split("/")[0], "running", segment=move.label, law=move.gains.law, samples=len(move.traj.t)
+            move.label.split("/")[0],
+            "running",
+            segment=move.label,
+            law=move.gains.law,
+            samples=len(move.traj.t),
+            **clearance,
         )
         self.traj_pub.publish(trajectory_msg(self.joint_names, start, self.dt_ns, move.traj))
         self.waiting = ("move", start + len(move.traj.t) - 1)

@@ -1,0 +1,373 @@
+"""The cell's collision scene (no ROS): the arm, the cell's objects and the workpiece.
+
+One place builds it, from the parameter file: the arm's links as the primitives of
+`robot.geometry` (the URDF's <collision> elements come from the same list), the robot base,
+the desk (a block from the floor to its top), the sanding-belt pulley and its belt, the
+laser head, and the workpiece, which stands on the desk until gripped and then rides on
+tool0. The planner, the plant and the report all use it, through Pinocchio's collision
+module (coal).
+
+A pair of bodies is checked unless it cannot move relative to itself or is adjacent in
+the chain (a link and its parent touch at their joint by design); the gripped workpiece
+counts as part of link_6. `allowed` names the contacts a task plans, as pairs of names
+(e.g. ("workpiece", "pulley") while polishing): every other contact is a collision.
+
+Paths are checked by conservative advancement: each pair's distance is a budget, and the
+joints' travel times a fixed lever per joint (the farthest the body's points can be from
+that joint's axis) bounds how far the pair can close, so the next configuration checked is
+the first one that could touch. Nothing between two checks can be missed, however thin.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+from .kinematics import dh_fixed
+from .model import PAYLOAD_JOINT, Robot
+from .params import frame_along
+
+WORKPIECE = "workpiece"
+STATIC = 0  # Pinocchio's universe joint: the cell, the base, a workpiece on the desk
+
+
+class Collision(Exception):
+    """Two bodies that would touch where nothing plans a contact."""
+
+    def __init__(self, pair: tuple[str, str], where: str):
+        self.pair = pair
+        super().__init__(f"{pair[0]} and {pair[1]} would collide {where}")
+
+
+@dataclass
+class PathCheck:
+    clearance: float  # m: the smallest distance seen between checked bodies (inf if none)
+    closest: tuple[str, str] | None  # the pair at that distance
+    checks: int  # configurations evaluated
+
+
+@dataclass
+class View:
+    """The pairs checked in one state: a GeometryData with only those pairs active, and the
+    largest lever over them per joint (m/rad: how far any of them can close per radian)."""
+
+    pairs: list[tuple[int, int]]
+    lever: np.ndarray
+    data: pin.GeometryData
+
+
+def pair_name(pair: tuple[str, str]) -> str:
+    return "\u2013".join(pair)
+
+
+def _shape(kind: str, size) -> coal.CollisionGeometry:
+    if kind == "cylinder":
+        return coal.Cylinder(size[0], size[1])
+    return coal.Box(*size)
+
+
+def _se3(T: np.ndarray) -> pin.SE3:
+    return pin.SE3(np.array(T[:3, :3]), np.array(T[:3, 3]))
+
+
+class Scene:
+    def __init__(self, robot: Robot):
+        self.robot = robot
+        p = robot.params
+        self.model = robot.model
+        self.data = robot.model.createData()  # its own: never disturbs the robot's
+        self.geom = pin.GeometryModel()
+        self.names: list[str] = []
+        self.body: list[int] = []  # the joint each geometry rides on (0: static)
+        self.link: list[int | None] = []  # its link's place in the chain (0: base_link), None off the arm
+        self.reach: list[float] = []  # bound on its points' distance from that joint's origin
+        r = p.robot
+        links = ["base_link"] + [f"link_{i + 1}" for i in range(r.n)]
+        for joint, link in enumerate(links):
+            i = joint - 1  # DH frame i, where the primitives are given, in the joint's (URDF link) frame
+            X = np.eye(4) if joint == 0 else dh_fixed(r.alpha[i], r.a[i], r.d[i], r.offset[i])
+            for prim in r.geometry.get(link, ()):
+                self._add(prim.name, joint, X @ prim.pose, prim.kind, prim.size, prim.bounding_radius(), joint)
+        for name, T, kind, size in cell_objects(p):
+            self._add(name, STATIC, T, kind, size, math.inf)
+        # the workpiece: two geometries, one on the desk (static), one on tool0 (link_6)
+        pl = p.payload
+        radius, height = 0.5 * pl.diameter, pl.height
+        in_tool = np.eye(4)
+        in_tool[2, 3] = 0.5 * height  # tool0 sits on its top face, its axis along tool z
+        self.workpiece_in_tool = in_tool
+        tool = robot.tool_in_link6.homogeneous
+        wp_bound = float(np.linalg.norm(tool[:3, 3])) + math.hypot(radius, height)
+        self.free_index = self._add(WORKPIECE, STATIC, np.eye(4), "cylinder", (radius, height), math.inf)
+        self.held_index = self._add(
+            WORKPIECE, PAYLOAD_JOINT, tool @ in_tool, "cylinder", (radius, height), wp_bound, PAYLOAD_JOINT
+        )
+        self.set_workpiece(self.desk_grip_pose(p))
+        self.pairs = {False: self._pairs(held=False), True: self._pairs(held=True)}
+        self._views: dict = {}
+        self.levers = {held: self._levers(pairs) for held, pairs in self.pairs.items()}
+        coll = p.cell["collision"]
+        self.rest_tolerance = float(coll["rest_tolerance"])
+        self.path_tolerance = float(coll["path_tolerance"])
+
+    def _add(self, name, joint, T, kind, size, reach, link=None) -> int:
+        obj = pin.GeometryObject(f"{name}#{len(self.names)}", joint, _se3(T), _shape(kind, size))
+        index = self.geom.addGeometryObject(obj)
+        self.names.append(name)
+        self.body.append(joint)
+        self.link.append(link)
+        self.reach.append(reach)
+        return index
+
+    @staticmethod
+    def desk_grip_pose(p) -> np.ndarray:
+        """Where tool0 meets the upright workpiece on the desk (its top face, z down)."""
+        T = np.diag([1.0, -1.0, -1.0, 1.0])
+        T[:3, 3] = p.cell_vector("workpiece_base") + np.array([0.0, 0.0, p.payload.height])
+        return T
+
+    def set_workpiece(self, grip_pose: np.ndarray) -> None:
+        """Put the free workpiece where tool0 would grip it (e.g. where it was let go)."""
+        self.free_grip_pose = np.array(grip_pose, dtype=float)
+        # the placements are read from the model on every update: the data needs no rebuild
+        self.geom.geometryObjects[self.free_index].placement = _se3(self.free_grip_pose @ self.workpiece_in_tool)
+
+    def _pairs(self, held: bool) -> list[tuple[int, int]]:
+        skip = self.held_index if not held else self.free_index
+        out = []
+        for a in range(len(self.names)):
+            for b in range(a + 1, len(self.names)):
+                if skip in (a, b):
+                    continue
+                la, lb = self.link[a], self.link[b]
+                if self.body[a] == self.body[b] or (la is not None and lb is not None and abs(la - lb) == 1):
+                    continue  # cannot move apart, or adjacent in the chain
+                if not self.geom.existCollisionPair(pin.CollisionPair(a, b)):
+                    self.geom.addCollisionPair(pin.CollisionPair(a, b))
+                out.append((a, b))
+        return out
+
+    def _levers(self, pairs) -> np.ndarray:
+        """Per pair and joint: how far the pair can close per radian of that joint (m/rad).
+        Joints below the lower body move both rigidly; joint j moves the upper body's points
+        at most (chain length from joint j to its body + its reach) per radian."""
+        model = self.model
+        link_length = [float(np.linalg.norm(model.jointPlacements[j].translation)) for j in range(model.njoints)]
+        n = self.robot.n
+        out = np.zeros((len(pairs), n))
+        for row, (a, b) in enumerate(pairs):
+            if self.body[a] > self.body[b]:
+                a, b = b, a
+            low, high = self.body[a], self.body[b]
+            for j in range(low + 1, high + 1):
+                chain = sum(link_length[j + 1 : high + 1])
+                out[row, j - 1] = chain + self.reach[b]
+        return out
+
+    # -- queries ---------------------------------------------------------------------
+    def names_of(self, pair: tuple[int, int]) -> tuple[str, str]:
+        return self.names[pair[0]], self.names[pair[1]]
+
+    def view(self, held: bool, allowed=(), resting=frozenset()) -> View:
+        """The pairs checked in this state, minus the allowed contacts and the resting ones
+        (pair indices, watched one by one); made once per state."""
+        allowed = frozenset(frozenset(pair) for pair in allowed)
+        key = (held, allowed, resting)
+        if key not in self._views:
+            rows = [
+                k
+                for k, pair in enumerate(self.pairs[held])
+                if frozenset(self.names_of(pair)) not in allowed and self.pair_index(pair) not in resting
+            ]
+            data = pin.GeometryData(self.geom)
+            data.deactivateAllCollisionPairs()
+            for k in rows:
+                data.activateCollisionPair(self.pair_index(self.pairs[held][k]))
+            for req in data.distanceRequests:
+                req.enable_signed_distance = True
+            lever = self.levers[held][rows].max(axis=0) if rows else np.zeros(self.robot.n)
+            self._views[key] = View([self.pairs[held][k] for k in rows], lever, data)
+        return self._views[key]
+
+    def pair_index(self, pair: tuple[int, int]) -> int:
+        return self.geom.findCollisionPair(pin.CollisionPair(*pair))
+
+    def closest(self, q, view: View) -> tuple[float, tuple[str, str] | None, int]:
+        """The smallest signed distance (m, negative when penetrating) over the view's pairs
+        at joints q, that pair's names and its index."""
+        data = view.data
+        pin.updateGeometryPlacements(self.model, self.data, self.geom, data, np.asarray(q, dtype=float))
+        if not view.pairs:
+            return math.inf, None, -1
+        k = pin.computeDistances(self.geom, data)
+        return data.distanceResults[k].min_distance, self.pair_names(k), k
+
+    def pair_names(self, index: int) -> tuple[str, str]:
+        pair = self.geom.collisionPairs[index]
+        return self.names[pair.first], self.names[pair.second]
+
+    def pair_distance(self, view: View, index: int) -> float:
+        """One pair's signed distance at the placements `closest` last computed for the view."""
+        return pin.computeDistance(self.geom, view.data, index).min_distance
+
+    def touching(self, q, held: bool, allowed=()) -> dict[int, float]:
+        """The contacts a state starts in: pairs (indices) within `rest_tolerance` at q (a
+        workpiece gripped on the desk stands on it, give or take the grip's own error), each
+        with the depth it may not go below: its own, or contact, less `rest_tolerance`."""
+        view = self.view(held, allowed)
+        self.closest(q, view)
+        out = {}
+        for pair in view.pairs:
+            index = self.pair_index(pair)
+            d = self.pair_distance(view, index)
+            if d <= self.rest_tolerance:
+                out[index] = min(d, 0.0) - self.rest_tolerance
+        return out
+
+    def watch_resting(self, view: View, resting: dict[int, float]) -> int | None:
+        """After `closest` on the view: drop the resting pairs that have separated (beyond
+        `rest_tolerance`); the index of one pressed deeper than allowed, if any."""
+        for index, floor in list(resting.items()):
+            d = self.pair_distance(view, index)
+            if d > self.rest_tolerance:
+                del resting[index]  # separated: from here on an ordinary pair
+            elif d < floor:
+                return index
+        return None
+
+    def check_path(self, qs: np.ndarray, dt: float, held: bool, allowed=()) -> PathCheck:
+        """Check the joint path qs (N x 6, piecewise linear between samples dt apart).
+        A pair touching at the start (the workpiece still on the desk after the grip) may stay
+        in that contact, no deeper than `rest_tolerance` beyond it, until it separates; any
+        other contact raises Collision with the pair and the time along the path."""
+        qs = np.asarray(qs, dtype=float)
+        resting = self.touching(qs[0], held, allowed)
+        travel = np.concatenate([[0.0], np.cumsum(np.abs(np.diff(qs, axis=0)) @ self.view(held, allowed).lever)])
+        last = len(qs) - 1
+        s = 0.0  # path parameter in samples
+        best, closest, checks = math.inf, None, 0
+        while True:
+            view = self.view(held, allowed, frozenset(resting))
+            k = int(s)
+            frac = s - k
+            q = qs[k] if frac == 0.0 or k == last else qs[k] + frac * (qs[k + 1] - qs[k])
+            d, pair, _ = self.closest(q, view)
+            checks += 1
+            pressed = self.watch_resting(view, resting)
+            if pressed is not None:
+                raise Collision(self.pair_names(pressed), f"{s * dt:.3f} s along (pressing deeper)")
+            if d <= self.path_tolerance:
+                raise Collision(pair, f"{s * dt:.3f} s along")
+            if d < best:
+                best, closest = d, pair
+            if s >= last:
+                return PathCheck(best, closest, checks)
+            if resting:
+                s = float(k + 1)  # a resting contact: every sample until it separates
+                continue
+            # the first parameter at which any pair could have closed the smallest distance
+            here = travel[k] + frac * (travel[min(k + 1, last)] - travel[k])
+            j = int(np.searchsorted(travel, here + d, side="left"))
+            if j > last:
+                s = float(last)
+                continue
+            lo, hi = travel[j - 1], travel[j]
+            s = max(s, (j - 1) + (here + d - lo) / (hi - lo))
+
+
+class Guard:
+    """The plant's run-time watch: every integrated state, with a check only when the joints'
+    travel since the last one (weighted by each joint's lever) could have closed the smallest
+    distance then measured. Exact whatever the speeds: a contact is seen at the first tick
+    that makes it. A gripped workpiece may touch the pulley (the belt contact is simulated);
+    a free one may touch the gripper (that is how it is gripped). A pair found touching, at a
+    grip or a release or in a collision, rests (see Scene.touching) until it separates: so
+    the arm can lift the workpiece off the desk it stood on, or back out of what it hit."""
+
+    ALLOWED = {False: (("gripper", WORKPIECE),), True: ((WORKPIECE, "pulley"),)}
+
+    def __init__(self, scene: Scene):
+        self.scene = scene
+        self.held = False
+        self.resting: dict[int, float] = {}  # pair index -> the depth it may not go below
+        self.weights = [0.0] * scene.robot.n
+        self.travel = 0.0  # sum of weight * |dq| since the last check: a check is due at 1
+        self.checks = 0
+        self.clearance = math.inf
+
+    def reset(self, q, held: bool, grip_pose: np.ndarray | None = None) -> None:
+        """A new state of the gripper (and where a free workpiece is): what touches now rests."""
+        self.held = held
+        if grip_pose is not None:
+            self.scene.set_workpiece(grip_pose)
+        self.resting = self.scene.touching(q, held, self.ALLOWED[held])
+        self.travel = 1.0  # check at the next tick
+
+    def step(self, q0: list[float], q1: list[float]) -> tuple[str, str] | None:
+        """After a tick from q0 to q1 (Python floats): the pair in collision, or None."""
+        travel = self.travel
+        for w, a, b in zip(self.weights, q0, q1, strict=True):
+            travel += w * abs(b - a)
+        if travel < 1.0:
+            self.travel = travel
+            return None
+        return self.check(q1)
+
+    def check(self, q) -> tuple[str, str] | None:
+        scene = self.scene
+        view = scene.view(self.held, self.ALLOWED[self.held], frozenset(self.resting))
+        d, pair, closest = scene.closest(q, view)
+        self.checks += 1
+        pressed = scene.watch_resting(view, self.resting)
+        if pressed is not None:
+            self.travel = 1.0
+            return scene.pair_names(pressed)
+        self.clearance = d
+        if d <= 0.0:
+            # from here this contact may only be left: the arm brakes in it, then backs out
+            self.resting[closest] = d - scene.rest_tolerance
+            self.travel = 1.0
+            return pair
+        if self.resting:
+            self.travel = 1.0  # a resting contact is watched every tick
+        else:
+            self.weights = (view.lever / d).tolist()
+            self.travel = 0.0
+        return None
+
+
+def cell_objects(p) -> list[tuple[str, np.ndarray, str, tuple]]:
+    """(name, world pose, kind, size) of the cell's fixed objects, from the parameter file."""
+    cell = p.cell
+    out = []
+    desk = cell["desk"]
+    sx, sy = desk["size"]
+    cx, cy = desk["centre_xy"]
+    top = float(desk["top_z"])
+    T = np.eye(4)
+    T[:3, 3] = (cx, cy, 0.5 * top)
+    out.append(("desk", T, "box", (float(sx), float(sy), top)))
+    pulley = cell["pulley"]
+    centre = p.cell_vector("pulley", "centre")
+    axis = p.cell_vector("pulley", "axis")
+    axis = axis / np.linalg.norm(axis)
+    out.append(("pulley", frame_along(axis, centre), "cylinder", (float(pulley["radius"]), float(pulley["width"]))))
+    belt_dir = p.cell_vector("pulley", "belt_direction")
+    belt_dir = belt_dir / np.linalg.norm(belt_dir)
+    length = float(pulley["belt_length"])
+    T = np.eye(4)
+    T[:3, 0], T[:3, 1], T[:3, 2] = axis, belt_dir, np.cross(axis, belt_dir)
+    T[:3, 3] = centre + 0.5 * length * belt_dir
+    out.append(("belt", T, "box", (float(pulley["width"]), length, 2.0 * float(pulley["radius"]))))
+    laser = cell["laser"]
+    aperture = p.cell_vector("laser", "position")
+    beam = p.cell_vector("laser", "direction")
+    beam = beam / np.linalg.norm(beam)
+    along, w, h = (float(x) for x in laser["body_size"])
+    T = frame_along(-beam, aperture - 0.5 * along * beam)
+    out.append(("laser", T, "box", (w, h, along)))
+    return out
