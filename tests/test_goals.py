@@ -30,6 +30,19 @@ from irb1200_tasks.tasks import TASKS, Goal, GoalError, parse_goal
         ('{"task": null}', "unknown task"),
         ("pick" * 2000, "characters long"),
         ("pïck", "unknown task"),
+        ("move", "JSON object"),
+        ('{"task": "move"}', 'either "joints" or "pose"'),
+        ('{"task": "move", "joints": [0, 0, 0, 0, 0]}', "list of 6 finite numbers"),
+        ('{"task": "move", "joints": [0, 0, 0, 0, 0, NaN]}', "not a number"),
+        ('{"task": "move", "joints": [0, 0, 0, 0, 0, true]}', "list of 6 finite numbers"),
+        ('{"task": "move", "joints": [0, 0, 0, 0, 0, 0], "path": "line"}', "joint path"),
+        ('{"task": "move", "joints": [0, 0, 0, 0, 0, 0], "pose": {}}', 'either "joints" or "pose"'),
+        ('{"task": "move", "pose": {"position": [0.5, 0, 0.5]}}', "pose must be"),
+        ('{"task": "move", "pose": {"position": [0.5, 0], "orientation": [0, 0, 0, 1]}}', "3 finite numbers"),
+        ('{"task": "move", "pose": {"position": [0.5, 0, 0.5], "orientation": [0, 0, 0, 2]}}', "unit quaternion"),
+        ('{"task": "move", "pose": {"position": [0.5, 0, 0.5], "orientation": [0, 0, 0, 1]}, "path": "arc"}',
+         "path must be one of"),
+        ('{"task": "pick", "joints": [0, 0, 0, 0, 0, 0]}', "unknown option"),
     ],
 )
 def test_bad_goals_are_rejected_with_the_reason(text, problem):
@@ -41,6 +54,13 @@ def test_good_goals():
     assert parse_goal("mission") == Goal("mission")
     goal = parse_goal('{"task": "laser", "controller": "rate", "rate_gain": 100, "payload": 2}')
     assert (goal.task, goal.controller, goal.options) == ("laser", "rate", {"rate_gain": 100.0, "payload": 2.0})
+    goal = parse_goal('{"task": "move", "joints": [0, 0.1, 0, 0, 0, 1], "duration": 2}')
+    assert goal.options == {"joints": (0.0, 0.1, 0.0, 0.0, 0.0, 1.0), "path": "joint", "duration": 2.0}
+    goal = parse_goal('{"task": "move", "pose": {"position": [0.5, 0, 0.6], "orientation": [0, 0.0006, 0, 1]},'
+                      ' "path": "line"}')
+    (position, quat), path = goal.options["pose"], goal.options["path"]
+    assert position == (0.5, 0.0, 0.6) and path == "line"
+    assert sum(x * x for x in quat) == pytest.approx(1.0, abs=1e-15)  # normalised
 
 
 JSON_VALUES = st.recursive(

@@ -271,6 +271,39 @@ def test_unreachable_targets_are_rejected_before_motion(unreachable_poses, graph
     assert probe.trajectories == 0 and list(probe.states) == [0] and not nodes.dead()
 
 
+@pytest.fixture
+def pick_below_the_desk(ros_env, tmp_path):
+    """The cell's parameter file with the pick pose 2 cm below the desk top."""
+    import yaml
+    from irb1200_description import params as params_mod
+
+    config = yaml.safe_load(params_mod.default_config_path().read_text())
+    config["tasks"]["pick_pose"][2][3] = config["cell"]["desk"]["top_z"] - 0.02
+    path = tmp_path / "pick_below.yaml"
+    path.write_text(yaml.safe_dump(config))
+    ros_env["IRB1200_CONFIG"] = str(path)
+
+
+def test_colliding_goals_are_rejected_before_motion(pick_below_the_desk, graph):
+    """Goals whose path would hit the cell are rejected with the two bodies and the time
+    along the segment, and the arm does not move (the unit tests in test_collision.py hold
+    the ones that need the workpiece in the gripper)."""
+    nodes, probe = graph
+    down = [1.0, 0.0, 0.0, 0.0]  # tool z down
+    goals = (
+        ("pick", "link_6 and workpiece would collide"),
+        (json.dumps({"task": "move", "pose": {"position": [0.45, -0.10, 0.33], "orientation": down}}),
+         "gripper and desk would collide"),
+        (json.dumps({"task": "move", "joints": [1.6, -0.6, -0.4, 1.5, 0.2, 0.0]}), "gripper and laser would collide"),
+    )
+    for goal, words in goals:
+        start = len(probe.statuses)
+        probe.send(goal)
+        status = probe.wait_final(goal_label(goal), start, 30)
+        assert status["state"] == "rejected" and words in status["reason"] and " s along" in status["reason"], status
+    assert probe.trajectories == 0 and list(probe.states) == [0] and not nodes.dead()
+
+
 # -- 3. busy and abort -----------------------------------------------------------------
 # at rest 10 ms after the abort: the angle law commands positions (the stop is exact); the
 # computed torque law with 0.1 deg encoders keeps a limit cycle about the held pose (measured

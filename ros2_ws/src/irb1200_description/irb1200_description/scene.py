@@ -279,6 +279,25 @@ class Scene:
             s = max(s, (j - 1) + (here + d - lo) / (hi - lo))
 
 
+    def trace(self, qs: np.ndarray, held: bool, allowed=()) -> PathCheck:
+        """Every sample of a joint path (the states a run recorded): the smallest clearance
+        outside the allowed and the resting contacts, and its pair; <= 0 is a contact (for a
+        resting contact pressed deeper than allowed: by how much)."""
+        qs = np.asarray(qs, dtype=float)
+        resting = self.touching(qs[0], held, allowed)
+        best, closest = math.inf, None
+        for q in qs:
+            view = self.view(held, allowed, frozenset(resting))
+            d, pair, _ = self.closest(q, view)
+            floors = dict(resting)
+            pressed = self.watch_resting(view, resting)
+            if pressed is not None:
+                d, pair = self.pair_distance(view, pressed) - floors[pressed], self.pair_names(pressed)
+            if d < best:
+                best, closest = d, pair
+        return PathCheck(best, closest, len(qs))
+
+
 class Guard:
     """The plant's run-time watch: every integrated state, with a check only when the joints'
     travel since the last one (weighted by each joint's lever) could have closed the smallest

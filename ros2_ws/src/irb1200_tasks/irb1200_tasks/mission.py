@@ -313,6 +313,10 @@ def summary_table(data: dict) -> str:
             f"polishing: force RMS error {p['force_rms_error_n']:.3f} N (min {p['force_min_n']:.2f}, "
             f"peak {p['force_peak_n']:.2f} N), arc {p['arc_min_deg']:.1f}..{p['arc_max_deg']:.1f} deg"
         )
+    if data.get("clearance"):
+        cells = ", ".join(f"{task} {c['clearance_mm']:.1f} mm ({c['closest']})" for task, c in
+                          data["clearance"].items())
+        lines.append(f"clearance outside the planned contacts: {cells}")
     m = data.get("mission", {})
     if "wall_time_s" in m:
         lines.append(

@@ -43,6 +43,7 @@ class Run:
     segments: list[Segment] = field(default_factory=list)
     statuses: list[dict] = field(default_factory=list)
     grip_tick: int | None = None  # tick at which the gripper first held the workpiece
+    holding: list[tuple[int, bool]] = field(default_factory=list)  # (tick, holding) per plant status
     wrench: dict = field(default_factory=dict)  # tick -> F/T reading (6,), tool axes
 
     def states_between(self, start: int, end: int) -> tuple[np.ndarray, np.ndarray]:
@@ -59,6 +60,7 @@ def load_run(path: str | Path) -> Run:
     types = {t.name: bag_mod.message_class(t.type) for t in bag.info.topics}
     ticks, qs, trajectories, statuses, segment_info = [], [], [], [], []
     grip_tick = None
+    holding = []
     wrench = {}
     wanted = [t for t in (JOINT_STATES, TRAJECTORY, TASK_STATUS, PLANT_STATUS, FT_WRENCH) if t in types]
     for topic, _, data in bag.messages(wanted):
@@ -78,10 +80,11 @@ def load_run(path: str | Path) -> Run:
             statuses.append(status)
             if status.get("segment"):
                 segment_info.append(status)
-        elif topic == PLANT_STATUS and grip_tick is None:
+        elif topic == PLANT_STATUS:
             values = {kv.key: kv.value for kv in msg.values}
-            if values.get("holding") == "true":
-                grip_tick = int(values["tick"])
+            holding.append((int(values["tick"]), values.get("holding") == "true"))
+            if grip_tick is None and holding[-1][1]:
+                grip_tick = holding[-1][0]
     segments = []
     for start, q in trajectories:
         info = next((s for s in segment_info if round(s["stamp"] / (dt_ns * 1e-9)) == start), {})
@@ -94,6 +97,7 @@ def load_run(path: str | Path) -> Run:
         segments=segments,
         statuses=statuses,
         grip_tick=grip_tick,
+        holding=holding,
         wrench=wrench,
     )
 
@@ -175,6 +179,37 @@ def polish_metrics(run: Run) -> dict | None:
     }
 
 
+# the contacts each segment plans (the rest of the cell must stay clear): tasks.py's
+ALLOWED_CONTACTS = {"pick": [("gripper", "workpiece")], "polish/sweep": [("workpiece", "pulley")]}
+
+
+def clearance_metrics(run: Run) -> dict:
+    """Per task, from the recorded joint states (every tick): the smallest distance between
+    any two bodies of the cell outside the contacts the task plans, and that pair."""
+    from irb1200_description.model import Robot
+    from irb1200_description.scene import Scene, pair_name
+
+    robot = Robot()
+    scene = Scene(robot)
+    workpiece = scene.desk_grip_pose(robot.params)
+    out: dict = {}
+    held = False
+    for seg in run.segments:
+        was_held = held
+        held = next((h for tick, h in reversed(run.holding) if tick <= seg.start), False)
+        ticks, q = run.states_between(seg.start, seg.end)
+        if len(ticks) == 0:
+            continue
+        if was_held and not held:
+            workpiece = robot.kin.fkine(q[0])  # let go where it was
+        scene.set_workpiece(workpiece)
+        check = scene.trace(q, held, ALLOWED_CONTACTS.get(seg.label, ()))
+        task = seg.label.split("/")[0]
+        if check.closest is not None and check.clearance < out.get(task, {}).get("clearance_mm", math.inf) / 1000:
+            out[task] = {"clearance_mm": round(1000 * check.clearance, 3), "closest": pair_name(check.closest)}
+    return out
+
+
 def metrics(run: Run) -> dict:
     p = params_mod.load()
     kin = Kinematics(p.robot)
@@ -206,6 +241,8 @@ def metrics(run: Run) -> dict:
     polish = polish_metrics(run)
     if polish is not None:
         out["polish"] = polish
+    if run.segments:
+        out["clearance"] = clearance_metrics(run)
     final = [s for s in run.statuses if s.get("task") == "mission" and s.get("state") in ("succeeded", "failed")]
     if final:
         out["mission"] = {"state": final[-1]["state"], "sim_time_s": final[-1]["stamp"]}

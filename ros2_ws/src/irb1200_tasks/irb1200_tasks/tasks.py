@@ -60,6 +60,8 @@ def parse_goal(text: str) -> Goal:
         raise GoalError(f"goal is {len(text)} characters long (at most {MAX_GOAL_LENGTH})")
     stripped = text.strip()
     if not stripped.startswith("{"):
+        if stripped == "move":
+            raise GoalError('a move goal is a JSON object with "joints" or "pose"')
         if stripped in TASKS or stripped in COMMANDS:
             return Goal(stripped)
         try:
