@@ -3,7 +3,7 @@ sources (the kind a refactor introduces: a sign, a bound, a branch), run the ROS
 tests (`make test-unit`'s selection) against that copy, and report which faults they miss.
 Prints a table, then one JSON line.
 
-    .venv/bin/python bench/mutation.py [--only plant.py] [--keep-going]
+    .venv/bin/python bench/mutation.py [--only plant.py]
 
 The copy is put first on PYTHONPATH, so the installed packages are never touched.
 """
@@ -71,6 +71,13 @@ FAULTS = [
     ("irb1200_description/irb1200_description/kinematics.py",
      "return bool(np.all(q >= self.p.q_min - tol) and np.all(q <= self.p.q_max + tol))",
      "return bool(np.all(q >= self.p.q_min - tol))"),
+    ("irb1200_description/irb1200_description/scene.py", "out[row, j - 1] = chain + self.reach[b]",
+     "out[row, j - 1] = 0.3 * (chain + self.reach[b])"),
+    ("irb1200_description/irb1200_description/scene.py", "            elif d < floor:\n", "            elif False:\n"),
+    ("irb1200_description/irb1200_description/scene.py", "        if travel < 1.0:\n", "        if travel < 10.0:\n"),
+    ("irb1200_tasks/irb1200_tasks/tasks.py", 'allowed=[("gripper", "workpiece")]', "allowed=[]"),
+    ("irb1200_tasks/irb1200_tasks/planning.py", 'T[:3, 3] += float(cfg["retract"]) * normal(0.0)',
+     'T[:3, 3] -= float(cfg["retract"]) * normal(0.0)'),
 ]
 
 

@@ -17,7 +17,7 @@ from irb1200_description.model import Robot
 from irb1200_description.scene import Collision, Guard, Scene
 from irb1200_description.urdf import generate
 from irb1200_tasks.planning import PlanError, Planner
-from irb1200_tasks.tasks import Context, Grip, Move, Observation, dry_run, parse_goal, run_task
+from irb1200_tasks.tasks import Context, Move, Observation, dry_run, parse_goal
 
 
 @pytest.fixture(scope="module")
@@ -72,22 +72,8 @@ def test_the_urdf_collision_geometry_is_the_scene_arm(robot, scene):
 
 
 def mission_moves(planner) -> list[Move]:
-    """Play the mission against its own plans (as dry_run does), keeping every Move."""
-    ctx = Context(planner, parse_goal("mission"), np.zeros(6))
-    task = run_task(ctx, Observation(0, np.zeros(6)))
-    moves, action, tick, q, holding = [], next(task), 0, np.zeros(6), False
-    try:
-        while True:
-            if isinstance(action, Move):
-                moves.append(action)
-                tick += len(action.traj.t)
-                q = action.traj.q[-1]
-            elif isinstance(action, Grip):
-                holding = action.close
-            payload = (2.0, 0.0) if type(action).__name__ == "AwaitEstimate" else None
-            action = task.send(Observation(tick, q, holding, payload))
-    except StopIteration:
-        return moves
+    actions = dry_run(Context(planner, parse_goal("mission"), np.zeros(6)), Observation(0, np.zeros(6)))
+    return [a for a in actions if isinstance(a, Move)]
 
 
 def test_every_mission_segment_clears_the_cell(planner):

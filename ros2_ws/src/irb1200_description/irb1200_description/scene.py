@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from operator import mul, sub
 
 import coal
 import numpy as np
@@ -328,9 +329,7 @@ class Guard:
 
     def step(self, q0: list[float], q1: list[float]) -> tuple[str, str] | None:
         """After a tick from q0 to q1 (Python floats): the pair in collision, or None."""
-        travel = self.travel
-        for w, a, b in zip(self.weights, q0, q1, strict=True):
-            travel += w * abs(b - a)
+        travel = self.travel + sum(map(mul, self.weights, map(abs, map(sub, q1, q0))))
         if travel < 1.0:
             self.travel = travel
             return None

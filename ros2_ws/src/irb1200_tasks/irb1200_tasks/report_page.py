@@ -84,6 +84,14 @@ def payload_table(statuses: list[dict]) -> Table | None:
     return Table(["", "value"], rows, ["l", "l"])
 
 
+def clearance_table(metrics: dict) -> Table | None:
+    c = metrics.get("clearance")
+    if not c:
+        return None
+    rows = [[task, _num(v["clearance_mm"], 1), v["closest"]] for task, v in c.items()]
+    return Table(["task", "clearance (mm)", "closest pair"], rows, ["l", "r", "l"])
+
+
 def other_tables(metrics: dict) -> list[tuple[str, Table]]:
     """Any other section of metrics.json that is a flat mapping (e.g. a task's own figures)."""
     out = []
@@ -113,13 +121,17 @@ def _scalar(v) -> str:
     return f"{v:g}" if isinstance(v, float) else str(v)
 
 
-KNOWN_SECTIONS = ("segments", "grip", "mission")
+KNOWN_SECTIONS = ("segments", "grip", "mission", "clearance")
 
 
 def tables(run, metrics: dict, source: str | None) -> list[tuple[str, Table]]:
     out = [("Mission", mission_table(metrics, source))]
     out.append(("Joint tracking per segment (actual − reference, joints 1–3)", segment_table(metrics)))
-    for title, table in (("Grip", grip_table(metrics)), ("Payload estimate", payload_table(run.statuses))):
+    for title, table in (
+        ("Grip", grip_table(metrics)),
+        ("Payload estimate", payload_table(run.statuses)),
+        ("Clearance outside the planned contacts (every recorded tick)", clearance_table(metrics)),
+    ):
         if table is not None:
             out.append((title, table))
     return out + other_tables(metrics)

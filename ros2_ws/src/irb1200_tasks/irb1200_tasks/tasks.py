@@ -366,15 +366,17 @@ def run_task(ctx: Context, obs: Observation) -> Task:
     yield Report(ctx.goal.task, "succeeded", extra=extra if len(names) == 1 else {})
 
 
-def dry_run(ctx: Context, obs: Observation) -> None:
+def dry_run(ctx: Context, obs: Observation) -> list[Move | Grip]:
     """Play the task against its own plans (each Move ends exactly on its last sample, every
-    grip holds); raises PlanError or TaskFailed if the real run could not go through.
-    Plays on a copy of ctx that shares its plan cache: ctx is left as it was, its plans made."""
+    grip holds); raises PlanError or TaskFailed if the real run could not go through, else
+    returns its moves and grips in order. Plays on a copy of ctx that shares its plan cache:
+    ctx is left as it was, its plans made."""
     ctx = copy.copy(ctx)
     task = run_task(ctx, obs)
     action = next(task)
     tick, q = obs.tick, obs.q.copy()
     holding = False
+    actions = []
     try:
         while True:
             if isinstance(action, Move):
@@ -382,7 +384,9 @@ def dry_run(ctx: Context, obs: Observation) -> None:
                 q = action.traj.q[-1].copy()
             elif isinstance(action, Grip):
                 holding = action.close
+            if isinstance(action, Move | Grip):
+                actions.append(action)
             payload = (0.0, 0.0) if isinstance(action, AwaitEstimate) else None
             action = task.send(Observation(tick, q, holding, payload))
     except StopIteration:
-        pass
+        return actions
