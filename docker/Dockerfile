@@ -14,7 +14,7 @@ RUN apt-get update && apt-get install -y --no-install-recommends python3-pip pyt
 # The same colcon build as `make`, with the venv's Python.
 COPY ros2_ws /ws/ros2_ws
 RUN . /opt/ros/jazzy/setup.sh && cd /ws/ros2_ws \
-    && PATH=/ws/.venv/bin:$PATH colcon build --base-paths src
+    && PATH=/ws/.venv/bin:$PATH colcon build --base-paths src --packages-ignore tf2_msgs  # the image has tf2_msgs
 
 # ros2 run / the irb1200 CLI from the workspace; the venv's prefix stays on AMENT_PREFIX_PATH.
 RUN printf '%s\n' '. /opt/ros/jazzy/setup.sh' '. /ws/ros2_ws/install/setup.sh' \

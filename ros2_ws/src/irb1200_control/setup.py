@@ -22,6 +22,8 @@ setup(
             "encoder_quantizer = irb1200_control.nodes.encoder_quantizer:main",
             "joint_controller = irb1200_control.nodes.joint_controller:main",
             "payload_estimator = irb1200_control.nodes.payload_estimator:main",
+            "state_publisher = irb1200_control.nodes.state_publisher:main",
+            "cell_markers = irb1200_control.nodes.cell_markers:main",
         ],
     },
 )

@@ -60,6 +60,11 @@ robot:
     link_6:
       - {name: link_6, cylinder: {radius: 0.032, from: [0.0, 0.0, -0.023], to: [0.0, 0.0, -0.015]}}
       - {name: gripper, cylinder: {radius: 0.04, from: [0.0, 0.0, -0.015], to: [0.0, 0.0, 0.0]}}
+  # Visual colours (RGBA) of the URDF's <visual> elements, by primitive name (default: arm)
+  colours:
+    arm: [0.93, 0.93, 0.91, 1.0]       # ABB's graphite white
+    base: [0.30, 0.30, 0.32, 1.0]
+    gripper: [0.15, 0.15, 0.15, 1.0]
 
 payload:
   # The workpiece: a solid cylinder gripped with its axis on tool z.
@@ -89,6 +94,13 @@ cell:
     friction: 0.3
     belt_length: 0.35         # m: the belt leaves the pulley along belt_direction (a box as wide and high as the pulley)
     belt_direction: [0.0, 1.0, 0.0]
+  colours:                    # RGBA of the cell's markers
+    desk: [0.55, 0.42, 0.30, 1.0]
+    pulley: [0.20, 0.20, 0.22, 1.0]
+    belt: [0.45, 0.30, 0.15, 1.0]
+    laser: [0.25, 0.35, 0.55, 1.0]
+    beam: [1.0, 0.1, 0.1, 0.8]
+    workpiece: [0.62, 0.38, 0.22, 1.0]   # rusty steel
   # Collision checks: a contact the task does not plan is a collision (clearance <= 0).
   collision:
     rest_tolerance: 0.005     # m: a contact a state starts in (the workpiece just gripped on the desk) rests within this,

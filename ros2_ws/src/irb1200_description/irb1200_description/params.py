@@ -119,6 +119,10 @@ class RobotParams:
     tau_max: np.ndarray
     gravity: np.ndarray
     geometry: dict  # link name -> tuple of Primitive (base_link: world frame; link_i: DH frame i)
+    colours: dict  # primitive name (or "arm", the default) -> RGBA
+
+    def colour(self, primitive: str) -> tuple[float, ...]:
+        return tuple(self.colours.get(primitive, self.colours["arm"]))
 
     @property
     def n(self) -> int:
@@ -201,6 +205,7 @@ def _robot(raw: dict) -> RobotParams:
         tau_max=arr(raw["effort_limit"]),
         gravity=arr(raw["gravity"]),
         geometry={link: tuple(parse_primitive(e) for e in entries) for link, entries in raw["geometry"].items()},
+        colours={name: tuple(float(x) for x in rgba) for name, rgba in raw["colours"].items()},
     )
 
 

@@ -98,9 +98,7 @@ class Scene:
         # the workpiece: two geometries, one on the desk (static), one on tool0 (link_6)
         pl = p.payload
         radius, height = 0.5 * pl.diameter, pl.height
-        in_tool = np.eye(4)
-        in_tool[2, 3] = 0.5 * height  # tool0 sits on its top face, its axis along tool z
-        self.workpiece_in_tool = in_tool
+        self.workpiece_in_tool = in_tool = workpiece_in_tool(p)
         tool = robot.tool_in_link6.homogeneous
         wp_bound = float(np.linalg.norm(tool[:3, 3])) + math.hypot(radius, height)
         self.free_index = self._add(WORKPIECE, STATIC, np.eye(4), "cylinder", (radius, height), math.inf)
@@ -356,6 +354,13 @@ class Guard:
             self.weights = (view.lever / d).tolist()
             self.travel = 0.0
         return None
+
+
+def workpiece_in_tool(p) -> np.ndarray:
+    """The workpiece cylinder's pose in tool0: tool0 sits on its top face, its axis on tool z."""
+    T = np.eye(4)
+    T[2, 3] = 0.5 * p.payload.height
+    return T
 
 
 def cell_objects(p) -> list[tuple[str, np.ndarray, str, tuple]]:

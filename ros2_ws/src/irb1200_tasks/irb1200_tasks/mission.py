@@ -31,8 +31,11 @@ EXECUTABLES = {
     "joint_controller": "irb1200_control",
     "payload_estimator": "irb1200_control",
     "task_sequencer": "irb1200_tasks",
+    "state_publisher": "irb1200_control",
+    "cell_markers": "irb1200_control",
     "bag_recorder": "irb1200_tasks",
 }
+VIEW = ("state_publisher", "cell_markers")  # the 3-D view's nodes (--no-view leaves them out)
 # Readers of each topic in the graph besides the bag recorder (the CLI reads /task_status).
 GRAPH_READERS = {
     "/joint_states": 2,  # encoder_quantizer, task_sequencer
@@ -46,6 +49,8 @@ GRAPH_READERS = {
     "/payload/status": 1,  # task_sequencer
     "/ft_sensor/wrench": 1,  # joint_controller
 }
+# ... and those of the view's nodes: /tf from tick 0 in every bag
+VIEW_READERS = {"/joint_states": 1, "/plant/status": 2, "/tf": 0}
 CHAIN = ("plant_simulator", "encoder_quantizer", "joint_controller")
 FINAL_STATES = ("succeeded", "failed", "rejected")
 EXIT_INTERRUPTED = 130
@@ -76,8 +81,16 @@ def executable(name: str) -> str:
     return found
 
 
+def graph_nodes(args) -> list[str]:
+    return [name for name in EXECUTABLES if args.view or name not in VIEW]
+
+
 def node_parameters(args, bag: Path) -> dict[str, dict]:
-    gate = [f"{topic}={n + 1}" for topic, n in GRAPH_READERS.items()]
+    readers = dict(GRAPH_READERS)
+    if args.view:
+        for topic, n in VIEW_READERS.items():
+            readers[topic] = readers.get(topic, 0) + n
+    gate = [f"{topic}={n + 1}" for topic, n in readers.items()]
     plant = {"real_time_factor": float(args.real_time_factor), "wait_for_subscribers": gate}
     if args.payload_mass is not None:
         plant["payload_mass"] = float(args.payload_mass)
@@ -89,6 +102,8 @@ def node_parameters(args, bag: Path) -> dict[str, dict]:
         "joint_controller": {},
         "payload_estimator": {},
         "task_sequencer": {},
+        "state_publisher": {},
+        "cell_markers": {},
         "bag_recorder": {"output": str(bag), "use_sim_time": True},
     }
 
@@ -187,7 +202,7 @@ def start_process(name: str, params: dict, log_dir: Path | None, cpus: set[int] 
 def stop_processes(procs: dict[str, subprocess.Popen]) -> None:
     """Producers first so the recorder sees everything, the recorder last."""
     order = ("task_sequencer", "payload_estimator", "joint_controller", "encoder_quantizer", "plant_simulator",
-             "bag_recorder")
+             *VIEW, "bag_recorder")
     for name in order:
         proc = procs.get(name)
         if proc and proc.poll() is None:
@@ -208,7 +223,7 @@ def run_separate(args, bag: Path, progress: Progress, stop: threading.Event) -> 
     procs: dict[str, subprocess.Popen] = {}
     log_dir = Path(args.log_dir) if args.log_dir else None
     try:
-        for name in EXECUTABLES:
+        for name in graph_nodes(args):
             cpus = (pinning[0] if name in CHAIN else pinning[1]) if pinning else None
             procs[name] = start_process(name, params, log_dir, cpus)
         if pinning:
@@ -228,12 +243,14 @@ def run_separate(args, bag: Path, progress: Progress, stop: threading.Event) -> 
 
 def run_inprocess(args, bag: Path, progress: Progress, stop: threading.Event) -> int:
     import rclpy
+    from irb1200_control.nodes.cell_markers import CellMarkers
     from irb1200_control.nodes.common import spin_nodes, use_discovery_profile
     from irb1200_control.nodes.encoder_quantizer import EncoderQuantizer
     from irb1200_control.nodes.intra import IntraProcess
     from irb1200_control.nodes.joint_controller import JointControllerNode
     from irb1200_control.nodes.payload_estimator import PayloadEstimatorNode
     from irb1200_control.nodes.plant_simulator import PlantSimulator
+    from irb1200_control.nodes.state_publisher import StatePublisher
     from rclpy.parameter import Parameter
 
     from irb1200_tasks.nodes.bag_recorder import BagRecorder
@@ -245,8 +262,11 @@ def run_inprocess(args, bag: Path, progress: Progress, stop: threading.Event) ->
         "joint_controller": JointControllerNode,
         "payload_estimator": PayloadEstimatorNode,
         "task_sequencer": TaskSequencer,
+        "state_publisher": StatePublisher,
+        "cell_markers": CellMarkers,
         "bag_recorder": BagRecorder,
     }
+    streams = set(classes) - {"cell_markers"}  # the nodes that read or write the bus's streams
     use_discovery_profile()
     params = node_parameters(args, bag)
     saved_affinity = os.sched_getaffinity(0)
@@ -257,9 +277,10 @@ def run_inprocess(args, bag: Path, progress: Progress, stop: threading.Event) ->
     nodes = []
     bus = IntraProcess()  # the 1 kHz streams between these nodes skip DDS
     try:
-        for name, cls in classes.items():
+        for name in graph_nodes(args):
             overrides = [Parameter(k, value=v) for k, v in params[name].items()]
-            nodes.append(cls(parameter_overrides=overrides, intra_process=bus))
+            bus_option = {"intra_process": bus} if name in streams else {}
+            nodes.append(classes[name](parameter_overrides=overrides, **bus_option))
         bus.attach(nodes[0])  # before the first spin: nothing is published on the bus until then
         nodes.append(make_client_node(progress, goal_text(args)))
         spin_nodes(nodes, stop, drain=True)  # the recorder gets what the last callbacks published
@@ -382,6 +403,8 @@ def add_commands(commands) -> None:
     parser.add_argument("--belt-friction", type=float, help="belt friction coefficient on the plant (default: config)")
     parser.add_argument("--real-time-factor", type=float, default=0.0, help="0 = as fast as possible")
     parser.add_argument("--inprocess", action="store_true", help="all nodes in this process on one executor")
+    parser.add_argument("--no-view", dest="view", action="store_false",
+                        help="leave out the 3-D view's nodes (state_publisher, cell_markers)")
     parser.add_argument("--no-pin", dest="pin", action="store_false",
                         help="do not pin the lockstep chain to one CPU and the other nodes to the others")
     parser.add_argument("--log-dir", help="write each node's output to DIR/<node>.log")

@@ -33,6 +33,10 @@ PAYLOAD_MASS = "/payload/mass"
 PAYLOAD_STATUS = "/payload/status"
 TASK_GOAL = "/task_goal"
 TASK_STATUS = "/task_status"
+ROBOT_DESCRIPTION = "/robot_description"
+TF = "/tf"
+TF_STATIC = "/tf_static"
+CELL_MARKERS = "/cell/markers"
 
 # Lockstep state/command topics: reliable, and deep enough that a slow reader (a bag
 # recorder) never makes the writer drop a sample.
@@ -49,6 +53,11 @@ EVENT_QOS = QoSProfile(
 LATCHED_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+# tf2's: /tf reliable and volatile, /tf_static latched
+TF_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
 )
 CLOCK_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,

@@ -21,8 +21,9 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from irb1200_description import params as params_mod
+from irb1200_description.frames import quaternion
 from irb1200_description.model import Robot
-from irb1200_description.scene import Guard, Scene, pair_name
+from irb1200_description.scene import Guard, Scene, pair_name, workpiece_in_tool
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -103,6 +104,7 @@ class PlantSimulator(Node):
         friction = declare(self, "belt_friction", self.plant.contact.mu, "belt friction coefficient mu")
         self.plant.contact.mu = float(friction)
         self.gripper = Gripper(self.robot, payload_mass, reach)
+        self.workpiece_in_tool = workpiece_in_tool(p)
         self.dt_ns = round(1e9 / rate)
         self.joint_names = list(p.robot.joint_names)
 
@@ -266,6 +268,10 @@ class PlantSimulator(Node):
             "holding": str(self.gripper.holding).lower(),
             "limits": self.limits,
         }
+        if not self.gripper.holding:
+            # where the free workpiece is (its centre, base_link): a viewer draws it there
+            T = self.gripper.grip_pose @ self.workpiece_in_tool
+            values["workpiece"] = " ".join(f"{x:.6f}" for x in (*T[:3, 3], *quaternion(T[:3, :3])))
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         self.status_pub.publish(status)
 

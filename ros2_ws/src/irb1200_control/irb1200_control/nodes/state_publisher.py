@@ -1,0 +1,122 @@
+"""state_publisher: robot_state_publisher's job with the project's own model (frames.py).
+
+Publishes the URDF on /robot_description (latched), its fixed joints once on /tf_static
+(latched) and its moving joints on /tf from /joint_states: parent and child frames from
+the URDF, header.stamp the state's own. Off the lockstep chain: it takes /joint_states in
+batches (`batch_period`) and publishes the states on a grid of `publish_frequency` Hz of
+sim time, plus the state of every tick where the plant pauses or brakes (from
+/plant/status), so a viewer shows where the arm stopped. Which states go out depends only on
+their stamps: a mission's /tf is the same every run.
+"""
+
+from __future__ import annotations
+
+from diagnostic_msgs.msg import DiagnosticStatus
+from geometry_msgs.msg import TransformStamped
+from irb1200_description import params as params_mod
+from irb1200_description.frames import FrameTree
+from irb1200_description.urdf import urdf_path
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+from tf2_msgs.msg import TFMessage
+
+from irb1200_control.nodes.common import (
+    JOINT_STATES,
+    LATCHED_QOS,
+    PLANT_STATUS,
+    ROBOT_DESCRIPTION,
+    STATE_QOS,
+    TF,
+    TF_QOS,
+    TF_STATIC,
+    declare,
+    default_to_sim_time,
+    run_node,
+    stamp_tick,
+    tick_stamp,
+)
+from irb1200_control.nodes.intra import DDS, IntraProcess
+
+
+def transform_msgs(transforms) -> list[TransformStamped]:
+    out = []
+    for parent, child, _, _ in transforms:
+        msg = TransformStamped()
+        msg.header.frame_id, msg.child_frame_id = parent, child
+        out.append(msg)
+    return out
+
+
+def fill(msgs: list[TransformStamped], transforms, stamp) -> None:
+    for msg, (_, _, xyz, quat) in zip(msgs, transforms, strict=True):
+        msg.header.stamp = stamp
+        t, r = msg.transform.translation, msg.transform.rotation
+        t.x, t.y, t.z = xyz
+        r.x, r.y, r.z, r.w = quat
+
+
+class StatePublisher(Node):
+    def __init__(self, intra_process: IntraProcess | None = None, **node_options):
+        super().__init__("state_publisher", **node_options)
+        bus = intra_process or DDS
+        default_to_sim_time(self)
+        p = params_mod.load()
+        rate = float(p.tasks["rate"])
+        description = declare(self, "robot_description", "", "URDF to publish and follow (empty: irb1200.urdf)")
+        frequency = declare(self, "publish_frequency", 50.0, "Hz of sim time of the /tf grid")
+        self.batch_period = declare(
+            self, "batch_period", 0.01, "s between batches of input when run alone (0: each message as it comes)"
+        )
+        if not 0.0 < frequency <= rate:
+            raise ValueError(f"publish_frequency must be in (0, {rate:g}] Hz, got {frequency}")
+        self.period = round(rate / frequency)  # ticks between states on the grid
+        self.dt_ns = round(1e9 / rate)
+        self.urdf = description or urdf_path().read_text(encoding="utf-8")
+        self.tree = FrameTree(self.urdf)  # a malformed URDF: ValueError, the node does not start
+
+        self.tf_pub = self.create_publisher(TFMessage, TF, TF_QOS)
+        self.create_publisher(String, ROBOT_DESCRIPTION, LATCHED_QOS).publish(String(data=self.urdf))
+        static = self.tree.static_transforms()
+        static_msgs = transform_msgs(static)
+        fill(static_msgs, static, self.get_clock().now().to_msg())
+        self.create_publisher(TFMessage, TF_STATIC, LATCHED_QOS).publish(TFMessage(transforms=static_msgs))
+        self.moving = transform_msgs(self.tree.moving_transforms(dict.fromkeys(self.tree.joint_names, 0.0)))
+        self.tf = TFMessage(transforms=self.moving)
+        bus.create_subscription(self, JointState, JOINT_STATES, self.on_state, STATE_QOS)
+        self.create_subscription(DiagnosticStatus, PLANT_STATUS, self.on_plant_status, LATCHED_QOS)
+        # the latest state off the grid: (tick, names, positions), copies (a bus message is
+        # not ours past the callback)
+        self.latest: tuple[int, list, tuple] | None = None
+        self.published = -1  # tick of the last state sent
+        self.stopped = -1  # the last tick where the plant paused or braked
+
+    def on_state(self, msg: JointState) -> None:
+        tick = stamp_tick(msg.header.stamp, self.dt_ns)
+        if tick % self.period == 0 or tick == self.stopped:
+            self.publish(tick, msg.name, msg.position)
+        else:
+            self.latest = (tick, msg.name, tuple(msg.position))
+
+    def on_plant_status(self, msg: DiagnosticStatus) -> None:
+        if not msg.message.startswith(("paused", "braking")):
+            return
+        self.stopped = int(next((kv.value for kv in msg.values if kv.key == "tick"), -1))
+        if self.latest is not None and self.latest[0] == self.stopped:
+            self.publish(*self.latest)
+
+    def publish(self, tick: int, names, positions) -> None:
+        if tick == self.published:
+            return
+        try:
+            transforms = self.tree.moving_transforms(dict(zip(names, positions, strict=True)))
+        except (KeyError, ValueError) as err:
+            self.get_logger().error(f"joint state at tick {tick} does not fit the URDF: {err}", once=True)
+            return
+        fill(self.moving, transforms, tick_stamp(tick, self.dt_ns))
+        self.tf_pub.publish(self.tf)
+        self.published = tick
+
+
+def main(args=None) -> int:
+    return run_node(StatePublisher, args)

@@ -1,0 +1,139 @@
+"""The 3-D view: the URDF's frame tree (irb1200_description/frames.py), and a mission bag's
+/robot_description, /tf_static, /tf and /cell/markers read with an independent reader
+(rosbags, whose typestore has its own tf2_msgs/msg/TFMessage)."""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from irb1200_description.frames import FrameTree, compose, parse_joints, quaternion, quaternion_matrix
+from irb1200_description.kinematics import rotation_error
+from irb1200_description.urdf import generate
+
+UPSTREAM_TF_HASH = "RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087"
+NS = 1_000_000_000
+
+
+def test_frame_tree_is_the_models_forward_kinematics(robot):
+    tree = FrameTree(generate(robot.params))
+    assert tree.root == "base_link" and tree.joint_names == list(robot.params.robot.joint_names)
+    assert [(p, c) for p, c, *_ in tree.static_transforms()] == [("link_6", "tool0")]
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        q = rng.uniform(robot.params.robot.q_min, robot.params.robot.q_max)
+        tf = tree.static_transforms() + tree.moving_transforms(dict(zip(tree.joint_names, q, strict=True)))
+        assert np.allclose(compose(tf, "base_link", "tool0"), robot.fkine(q), atol=1e-12)
+        # every link frame is Pinocchio's too (tf's convention: the child's pose in the parent)
+        pin.framesForwardKinematics(robot.model, robot.data, q)
+        for i in range(1, 7):
+            T = robot.data.oMf[robot.model.getFrameId(f"link_{i}")].homogeneous
+            assert np.allclose(compose(tf, "base_link", f"link_{i}"), T, atol=1e-12)
+
+
+def test_prismatic_and_continuous_joints_and_bad_urdfs():
+    urdf = """<robot name="r"><link name="a"/><link name="b"/><link name="c"/>
+      <joint name="slide" type="prismatic"><parent link="a"/><child link="b"/>
+        <origin xyz="1 0 0" rpy="0 0 1.5707963267948966"/><axis xyz="1 0 0"/></joint>
+      <joint name="spin" type="continuous"><parent link="b"/><child link="c"/><axis xyz="0 0 2"/></joint>
+    </robot>"""
+    tree = FrameTree(urdf)
+    T = compose(tree.moving_transforms({"slide": 0.5, "spin": math.pi / 2}), "a", "c")
+    # the slide runs along the joint's own x, which the origin turned onto a's y
+    assert np.allclose(T[:3, 3], [1.0, 0.5, 0.0], atol=1e-12)
+    assert np.allclose(T[:3, 0], [-1.0, 0.0, 0.0], atol=1e-12)
+    with pytest.raises(KeyError, match="spin"):
+        tree.moving_transforms({"slide": 0.0})
+    with pytest.raises(ValueError, match="not a URDF"):
+        parse_joints("<sdf/>")
+
+
+def test_quaternions_round_trip():
+    rng = np.random.default_rng(2)
+    for _ in range(200):
+        R = pin.Quaternion(*rng.normal(size=4)).normalized().toRotationMatrix()
+        q = quaternion(R)
+        assert q[3] >= 0.0 and math.isclose(sum(x * x for x in q), 1.0)
+        assert np.allclose(quaternion_matrix(q), R, atol=1e-12)
+
+
+# -- a mission's bag ---------------------------------------------------------------------
+@functools.cache
+def read_view(bag) -> dict[str, list]:
+    """topic -> [(log time, message)] of the view's topics and /joint_states, via rosbags."""
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    wanted = {"/robot_description", "/tf", "/tf_static", "/cell/markers", "/joint_states", "/plant/status"}
+    out: dict[str, list] = {}
+    with Reader(bag) as reader:
+        connections = [c for c in reader.connections if c.topic in wanted]
+        out["hashes"] = {c.topic: (c.msgtype, c.digest) for c in connections}
+        for connection, timestamp, raw in reader.messages(connections=connections):
+            out.setdefault(connection.topic, []).append((timestamp, store.deserialize_cdr(raw, connection.msgtype)))
+    return out
+
+
+def stamp_ns(stamp) -> int:
+    return stamp.sec * NS + stamp.nanosec
+
+
+def tf_tuples(msg) -> list:
+    return [(t.header.frame_id, t.child_frame_id, (t.transform.translation.x, t.transform.translation.y,
+             t.transform.translation.z), (t.transform.rotation.x, t.transform.rotation.y, t.transform.rotation.z,
+                                          t.transform.rotation.w)) for t in msg.transforms]
+
+
+@pytest.mark.parametrize("name", ["torque", "torque_inprocess"])
+def test_the_bags_frames_are_the_arms_forward_kinematics(missions, robot, name):
+    """/tf_static and /tf composed from base_link to tool0 equal the model's forward kinematics
+    of /joint_states at the same stamp, at every /tf message; the recorded /robot_description
+    parses with Pinocchio and gives the same; /tf follows the 50 Hz grid of sim time and every
+    tick where the plant paused."""
+    view = read_view(missions[name])
+    assert view["hashes"]["/tf"] == ("tf2_msgs/msg/TFMessage", UPSTREAM_TF_HASH)
+    assert view["hashes"]["/tf_static"][1] == UPSTREAM_TF_HASH
+    (_, description), = view["/robot_description"]
+    model = pin.buildModelFromXML(description.data)
+    data = model.createData()
+    tool = model.getFrameId("tool0")
+    (_, static), = view["/tf_static"]
+    states = {stamp_ns(m.header.stamp): np.array(m.position) for _, m in view["/joint_states"]}
+    stamps = []
+    for _, msg in view["/tf"]:
+        stamp = {stamp_ns(t.header.stamp) for t in msg.transforms}
+        assert len(stamp) == 1 and len(msg.transforms) == 6
+        stamp = stamp.pop()
+        stamps.append(stamp)
+        q = states[stamp]
+        T = compose(tf_tuples(static) + tf_tuples(msg), "base_link", "tool0")
+        E = robot.fkine(q)
+        assert np.linalg.norm(T[:3, 3] - E[:3, 3]) <= 1e-6 and rotation_error(T[:3, :3], E[:3, :3]) <= 1e-6
+        pin.framesForwardKinematics(model, data, q)
+        assert np.allclose(data.oMf[tool].homogeneous, E, atol=1e-9)
+    ticks = [s // 1_000_000 for s in stamps]
+    paused = {int(next(kv.value for kv in m.values if kv.key == "tick")) for _, m in view["/plant/status"]
+              if m.message.startswith("paused")}
+    last = max(states) // 1_000_000
+    assert sorted(set(ticks)) == ticks, "a tick twice or out of order"
+    grid = set(range(0, last + 1, 20))
+    # every stop's pose, but the mission's last: the graph may be shut down before it comes
+    assert grid | (paused - {last}) <= set(ticks) <= grid | paused
+    assert len(ticks) > 1000
+
+
+def test_the_bags_markers_show_the_workpiece_on_the_desk_then_in_the_gripper(missions):
+    view = read_view(missions["torque"])
+    markers = [m for _, m in view["/cell/markers"]]
+    assert len(markers) >= 2
+    first, last = ({k.ns: k for k in m.markers} for m in (markers[0], markers[-1]))
+    assert {"desk", "pulley", "belt", "laser", "beam", "workpiece"} <= set(first)
+    assert all(k.header.frame_id == "base_link" for k in first.values())
+    wp = first["workpiece"]
+    assert (wp.pose.position.x, wp.pose.position.y, wp.pose.position.z) == pytest.approx((0.45, 0.0, 0.41))
+    assert last["workpiece"].header.frame_id == "tool0" and last["workpiece"].frame_locked
+    assert last["workpiece"].pose.position.z == pytest.approx(0.06)
