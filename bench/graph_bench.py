@@ -1,11 +1,12 @@
 """Lockstep graph speed, all in one run: the bare-chain floor (plant -> encoder -> controller
 with bare rclpy, bench/bare_chain.py), the project's chain tick (its three node processes
 holding a pose), the separate-process mission and the in-process mission (real-time factor
-after start-up, start-up to the first tick, CPU per process), each the median of N runs.
+after start-up, start-up to the first tick, CPU per process), each with the 3-D view's nodes
+(state_publisher, cell_markers) and without them (--no-view), each the median of N runs.
 The chain's processes are pinned to one CPU in both chain figures, as `irb1200 mission`
 pins them (--no-pin: neither). Prints a table, then one JSON line.
 
-    .venv/bin/python bench/graph_bench.py [--runs 3] [--ticks 20000] [--skip-mission] [--no-pin]
+    .venv/bin/python bench/graph_bench.py [--runs 3] [--ticks 20000] [--skip-mission] [--skip-no-view] [--no-pin]
 """
 
 from __future__ import annotations
@@ -120,12 +121,13 @@ def process_name(pid: int) -> str:
     return next((Path(a.decode()).name for a in argv[:2] if not a.endswith(b"python")), "")
 
 
-def mission(inprocess: bool, pin: bool, domain: int) -> dict:
+def mission(inprocess: bool, pin: bool, domain: int, view: bool = True) -> dict:
     """Run the mission CLI; the real-time factor from its progress lines, CPU per process
     (sampled at every progress line, so a process's last sample is its CPU near its end)."""
     with tempfile.TemporaryDirectory() as tmp:
         args = [str(BIN / "irb1200"), "mission", "--bag", f"{tmp}/bag", "--log-dir", f"{tmp}/logs"]
         args += ["--inprocess"] if inprocess else []
+        args += [] if view else ["--no-view"]
         args += [] if pin else ["--no-pin"]
         start, spawned = time.monotonic(), time.time()
         with open(f"{tmp}/stderr.log", "w") as stderr:
@@ -169,25 +171,35 @@ def main() -> int:
     parser.add_argument("--runs", type=int, default=3, help="runs of each figure (the median run is shown)")
     parser.add_argument("--ticks", type=int, default=20000, help="ticks of each chain run")
     parser.add_argument("--skip-mission", action="store_true")
+    parser.add_argument("--skip-no-view", action="store_true",
+                        help="only the missions with the 3-D view's nodes, not also those without")
     parser.add_argument("--no-pin", dest="pin", action="store_false", help="pin nothing, in the chains and missions")
     args = parser.parse_args()
     base = 60 + os.getpid() % 20
     cpus = sorted(os.sched_getaffinity(0))
     pin_cpu = cpus[0] if args.pin and len(cpus) > 1 else None
     floors, chains = [], []
-    missions: dict[str, list] = {"mission_separate": [], "mission_inprocess": []}
+    missions: dict[str, list] = {"mission_separate": [], "mission_inprocess": [],
+                                 "mission_separate_no_view": [], "mission_inprocess_no_view": []}
     for _ in range(args.runs):  # interleaved, so that every figure sees the machine alike
         floors.append(bare_chain.measure(args.ticks, pin=pin_cpu, env=env(base)))
         chains.append(chain_tick(args.ticks, pin_cpu is not None, base + 1))
         if not args.skip_mission:
             missions["mission_separate"].append(mission(False, args.pin, base + 2))
             missions["mission_inprocess"].append(mission(True, args.pin, base + 3))
+            if not args.skip_no_view:
+                missions["mission_separate_no_view"].append(mission(False, args.pin, base + 2, view=False))
+                missions["mission_inprocess_no_view"].append(mission(True, args.pin, base + 3, view=False))
     result = {"pinned": pin_cpu is not None, "bare_chain": median_run(floors, "tick_ms"),
               "chain": median_run(chains, "tick_ms")}
     result["chain"]["vs_bare_chain"] = round(result["chain"]["tick_ms"] / result["bare_chain"]["tick_ms"], 3)
     for key, runs in missions.items():
         if runs:
             result[key] = median_run(runs, "rtf_after_start")
+    for mode in ("separate", "inprocess"):
+        with_view, without = result.get(f"mission_{mode}"), result.get(f"mission_{mode}_no_view")
+        if with_view and without:
+            result[f"view_cost_{mode}"] = round(1.0 - with_view["rtf_after_start"] / without["rtf_after_start"], 3)
     print(f"{'measure (median of ' + str(args.runs) + ')':44s} {'value':>12s}   every run")
     for key, label in (("bare_chain", "bare chain (floor), tick"), ("chain", "project chain, tick")):
         r = result[key]
@@ -203,6 +215,9 @@ def main() -> int:
         print(f"{key + ': start-up to first tick':44s} {m['startup_to_first_tick_s']:9.2f} s")
         for name, cpu in m["cpu_s_per_process"].items():
             print(f"{'  cpu ' + name:44s} {cpu:9.2f} s")
+    for mode in ("separate", "inprocess"):
+        if f"view_cost_{mode}" in result:
+            print(f"{'3-D view nodes slow the ' + mode + ' mission by':44s} {100 * result[f'view_cost_{mode}']:8.1f} %")
     print(json.dumps(result))
     return 0
 

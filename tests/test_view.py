@@ -137,3 +137,41 @@ def test_the_bags_markers_show_the_workpiece_on_the_desk_then_in_the_gripper(mis
     assert (wp.pose.position.x, wp.pose.position.y, wp.pose.position.z) == pytest.approx((0.45, 0.0, 0.41))
     assert last["workpiece"].header.frame_id == "tool0" and last["workpiece"].frame_locked
     assert last["workpiece"].pose.position.z == pytest.approx(0.06)
+
+
+def message_paths(node) -> list[str]:
+    """Every Foxglove message path (topic-led strings) a layout's panels refer to."""
+    if isinstance(node, dict):
+        return [p for v in node.values() for p in message_paths(v)]
+    if isinstance(node, list):
+        return [p for v in node for p in message_paths(v)]
+    return [node] if isinstance(node, str) and node.startswith("/") else []
+
+
+def test_the_foxglove_layout_shows_what_a_mission_bag_records(missions):
+    """foxglove/irb1200_cell.json: a 3-D panel with the URDF from /robot_description and the
+    cell markers, plots of joints 2, 3, 5 (reference vs actual) and the contact force; every
+    topic it names is in a mission bag, and every field it plots exists in that topic's type."""
+    import json
+    from pathlib import Path
+
+    from irb1200_tasks import bag as bag_mod
+
+    layout = json.loads((Path(__file__).resolve().parents[1] / "foxglove" / "irb1200_cell.json").read_text())
+    panels = layout["configById"]
+    three_d = next(v for k, v in panels.items() if k.startswith("3D!"))
+    assert three_d["layers"]["urdf"]["topic"] == "/robot_description" and three_d["followTf"] == "base_link"
+    assert three_d["topics"]["/cell/markers"]["visible"]
+    topics = {t.name: t.type for t in bag_mod.Bag(missions["torque"]).info.topics}
+    plotted = message_paths({k: v for k, v in panels.items() if not k.startswith("3D!")})
+    assert len(plotted) >= 9
+    for text in plotted + ["/robot_description", "/cell/markers"]:
+        topic, _, fields = text.partition(".")
+        assert topic in topics, f"{topic} is not recorded"
+        value = bag_mod.message_class(topics[topic])()
+        for field in filter(None, fields.split(".")):
+            name, _, index = field.partition("[")
+            value = getattr(value, name)  # AttributeError: no such field
+            if index:
+                value = 0.0  # an array element: its type is the array's
+    assert {p.split(".")[0] for p in plotted} >= {"/joint_states", "/joint_controller/reference", "/ft_sensor/wrench"}

@@ -105,6 +105,46 @@ def parse_joints(urdf: str) -> list[UrdfJoint]:
     return joints
 
 
+@dataclass(frozen=True)
+class Visual:
+    link: str
+    kind: str  # "cylinder" | "box" (other URDF shapes are skipped)
+    size: tuple[float, ...]  # cylinder: (radius, length); box: (x, y, z)
+    pose: np.ndarray  # 4x4 in the link frame
+    rgba: tuple[float, float, float, float]
+
+
+def parse_visuals(urdf: str) -> list[Visual]:
+    """The cylinders and boxes of a URDF's <visual> elements, with their materials' colours."""
+    root = ET.fromstring(urdf)
+    colours = {}
+    for m in root.iter("material"):
+        colour = m.find("color")
+        if m.get("name") and colour is not None:
+            colours[m.get("name")] = tuple(_floats(colour.get("rgba"), "0.5 0.5 0.5 1"))
+    out = []
+    for link in root.findall("link"):
+        for v in link.findall("visual"):
+            origin = v.find("origin")
+            T = np.eye(4)
+            T[:3, :3] = rpy_matrix(*_floats(origin.get("rpy") if origin is not None else None, "0 0 0"))
+            T[:3, 3] = _floats(origin.get("xyz") if origin is not None else None, "0 0 0")
+            material = v.find("material")
+            rgba = (0.7, 0.7, 0.7, 1.0)
+            if material is not None:
+                inline = material.find("color")
+                rgba = tuple(_floats(inline.get("rgba"), "") if inline is not None else colours.get(
+                    material.get("name"), rgba))
+            shape = v.find("geometry")
+            cyl, box = shape.find("cylinder"), shape.find("box")
+            if cyl is not None:
+                out.append(Visual(link.get("name"), "cylinder", (float(cyl.get("radius")), float(cyl.get("length"))),
+                                  T, rgba))
+            elif box is not None:
+                out.append(Visual(link.get("name"), "box", tuple(_floats(box.get("size"), "")), T, rgba))
+    return out
+
+
 class FrameTree:
     def __init__(self, urdf: str):
         joints = parse_joints(urdf)

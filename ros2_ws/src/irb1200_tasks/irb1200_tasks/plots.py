@@ -27,6 +27,7 @@ import numpy as np
 from irb1200_description import params as params_mod
 from irb1200_description.kinematics import Kinematics
 from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.colors import LightSource
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
@@ -223,6 +224,19 @@ def cylinder(base, axis, radius: float, length: float, n: int = 28) -> list[np.n
     return faces
 
 
+def solid_faces(kind: str, T: np.ndarray, size) -> list[np.ndarray]:
+    """A cylinder (radius, length: along the pose's z, centred) or a box (sizes along the pose's
+    axes, centred) at the 4x4 pose T, as polygons."""
+    if kind == "cylinder":
+        radius, length = size
+        return cylinder(T[:3, 3] - 0.5 * length * T[:3, 2], T[:3, 2], radius, length)
+    half = 0.5 * np.asarray(size, dtype=float)
+    corners = np.array([[x, y, z] for z in (-1, 1) for y in (-1, 1) for x in (-1, 1)], dtype=float) * half
+    c = corners @ T[:3, :3].T + T[:3, 3]
+    quads = [(0, 1, 3, 2), (4, 5, 7, 6), (0, 1, 5, 4), (2, 3, 7, 6), (0, 2, 6, 4), (1, 3, 7, 5)]
+    return [c[list(q)] for q in quads]
+
+
 def workpiece_on_tool(T: np.ndarray, payload: params_mod.PayloadParams) -> list[np.ndarray]:
     """The gripped workpiece: its axis on tool z, from the tool origin out to its height."""
     return cylinder(T[:3, 3], T[:3, 2], 0.5 * payload.diameter, payload.height)
@@ -236,32 +250,27 @@ class Cell:
 
     @classmethod
     def from_params(cls, p: params_mod.Params) -> Cell:
-        desk = p.cell["desk"]
-        cx, cy = desk["centre_xy"]
-        sx, sy = desk["size"]
-        top = float(desk["top_z"])
+        """The collision scene's cell objects (irb1200_description.scene.cell_objects) and the
+        robot base from the arm's geometry: what the planner checks is what is drawn."""
+        from irb1200_description.scene import cell_objects
+
+        looks = {"desk": ("desk", "gold", 0.35), "pulley": ("pulley (sanding belt)", "sienna", 0.45),
+                 "belt": ("belt", "peru", 0.35), "laser": ("laser", "crimson", 0.8)}
+        solids = []
+        for name, T, kind, size in cell_objects(p):
+            label, colour, alpha = looks.get(name, (name, "0.5", 0.4))
+            solids.append(Solid(label, solid_faces(kind, T, size), colour, alpha))
+        for prim in p.robot.geometry.get("base_link", ()):
+            solids.append(Solid("robot base", solid_faces(prim.kind, prim.pose, prim.size), "0.45", 0.5))
         laser = p.cell_vector("laser", "position")
         beam_dir = p.cell_vector("laser", "direction")
         beam_dir = beam_dir / np.linalg.norm(beam_dir)
-        pul = p.cell["pulley"]
-        axis = p.cell_vector("pulley", "axis")
-        axis = axis / np.linalg.norm(axis)
-        centre = p.cell_vector("pulley", "centre")
-        width = float(pul["width"])
-        housing = laser - 0.07 * beam_dir
         workpiece = Solid(
             "workpiece (on the desk)",
             cylinder(p.cell_vector("workpiece_base"), [0, 0, 1], 0.5 * p.payload.diameter, p.payload.height),
             "tab:green",
             0.8,
         )
-        solids = [
-            Solid("desk", box((cx - sx / 2, cy - sy / 2, 0.0), (cx + sx / 2, cy + sy / 2, top)), "gold", 0.35),
-            Solid("pulley (sanding belt)", cylinder(centre - 0.5 * width * axis, axis, float(pul["radius"]), width),
-                  "sienna", 0.45),
-            Solid("laser", box(np.minimum(laser, housing) - 0.02, np.maximum(laser, housing) + 0.02), "crimson", 0.8),
-            Solid("robot base", cylinder([0, 0, 0], [0, 0, 1], 0.09, 0.08), "0.45", 0.5),
-        ]
         return cls(solids, np.array([laser, laser + 0.25 * beam_dir]), workpiece)
 
     def bounds(self, *points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -292,7 +301,7 @@ def hull(points: np.ndarray) -> np.ndarray:
 def draw_solid_3d(ax, solid: Solid, faces: list[np.ndarray] | None = None, **kw):
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-    coll = Poly3DCollection(faces if faces is not None else solid.faces, facecolor=solid.colour, alpha=solid.alpha,
+    coll = Poly3DCollection(faces if faces is not None else solid.faces, facecolors=solid.colour, alpha=solid.alpha,
                             edgecolor="none", **kw)
     ax.add_collection3d(coll, autolim=False)  # the limits are set from the cell and the data
     return coll
@@ -761,8 +770,87 @@ def fig_polish(ctx: PlotContext) -> list[Plot]:
     return [Plot("06_polish_force.png", title, caption, fig)]
 
 
+LIGHT = LightSource(azdeg=315, altdeg=35)
+
+
+def view_solids(run: Run, tick: int) -> tuple[list[Solid], list[np.ndarray], int] | None:
+    """What a 3-D viewer shows at a tick, from the bag's own topics only: the URDF's visuals
+    (/robot_description) placed by /tf_static and the latest /tf at or before the tick, and
+    the latest /cell/markers (markers in a moving frame placed by the same transforms).
+    (solids, beam lines, the /tf tick used), or None without those topics."""
+    from irb1200_description.frames import FrameTree, compose, parse_visuals, quaternion_matrix
+
+    if not run.robot_description or not run.tf:
+        return None
+    ticks = sorted(run.tf)
+    at = ticks[max(0, int(np.searchsorted(ticks, tick, side="right")) - 1)]
+    transforms = run.tf_static + run.tf[at]
+    root = FrameTree(run.robot_description).root
+    frames: dict[str, np.ndarray] = {root: np.eye(4)}
+
+    def frame(name: str) -> np.ndarray:
+        if name not in frames:
+            frames[name] = compose(transforms, root, name)
+        return frames[name]
+
+    solids = [Solid(v.link, solid_faces(v.kind, frame(v.link) @ v.pose, v.size), v.rgba[:3], 0.9 * v.rgba[3])
+              for v in parse_visuals(run.robot_description)]
+    beams = []
+    shown = [m for log_tick, m in run.markers if log_tick <= tick]
+    for marker in shown[-1].markers if shown else []:
+        c = marker.color
+        T = np.eye(4)
+        o, pos = marker.pose.orientation, marker.pose.position
+        T[:3, :3], T[:3, 3] = quaternion_matrix((o.x, o.y, o.z, o.w)), (pos.x, pos.y, pos.z)
+        T = frame(marker.header.frame_id or root) @ T
+        if marker.type == marker.CUBE:
+            faces = solid_faces("box", T, (marker.scale.x, marker.scale.y, marker.scale.z))
+        elif marker.type == marker.CYLINDER:
+            faces = solid_faces("cylinder", T, (0.5 * marker.scale.x, marker.scale.z))
+        elif marker.type == marker.ARROW and len(marker.points) == 2:
+            pts = np.array([[p.x, p.y, p.z] for p in marker.points])
+            beams.append(pts @ T[:3, :3].T + T[:3, 3])
+            continue
+        else:
+            continue
+        solids.append(Solid(marker.ns, faces, (c.r, c.g, c.b), 0.6 * c.a))
+    return solids, beams, at
+
+
+def fig_view_3d(ctx: PlotContext) -> list[Plot]:
+    """The 3-D view a ROS user gets, rendered from the bag's /robot_description, /tf_static,
+    /tf and /cell/markers alone (not from the joint angles) at the mission's key poses."""
+    poses = key_poses(ctx)
+    views = [(name, tick, view_solids(ctx.run, tick)) for name, tick in poses]
+    views = [(name, tick, v) for name, tick, v in views if v is not None]
+    if not views:
+        return []
+    pts = np.vstack([s.vertices for _, _, (solids, _, _) in views for s in solids])
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    ncol = min(3, len(views))
+    nrow = math.ceil(len(views) / ncol)
+    fig = Figure(figsize=(4.8 * ncol, 4.9 * nrow + 0.4), dpi=DPI, layout="constrained")
+    for k, (name, tick, (solids, beams, at)) in enumerate(views):
+        ax = axes_3d(fig, nrow, ncol, k + 1)
+        for solid in solids:
+            draw_solid_3d(ax, solid, shade=True, lightsource=LIGHT)  # shaded: a white arm on white
+        for beam in beams:
+            ax.plot(*beam.T, color="red", lw=2.0)
+        setup_3d(ax, lo, hi, zoom=0.92)
+        ax.set_title(f"{k + 1}. {name}, t = {tick * ctx.run.dt:.3f} s\n(/tf of t = {at * ctx.run.dt:.3f} s)",
+                     fontsize=10)
+    title = "The 3-D view from the bag's own frames"
+    fig.suptitle(title, fontsize=12)
+    caption = (
+        "What RViz or Foxglove shows from this bag: the URDF's visual primitives from /robot_description, "
+        "placed by /tf_static and the /tf message at or just before each key pose (50 Hz of sim time and "
+        "every stop), and the cell from /cell/markers (the workpiece on the desk, then in tool0)."
+    )
+    return [Plot("13_view_3d.png", title, caption, fig)]
+
+
 FIGURES: list[Callable[[PlotContext], list[Plot]]] = [fig_tracking, fig_polish, fig_payload, fig_tool_path,
-                                                      fig_poses, fig_animation]
+                                                      fig_poses, fig_view_3d, fig_animation]
 
 
 def save(plot: Plot, out_dir: Path) -> Path:

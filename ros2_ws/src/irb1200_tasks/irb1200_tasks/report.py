@@ -14,7 +14,18 @@ from pathlib import Path
 
 import numpy as np
 from irb1200_control.laws import Gains
-from irb1200_control.nodes.common import FT_WRENCH, JOINT_STATES, PLANT_STATUS, TASK_STATUS, TRAJECTORY, stamp_tick
+from irb1200_control.nodes.common import (
+    CELL_MARKERS,
+    FT_WRENCH,
+    JOINT_STATES,
+    PLANT_STATUS,
+    ROBOT_DESCRIPTION,
+    TASK_STATUS,
+    TF,
+    TF_STATIC,
+    TRAJECTORY,
+    stamp_tick,
+)
 from irb1200_description import params as params_mod
 from irb1200_description.kinematics import Kinematics, rotation_error
 
@@ -44,6 +55,11 @@ class Run:
     statuses: list[dict] = field(default_factory=list)
     grip_tick: int | None = None  # tick at which the gripper first held the workpiece
     holding: list[tuple[int, bool]] = field(default_factory=list)  # (tick, holding) per plant status
+    # the 3-D view's topics, where the bag has them
+    robot_description: str = ""
+    tf_static: list = field(default_factory=list)  # transforms (frames.Transform)
+    tf: dict = field(default_factory=dict)  # tick -> that stamp's transforms
+    markers: list = field(default_factory=list)  # (log tick, visualization_msgs/MarkerArray)
     wrench: dict = field(default_factory=dict)  # tick -> F/T reading (6,), tool axes
 
     def states_between(self, start: int, end: int) -> tuple[np.ndarray, np.ndarray]:
@@ -62,9 +78,21 @@ def load_run(path: str | Path) -> Run:
     grip_tick = None
     holding = []
     wrench = {}
-    wanted = [t for t in (JOINT_STATES, TRAJECTORY, TASK_STATUS, PLANT_STATUS, FT_WRENCH) if t in types]
-    for topic, _, data in bag.messages(wanted):
+    view = (ROBOT_DESCRIPTION, TF_STATIC, TF, CELL_MARKERS)
+    wanted = [t for t in (JOINT_STATES, TRAJECTORY, TASK_STATUS, PLANT_STATUS, FT_WRENCH, *view) if t in types]
+    description, tf_static, tf, markers = "", [], {}, []
+    for topic, log_time, data in bag.messages(wanted):
         msg = deserialize_message(data, types[topic])
+        if topic in view:
+            if topic == ROBOT_DESCRIPTION:
+                description = msg.data
+            elif topic == TF_STATIC:
+                tf_static += transforms_of(msg)
+            elif topic == TF and msg.transforms:
+                tf[stamp_tick(msg.transforms[0].header.stamp, dt_ns)] = transforms_of(msg)
+            else:
+                markers.append((round(log_time / dt_ns), msg))
+            continue
         if topic == JOINT_STATES:
             ticks.append(stamp_tick(msg.header.stamp, dt_ns))
             qs.append(msg.position)
@@ -99,7 +127,20 @@ def load_run(path: str | Path) -> Run:
         grip_tick=grip_tick,
         holding=holding,
         wrench=wrench,
+        robot_description=description,
+        tf_static=tf_static,
+        tf=tf,
+        markers=markers,
     )
+
+
+def transforms_of(msg) -> list:
+    """A TFMessage's transforms as (parent, child, xyz, quaternion xyzw) tuples."""
+    out = []
+    for t in msg.transforms:
+        tr, r = t.transform.translation, t.transform.rotation
+        out.append((t.header.frame_id, t.child_frame_id, (tr.x, tr.y, tr.z), (r.x, r.y, r.z, r.w)))
+    return out
 
 
 def tracking(run: Run, seg: Segment, skip: float = 0.0) -> dict:

@@ -35,6 +35,7 @@ from irb1200_control.nodes.common import (
     JOINT_COMMANDS,
     LATCHED_QOS,
     PAYLOAD_ESTIMATE,
+    REFERENCE,
     STATE_QOS,
     TRAJECTORY,
     declare,
@@ -90,6 +91,15 @@ class JointControllerNode(Node):
         self.stop_time, self.hold_time = float(p.tasks["abort_stop_time"]), float(p.tasks["settle_time"])
 
         self.cmd_pub = bus.create_publisher(self, JointState, JOINT_COMMANDS, STATE_QOS)
+        # the reference being tracked, for plots against /joint_states: every Nth tick only
+        # (a full-rate stream would cost the lockstep chain another delivery every tick)
+        self.reference_period = declare(
+            self, "reference_period", 20, "publish the tracked reference every N ticks (0: never)"
+        )
+        if self.reference_period < 0:
+            raise ValueError("reference_period must be >= 0")
+        self.reference_pub = self.create_publisher(JointState, REFERENCE, STATE_QOS)
+        self.reference_msg = JointState(name=self.joint_names)
         bus.create_subscription(self, JointState, ENCODER_STATES, self.on_state, STATE_QOS)
         self.create_subscription(JointTrajectory, TRAJECTORY, self.on_trajectory, EVENT_QOS)
         self.create_subscription(WrenchStamped, PAYLOAD_ESTIMATE, self.on_payload, LATCHED_QOS)
@@ -234,6 +244,12 @@ class JointControllerNode(Node):
             self.cmd.effort = array.array("d", [x if i == EFFORT else NAN for i, x in pairs])
             self.held_latest = False
         self.cmd_pub.publish(self.cmd)
+        if cmd is not None and self.reference_period and self.latest_tick % self.reference_period == 0:
+            k = self.latest_tick - ref.start
+            msg = self.reference_msg
+            msg.header.stamp = self.cmd.header.stamp
+            msg.position, msg.velocity = ref.q[k].tolist(), ref.qd[k].tolist()
+            self.reference_pub.publish(msg)
 
 
 def main(args=None) -> int:
