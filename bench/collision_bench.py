@@ -54,10 +54,25 @@ def planning_seconds(planner) -> tuple[float, float]:
         scene_mod.Scene.check_path = real
 
 
+def timed(method, spent: list[float], after=None):
+    """The bound method, timed into spent[0] (after(result) sees each result)."""
+
+    def call(*args):
+        t0 = time.perf_counter()
+        out = method(*args)
+        spent[0] += time.perf_counter() - t0
+        if after is not None:
+            after(out)
+        return out
+
+    return call
+
+
 def closed_loop_mission(actions, guarded: bool, payload_mass: float) -> dict:
     """The mission's moves in a closed loop; the plant's step time per tick and the checks."""
     from irb1200_control.encoder import Quantizer
     from irb1200_control.laws import JointController, Reference
+    from irb1200_control.loop import run_closed_loop
     from irb1200_control.plant import Gripper, Plant, PulleyContact
     from irb1200_description.model import Robot
     from irb1200_description.scene import Guard, Scene
@@ -66,24 +81,16 @@ def closed_loop_mission(actions, guarded: bool, payload_mass: float) -> dict:
     robot_plant, robot_ctrl = Robot(), Robot()
     plant = Plant(robot_plant, 1e-3)
     plant.contact = PulleyContact(robot_plant)
-    guard_time = [0.0]
+    step_time, guard_time, collisions = [0.0], [0.0], []
     if guarded:
         plant.guard = Guard(Scene(robot_plant))
-        step = plant.guard.step
-
-        def timed_step(q0, q1):
-            t0 = time.perf_counter()
-            out = step(q0, q1)
-            guard_time[0] += time.perf_counter() - t0
-            return out
-
-        plant.guard.step = timed_step
+        plant.guard.step = timed(plant.guard.step, guard_time)
+    plant.step = timed(plant.step, step_time, lambda report: report.collision and collisions.append(report.collision))
     plant.reset(np.zeros(6))
     gripper = Gripper(robot_plant, payload_mass)
     quantize = Quantizer(math.radians(ENCODER_STEP_DEG))
     ctrl = JointController(robot_ctrl, 1e-3)
-    spent, ticks, collisions = 0.0, 0, []
-    clock = time.perf_counter
+    ticks = 0
     for action in actions:
         if not isinstance(action, Move):
             gripper.command(action.close, robot_plant.kin.fkine(plant.q))
@@ -92,25 +99,12 @@ def closed_loop_mission(actions, guarded: bool, payload_mass: float) -> dict:
         # the model carries what the mission's segment carries (the estimate: the true mass here)
         robot_ctrl.attach_payload(payload_mass if plant.holding and action.label != "pick/lift" else 0.0)
         ctrl.set_reference(Reference(plant.tick, action.traj.q, action.traj.qd, action.traj.qdd, action.gains))
-        while True:
-            wrench = plant.sense_contact()
-            ctrl.wrench = wrench
-            ctrl.observe(plant.tick, quantize(plant.q))
-            cmd = ctrl.command(plant.tick)
-            if cmd is None:
-                break
-            t0 = clock()
-            report = plant.step(cmd)
-            spent += clock() - t0
-            ticks += 1
-            if report.collision:
-                collisions.append((plant.tick, report.collision))
-    checks = plant.guard.checks if guarded else 0
+        ticks += run_closed_loop(plant, quantize, ctrl)
     return {
         "ticks": ticks,
-        "plant_us_per_tick": 1e6 * spent / ticks,
+        "plant_us_per_tick": 1e6 * step_time[0] / ticks,
         "guard_us_per_tick": 1e6 * guard_time[0] / ticks,
-        "checks": checks,
+        "checks": plant.guard.checks if guarded else 0,
         "collisions": collisions,
     }
 

@@ -18,6 +18,7 @@ import sys
 import tempfile
 import time
 
+EXTRA: list[str] = []  # more mission options
 # node -> its callbacks, by (module file name, function name)
 CALLBACKS = {
     "plant_simulator": ("plant_simulator.py", ("on_command", "supervise", "on_gripper")),
@@ -27,6 +28,8 @@ CALLBACKS = {
     "task_sequencer": ("task_sequencer.py", ("on_state", "on_goal", "on_plant_status", "on_payload_status",
                                              "on_gains_set", "watchdog")),
     "bag_recorder": ("bag_recorder.py", ("on_event", "on_bus_message", "write_taken", "on_discovery_timer")),
+    "state_publisher": ("state_publisher.py", ("on_state", "on_plant_status")),
+    "cell_markers": ("cell_markers.py", ("on_plant_status",)),
 }
 
 
@@ -34,7 +37,7 @@ def run_mission(tmp: str) -> float:
     from irb1200_tasks.cli import main
 
     start = time.perf_counter()
-    code = main(["mission", "--inprocess", "--bag", f"{tmp}/bag"])
+    code = main(["mission", "--inprocess", "--bag", f"{tmp}/bag", *EXTRA])
     if code != 0:
         raise SystemExit(f"mission exited {code}")
     return time.perf_counter() - start
@@ -43,7 +46,10 @@ def run_mission(tmp: str) -> float:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--top", type=int, default=12, help="also print the top functions by own time")
+    parser.add_argument("--no-view", action="store_true", help="the mission without the 3-D view's nodes")
     args = parser.parse_args()
+    if args.no_view:
+        EXTRA.append("--no-view")
     os.environ.setdefault("ROS_DOMAIN_ID", str(80 + os.getpid() % 10))
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     from irb1200_tasks.bag import Bag

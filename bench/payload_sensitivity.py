@@ -31,6 +31,7 @@ from functools import partial
 import numpy as np
 from irb1200_control.encoder import Quantizer
 from irb1200_control.laws import Gains, JointController, Reference
+from irb1200_control.loop import run_closed_loop
 from irb1200_control.payload import SMOOTHERS, EstimationError, PayloadEstimator, report_experiment
 from irb1200_control.plant import EFFORT, Gripper, Plant
 from irb1200_description.model import Robot
@@ -58,19 +59,15 @@ def excitation_batch(step_deg: float, mass: float = WORKPIECE_KG):
     motion = Planner(robot).excitation(q0)
     controller = JointController(Robot(), dt)
     controller.set_reference(Reference(0, motion.q, motion.qd, motion.qdd, Gains(law="torque")))
-    quantize = Quantizer(math.radians(step_deg))
-    q_log, value_log = [], []
-    while True:
-        y = quantize(plant.q)
-        controller.observe(plant.tick, y)
-        cmd = controller.command(plant.tick)
-        if cmd is None:  # the motion is over
-            break
+    q_log, value_log, driven = [], [], []
+
+    def log(plant, y, cmd):
         q_log.append(y)
         value_log.append(cmd.value.copy())
-        driven = cmd.interface == EFFORT
-        plant.step(cmd)
-    return np.array(q_log), np.array(value_log), driven, dt
+        driven[:] = cmd.interface == EFFORT
+
+    run_closed_loop(plant, Quantizer(math.radians(step_deg)), controller, log)
+    return np.array(q_log), np.array(value_log), np.array(driven, dtype=bool), dt
 
 
 def row(scenario: str, step_deg: float, samples: int, smoother: str, truth: float, run) -> dict:

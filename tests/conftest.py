@@ -52,6 +52,21 @@ def ros_env(tmp_path):
     return env
 
 
+@pytest.fixture
+def ros_context(ros_env, monkeypatch):
+    """An rclpy context of this process on the test's own domain (ros_env's, so the node
+    processes a test starts with ros_env share it), localhost discovery, shut down after."""
+    import rclpy
+    from rclpy.context import Context
+
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")  # read at init
+    context = Context()
+    rclpy.init(context=context, domain_id=int(ros_env["ROS_DOMAIN_ID"]))
+    yield context
+    if context.ok():
+        rclpy.shutdown(context=context)
+
+
 IRB1200 = str(Path(sys.executable).parent / "irb1200")
 # name -> `irb1200 mission` options. "torque" runs alone as separate processes; the rest run
 # in one process each, two missions at a time on two domains: "torque_inprocess" and

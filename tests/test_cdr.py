@@ -8,7 +8,6 @@ import time
 
 import pytest
 from builtin_interfaces.msg import Time
-from conftest import next_domain
 from geometry_msgs.msg import WrenchStamped
 from irb1200_control import cdr
 from rclpy.serialization import deserialize_message, serialize_message
@@ -78,37 +77,32 @@ def test_the_same_message_gives_the_same_bytes():
 
 
 @pytest.mark.ros
-def test_writers_give_the_bytes_a_dds_writer_sends():
+def test_writers_give_the_bytes_a_dds_writer_sends(ros_context):
     import rclpy
     from irb1200_control.nodes.common import STATE_QOS
-    from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
 
-    context = Context()
-    rclpy.init(context=context, domain_id=next_domain())
-    try:
-        node = rclpy.create_node("cdr_probe", context=context)
-        cases = {"/cdr/joint_states": (JointState, cdr.joint_state, [stamped(m, 1, 2, "x") for m in joint_states()]),
-                 "/cdr/wrench": (WrenchStamped, cdr.wrench_stamped, [stamped(WrenchStamped(), 4, 5, "tool0")]),
-                 "/cdr/clock": (Clock, cdr.clock, [Clock(clock=Time(sec=6, nanosec=7))])}
-        received: dict[str, list[bytes]] = {topic: [] for topic in cases}
-        pubs = {}
-        for topic, (msg_type, _, _) in cases.items():
-            pubs[topic] = node.create_publisher(msg_type, topic, STATE_QOS)
-            node.create_subscription(msg_type, topic, received[topic].append, STATE_QOS, raw=True)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
-        deadline = time.monotonic() + 30
-        while any(p.get_subscription_count() < 1 for p in pubs.values()):
-            assert time.monotonic() < deadline, "publishers never matched their readers"
-            executor.spin_once(timeout_sec=0.05)
-        for topic, (_, _, messages) in cases.items():
-            for msg in messages:
-                pubs[topic].publish(msg)
-        while any(len(received[t]) < len(c[2]) for t, c in cases.items()):
-            assert time.monotonic() < deadline, "messages never arrived"
-            executor.spin_once(timeout_sec=0.05)
-        for topic, (_, write, messages) in cases.items():
-            assert received[topic] == [write(m) for m in messages], topic
-    finally:
-        rclpy.shutdown(context=context)
+    context = ros_context
+    node = rclpy.create_node("cdr_probe", context=context)
+    cases = {"/cdr/joint_states": (JointState, cdr.joint_state, [stamped(m, 1, 2, "x") for m in joint_states()]),
+             "/cdr/wrench": (WrenchStamped, cdr.wrench_stamped, [stamped(WrenchStamped(), 4, 5, "tool0")]),
+             "/cdr/clock": (Clock, cdr.clock, [Clock(clock=Time(sec=6, nanosec=7))])}
+    received: dict[str, list[bytes]] = {topic: [] for topic in cases}
+    pubs = {}
+    for topic, (msg_type, _, _) in cases.items():
+        pubs[topic] = node.create_publisher(msg_type, topic, STATE_QOS)
+        node.create_subscription(msg_type, topic, received[topic].append, STATE_QOS, raw=True)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    deadline = time.monotonic() + 30
+    while any(p.get_subscription_count() < 1 for p in pubs.values()):
+        assert time.monotonic() < deadline, "publishers never matched their readers"
+        executor.spin_once(timeout_sec=0.05)
+    for topic, (_, _, messages) in cases.items():
+        for msg in messages:
+            pubs[topic].publish(msg)
+    while any(len(received[t]) < len(c[2]) for t, c in cases.items()):
+        assert time.monotonic() < deadline, "messages never arrived"
+        executor.spin_once(timeout_sec=0.05)
+    for topic, (_, write, messages) in cases.items():
+        assert received[topic] == [write(m) for m in messages], topic

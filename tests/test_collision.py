@@ -251,14 +251,13 @@ def test_the_guard_allows_what_the_cell_simulates(robot, planner):
 
 # -- the plant node ----------------------------------------------------------------------
 @pytest.mark.ros
-def test_the_plant_node_brakes_on_a_collision_naming_the_pair(robot):
+def test_the_plant_node_brakes_on_a_collision_naming_the_pair(robot, ros_context):
     """A driver in lockstep with the real plant_simulator node commands the gripper down
     into the desk: the plant brakes at the first tick that touches, says which pair on
     /plant/status, and integrates nothing more (its held states stay where it stopped)."""
     import time
 
     import rclpy
-    from conftest import next_domain
     from diagnostic_msgs.msg import DiagnosticStatus
     from irb1200_control.nodes.common import JOINT_COMMANDS, JOINT_STATES, LATCHED_QOS, PLANT_STATUS, STATE_QOS
     from irb1200_control.nodes.plant_simulator import PlantSimulator
@@ -275,8 +274,7 @@ def test_the_plant_node_brakes_on_a_collision_naming_the_pair(robot):
     view = scene.view(False, Guard.ALLOWED[False])
     first = next(k for k, q in enumerate(path) if scene.closest(q, view)[0] <= 0.0)
 
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=next_domain())
+    context = ros_context
     executor = SingleThreadedExecutor(context=context)
     plant = PlantSimulator(context=context, parameter_overrides=[
         Parameter("initial_positions", value=start.tolist()), Parameter("start_grace", value=0.0)])
@@ -315,4 +313,3 @@ def test_the_plant_node_brakes_on_a_collision_naming_the_pair(robot):
         executor.remove_node(driver)
         plant.destroy_node()
         driver.destroy_node()
-        rclpy.shutdown(context=context)

@@ -9,6 +9,7 @@ import pytest
 from conftest import DT, STEP
 from irb1200_control.encoder import Quantizer
 from irb1200_control.laws import Gains, JointController, Reference
+from irb1200_control.loop import run_closed_loop
 from irb1200_control.plant import EFFORT, POSITION, VELOCITY, Command, CommandError, Gripper, Plant, PulleyContact
 from irb1200_control.state_estimation import LowPassDifferentiator, VelocityObserver
 from irb1200_description import trajectory as tr
@@ -107,13 +108,7 @@ def _track(robot, law: str, estimator: str, traj, start_q=None):
     ref = Reference(0, traj.q, traj.qd, traj.qdd, Gains(law=law, rate_gain=60.0))
     ctrl.set_reference(ref)
     errors = []
-    while True:
-        ctrl.observe(plant.tick, quantize(plant.q))
-        cmd = ctrl.command(plant.tick)
-        if cmd is None:
-            break
-        errors.append(plant.q - ref.q[plant.tick])
-        plant.step(cmd)
+    run_closed_loop(plant, quantize, ctrl, lambda plant, y, cmd: errors.append(plant.q - ref.q[plant.tick]))
     return np.degrees(np.abs(np.array(errors)))
 
 

@@ -241,18 +241,28 @@ def test_polishing_without_a_payload_model_keeps_the_contact(missions):
 
 @pytest.mark.parametrize("name", ["torque", "no_friction"])
 def test_polishing_force_and_arc(missions, name):
+    """The bounds, from the cell's numbers: pressing by position through 0.1 deg encoders
+    knows the distance to the belt only to half a step at the workpiece, ~0.4 mm, i.e.
+    k * 0.4 mm = 2 N of force; the force loop (which reads the F/T sensor) must do four times
+    better at every tick of the sweep: within 0.5 N of the 5 N target (10 %), 0.1 N RMS.
+    The radius then follows from the contact law: a force within 0.5 N puts the workpiece
+    centre within 0.5 N / k = 0.1 mm of reach - F/k. The arc's ends: half an encoder step's
+    distance (0.4 mm) at the 0.13 m radius is 0.18 deg; allowed 0.5 deg."""
     polish = metrics(load_run(missions[name]))["polish"]
     print(f"\n{name}: {polish}")
+    k = float(P.cell["pulley"]["contact_stiffness"])
+    target = float(P.tasks["polish"]["force"])
+    band = 0.5  # N
     assert polish["contact"]
-    assert polish["force_rms_error_n"] <= 0.1
-    assert polish["force_min_n"] >= 0.5
-    assert polish["force_peak_n"] <= 6.0
-    assert abs(polish["arc_min_deg"] + 45.0) <= 1.0
-    assert abs(polish["arc_max_deg"] - 45.0) <= 1.0
-    assert polish["radius_error_max_mm"] <= 1.0
+    assert polish["force_rms_error_n"] <= band / 5
+    assert target - band <= polish["force_min_n"] and polish["force_max_n"] <= target + band
+    assert polish["force_peak_n"] <= target + band  # first contact included
+    assert abs(polish["arc_min_deg"] + 45.0) <= 0.5
+    assert abs(polish["arc_max_deg"] - 45.0) <= 0.5
+    assert polish["radius_error_max_mm"] <= 1000 * band / k
 
 
-def test_controller_feedback_is_encoder_and_ft_only(ros_env, monkeypatch):
+def test_controller_feedback_is_encoder_and_ft_only(ros_context):
     """The joint controller's inputs: references and parameters aside, only the quantized
     angles and the F/T wrench; never the plant's true /joint_states."""
     import time
@@ -260,29 +270,24 @@ def test_controller_feedback_is_encoder_and_ft_only(ros_env, monkeypatch):
     import rclpy
     from irb1200_control.nodes.joint_controller import JointControllerNode
 
-    monkeypatch.setenv("ROS_DOMAIN_ID", ros_env["ROS_DOMAIN_ID"])
-    rclpy.init()
-    try:
-        node = JointControllerNode()
-        probe = rclpy.create_node("probe")
-        # until both feedback topics are in the graph (the time-out only bounds a hang); any
-        # other subscription the node made at the same time is there by then too
-        deadline = time.monotonic() + 30.0
-        topics = set()
-        while not {"/encoder/joint_states", "/ft_sensor/wrench"} <= topics:
-            assert time.monotonic() < deadline, f"joint_controller's subscriptions seen: {topics}"
-            topics = {t for t, _ in probe.get_subscriber_names_and_types_by_node("joint_controller", "/")}
-            time.sleep(0.05)
-        feedback = topics - {"/joint_controller/joint_trajectory", "/joint_controller/force_reference",
-                             "/payload/estimate", "/parameter_events", "/clock"}
-        assert feedback == {"/encoder/joint_states", "/ft_sensor/wrench"}
-        node.destroy_node()
-        probe.destroy_node()
-    finally:
-        rclpy.shutdown()
+    node = JointControllerNode(context=ros_context)
+    probe = rclpy.create_node("probe", context=ros_context)
+    # until both feedback topics are in the graph (the time-out only bounds a hang); any
+    # other subscription the node made at the same time is there by then too
+    deadline = time.monotonic() + 30.0
+    topics = set()
+    while not {"/encoder/joint_states", "/ft_sensor/wrench"} <= topics:
+        assert time.monotonic() < deadline, f"joint_controller's subscriptions seen: {topics}"
+        topics = {t for t, _ in probe.get_subscriber_names_and_types_by_node("joint_controller", "/")}
+        time.sleep(0.05)
+    feedback = topics - {"/joint_controller/joint_trajectory", "/joint_controller/force_reference",
+                         "/payload/estimate", "/parameter_events", "/clock"}
+    assert feedback == {"/encoder/joint_states", "/ft_sensor/wrench"}
+    node.destroy_node()
+    probe.destroy_node()
 
 
-def test_plant_integrates_only_the_command_for_its_tick(ros_env, monkeypatch):
+def test_plant_integrates_only_the_command_for_its_tick(ros_context):
     """A slow controller that first sends a stale command (last tick's stamp, wrong values),
     then, 20 ms later, the real one: the plant waits, ignores the stale one, and each state
     k+1 is exactly the position commanded for tick k."""
@@ -295,8 +300,6 @@ def test_plant_integrates_only_the_command_for_its_tick(ros_env, monkeypatch):
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Header
 
-    monkeypatch.setenv("ROS_DOMAIN_ID", ros_env["ROS_DOMAIN_ID"])
-    rclpy.init()
     names = list(P.robot.joint_names)
 
     def target(tick: int) -> list[float]:
@@ -305,46 +308,43 @@ def test_plant_integrates_only_the_command_for_its_tick(ros_env, monkeypatch):
     def header(tick: int) -> Header:
         return Header(stamp=tick_stamp(tick, 1_000_000))
 
-    try:
-        plant = PlantSimulator()
-        ctrl = rclpy.create_node("slow_controller")
-        pub = ctrl.create_publisher(JointState, JOINT_COMMANDS, STATE_QOS)
-        states: list[tuple[int, list[float], float]] = []
-        pending: list[tuple[float, int]] = []
+    plant = PlantSimulator(context=ros_context)
+    ctrl = rclpy.create_node("slow_controller", context=ros_context)
+    pub = ctrl.create_publisher(JointState, JOINT_COMMANDS, STATE_QOS)
+    states: list[tuple[int, list[float], float]] = []
+    pending: list[tuple[float, int]] = []
 
-        def on_state(msg):
-            tick = stamp_tick(msg.header.stamp, 1_000_000)
-            states.append((tick, list(msg.position), time.monotonic()))
-            if tick > 0:  # stale: the previous tick's stamp, values that must never show up
-                pub.publish(JointState(header=header(tick - 1), name=names, position=[0.5] * 6))
-            pending.append((time.monotonic() + 0.02, tick))
+    def on_state(msg):
+        tick = stamp_tick(msg.header.stamp, 1_000_000)
+        states.append((tick, list(msg.position), time.monotonic()))
+        if tick > 0:  # stale: the previous tick's stamp, values that must never show up
+            pub.publish(JointState(header=header(tick - 1), name=names, position=[0.5] * 6))
+        pending.append((time.monotonic() + 0.02, tick))
 
-        ctrl.create_subscription(JointState, JOINT_STATES, on_state, STATE_QOS)
-        sent: dict[int, float] = {}
+    ctrl.create_subscription(JointState, JOINT_STATES, on_state, STATE_QOS)
+    sent: dict[int, float] = {}
 
-        def answer():
-            now = time.monotonic()
-            while pending and pending[0][0] <= now:
-                _, tick = pending.pop(0)
-                sent[tick] = time.monotonic()
-                pub.publish(JointState(header=header(tick), name=names, position=target(tick)))
+    def answer():
+        now = time.monotonic()
+        while pending and pending[0][0] <= now:
+            _, tick = pending.pop(0)
+            sent[tick] = time.monotonic()
+            pub.publish(JointState(header=header(tick), name=names, position=target(tick)))
 
-        ctrl.create_timer(0.002, answer)
-        ex = EventsExecutor()
-        ex.add_node(plant)
-        ex.add_node(ctrl)
-        deadline = time.monotonic() + 20
-        while len(states) < 30 and time.monotonic() < deadline:
-            ex.spin_once(timeout_sec=0.01)
-        ticks = [t for t, _, _ in states]
-        assert ticks == list(range(len(ticks))) and len(ticks) >= 30
-        for tick, q, arrived in states[1:]:
-            np.testing.assert_allclose(q, target(tick - 1), atol=1e-15)  # the command for tick - 1
-            assert arrived >= sent[tick - 1]  # never before that command was sent
-        plant.destroy_node()
-        ctrl.destroy_node()
-    finally:
-        rclpy.shutdown()
+    ctrl.create_timer(0.002, answer)
+    ex = EventsExecutor(context=ros_context)
+    ex.add_node(plant)
+    ex.add_node(ctrl)
+    deadline = time.monotonic() + 20
+    while len(states) < 30 and time.monotonic() < deadline:
+        ex.spin_once(timeout_sec=0.01)
+    ticks = [t for t, _, _ in states]
+    assert ticks == list(range(len(ticks))) and len(ticks) >= 30
+    for tick, q, arrived in states[1:]:
+        np.testing.assert_allclose(q, target(tick - 1), atol=1e-15)  # the command for tick - 1
+        assert arrived >= sent[tick - 1]  # never before that command was sent
+    plant.destroy_node()
+    ctrl.destroy_node()
 
 
 def test_sigint_of_the_mission_cli_finalizes_everything(ros_env, tmp_path):

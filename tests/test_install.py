@@ -12,7 +12,6 @@ from pathlib import Path
 
 import pytest
 import rclpy
-from rclpy.context import Context
 
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / "ros2_ws" / "src"
@@ -57,7 +56,7 @@ def test_commands_run():
             assert "usage" in out.stdout.lower()
 
 
-def test_nodes_start_and_stop_cleanly(ros_env):
+def test_nodes_start_and_stop_cleanly(ros_env, ros_context):
     nodes = [(pkg, exe) for pkg, exe in console_scripts() if exe not in COMMANDS]
     if not nodes:
         pytest.skip("no node executables declared yet")
@@ -70,19 +69,14 @@ def test_nodes_start_and_stop_cleanly(ros_env):
             args += ["--ros-args", "-p", f"output:={ros_env['TMP']}/install_bag"]
         procs[exe] = subprocess.Popen(args, env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     # until every node is in the graph (it is up and spinning), as a probe on their domain sees it
-    context = Context()
-    rclpy.init(context=context, domain_id=int(ros_env["ROS_DOMAIN_ID"]))
-    try:
-        probe = rclpy.create_node("install_probe", context=context)
-        deadline = time.monotonic() + 60
-        while not set(procs) <= set(probe.get_node_names()):
-            for exe, proc in procs.items():
-                assert proc.poll() is None, f"{exe} exited early: {proc.communicate()[1]}"
-            assert time.monotonic() < deadline, f"nodes seen: {probe.get_node_names()}"
-            time.sleep(0.05)
-        probe.destroy_node()
-    finally:
-        rclpy.shutdown(context=context)
+    probe = rclpy.create_node("install_probe", context=ros_context)
+    deadline = time.monotonic() + 60
+    while not set(procs) <= set(probe.get_node_names()):
+        for exe, proc in procs.items():
+            assert proc.poll() is None, f"{exe} exited early: {proc.communicate()[1]}"
+        assert time.monotonic() < deadline, f"nodes seen: {probe.get_node_names()}"
+        time.sleep(0.05)
+    probe.destroy_node()
     for exe, proc in procs.items():
         assert proc.poll() is None, f"{exe} exited early: {proc.communicate()[1]}"
         proc.send_signal(signal.SIGINT)

@@ -7,7 +7,6 @@ import time
 
 import pytest
 import rclpy
-from conftest import next_domain
 from irb1200_control.nodes.common import JOINT_COMMANDS, JOINT_STATES, STATE_QOS, TASK_STATUS
 from irb1200_control.nodes.intra import DELIVERIES_PER_TURN, IntraProcess
 from rclpy.clock import Clock, ClockType
@@ -19,9 +18,8 @@ pytestmark = pytest.mark.ros
 
 
 @pytest.fixture
-def graph():
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=next_domain())
+def graph(ros_context):
+    context = ros_context
     executor = EventsExecutor(context=context)
     bus = IntraProcess()
     nodes = []
@@ -38,7 +36,6 @@ def graph():
         executor.remove_node(n)
         n.destroy_node()
     executor.shutdown(timeout_sec=0)
-    rclpy.shutdown(context=context)
 
 
 def spin_until(executor, done, timeout=10.0):

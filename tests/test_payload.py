@@ -13,6 +13,7 @@ import pytest
 from conftest import DT, STEP
 from irb1200_control.encoder import Quantizer
 from irb1200_control.laws import Gains, JointController, Reference
+from irb1200_control.loop import run_closed_loop
 from irb1200_control.payload import (
     EstimationError,
     PayloadEstimator,
@@ -52,17 +53,13 @@ def closed_loop_batch(mass: float, q0: np.ndarray) -> Batch:
     controller = JointController(Robot(), DT)
     motion = Planner(Robot()).excitation(q0)
     controller.set_reference(Reference(0, motion.q, motion.qd, motion.qdd, Gains(law="torque")))
-    quantize = Quantizer(STEP)
     q_log, tau_log = [], []
-    while True:
-        y = quantize(plant.q)
-        controller.observe(plant.tick, y)
-        cmd = controller.command(plant.tick)
-        if cmd is None:
-            break
+
+    def log(plant, y, cmd):
         q_log.append(y)
         tau_log.append(cmd.value.copy())
-        plant.step(cmd)
+
+    run_closed_loop(plant, Quantizer(STEP), controller, log)
     return Batch(np.array(q_log), np.array(tau_log), driven_joints(controller))
 
 

@@ -66,7 +66,7 @@ class Graph:
 class Probe:
     """A node in this process that sends goals and keeps what the graph says."""
 
-    def __init__(self):
+    def __init__(self, context):
         import rclpy
         from diagnostic_msgs.msg import DiagnosticStatus
         from irb1200_control.nodes.common import (
@@ -86,7 +86,7 @@ class Probe:
         from trajectory_msgs.msg import JointTrajectory
 
         self.String = String
-        self.node = rclpy.create_node("reliability_probe")
+        self.node = rclpy.create_node("reliability_probe", context=context)
         self.goal_pub = self.node.create_publisher(String, TASK_GOAL, EVENT_QOS)
         self.statuses: list[dict] = []
         self.states: dict[int, tuple[np.ndarray, np.ndarray]] = {}
@@ -109,7 +109,7 @@ class Probe:
 
         self.node.create_subscription(DiagnosticStatus, PLANT_STATUS, on_plant_status, LATCHED_QOS)
         self.node.create_subscription(JointTrajectory, TRAJECTORY, on_trajectory, EVENT_QOS)
-        self.executor = EventsExecutor()
+        self.executor = EventsExecutor(context=context)
         self.executor.add_node(self.node)
 
     def spin_until(self, condition, timeout: float, what: str = "") -> None:
@@ -147,14 +147,9 @@ class Probe:
 
 
 @pytest.fixture
-def graph(ros_env, tmp_path, monkeypatch):
+def graph(ros_env, ros_context, tmp_path):
     """The graph up, paused at tick 0 (no reference yet), with the probe listening."""
-    import rclpy
-
-    monkeypatch.setenv("ROS_DOMAIN_ID", ros_env["ROS_DOMAIN_ID"])
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    rclpy.init()
-    probe = Probe()
+    probe = Probe(ros_context)
     nodes = Graph(ros_env, tmp_path)
     try:
         probe.spin_until(lambda: probe.plant and probe.plant[-1].startswith("paused") and probe.states, 30,
@@ -164,7 +159,6 @@ def graph(ros_env, tmp_path, monkeypatch):
     finally:
         probe.close()
         nodes.stop()
-        rclpy.shutdown()
 
 
 # -- 1. goals ------------------------------------------------------------------------

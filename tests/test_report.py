@@ -34,7 +34,7 @@ CONFIG = yaml.safe_load(
     (Path(__file__).resolve().parents[1] / "ros2_ws/src/irb1200_description/config/irb1200.yaml").read_text()
 )
 DT_NS = round(1e9 / float(CONFIG["tasks"]["rate"]))
-FIXED_FIGURES = ("10_payload_estimate.png", "11_tool_path.png", "12_key_poses.png")
+FIXED_FIGURES = ("10_payload_estimate.png", "11_tool_path.png", "12_key_poses.png", "13_view_3d.png")
 
 
 # -- the bag, read independently -------------------------------------------------------------

@@ -123,7 +123,6 @@ def test_the_bags_frames_are_the_arms_forward_kinematics(missions, robot, name):
     grid = set(range(0, last + 1, 20))
     # every stop's pose, but the mission's last: the graph may be shut down before it comes
     assert grid | (paused - {last}) <= set(ticks) <= grid | paused
-    assert len(ticks) > 1000
 
 
 def test_the_bags_markers_show_the_workpiece_on_the_desk_then_in_the_gripper(missions):

@@ -54,18 +54,6 @@ def quaternion(R: np.ndarray) -> tuple[float, float, float, float]:
     return float(x), float(y), float(z), float(w)
 
 
-def axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
-    """Rotation matrix about a unit axis (Rodrigues)."""
-    x, y, z = axis
-    c, s = math.cos(angle), math.sin(angle)
-    C = 1.0 - c
-    return np.array([
-        [c + x * x * C, x * y * C - z * s, x * z * C + y * s],
-        [y * x * C + z * s, c + y * y * C, y * z * C - x * s],
-        [z * x * C - y * s, z * y * C + x * s, c + z * z * C],
-    ])
-
-
 @dataclass(frozen=True)
 class UrdfJoint:
     name: str
@@ -145,6 +133,16 @@ def parse_visuals(urdf: str) -> list[Visual]:
     return out
 
 
+def quaternion_multiply(a, b) -> tuple[float, float, float, float]:
+    """Hamilton product a * b of quaternions (x, y, z, w)."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return (aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz)
+
+
 class FrameTree:
     def __init__(self, urdf: str):
         joints = parse_joints(urdf)
@@ -152,6 +150,13 @@ class FrameTree:
         self.moving = [j for j in joints if j.kind in MOVING]
         children = [j.child for j in joints]
         self.root = next(j.parent for j in joints if j.parent not in children)
+        # per moving joint, on Python floats (a state publisher computes these many times a
+        # second): the origin's translation and quaternion, and the axis in the parent frame
+        self._moving = [
+            (j.parent, j.child, j.kind, tuple(j.xyz.tolist()), quaternion(j.R), tuple(j.axis.tolist()),
+             tuple((j.R @ j.axis).tolist()))
+            for j in self.moving
+        ]
 
     @property
     def joint_names(self) -> list[str]:
@@ -161,15 +166,18 @@ class FrameTree:
         return [(j.parent, j.child, tuple(j.xyz.tolist()), quaternion(j.R)) for j in self.fixed]
 
     def moving_transforms(self, positions: dict[str, float]) -> list[Transform]:
-        """The moving joints' transforms at these positions (KeyError names a missing joint)."""
+        """The moving joints' transforms at these positions (KeyError names a missing joint):
+        the origin, then a rotation by the position about the axis (revolute, continuous) or
+        a translation along it (prismatic)."""
         out = []
-        for j in self.moving:
+        for j, (parent, child, kind, xyz, q0, axis, axis_in_parent) in zip(self.moving, self._moving, strict=True):
             x = float(positions[j.name])
-            if j.kind == "prismatic":
-                xyz, R = j.xyz + j.R @ (j.axis * x), j.R
+            if kind == "prismatic":
+                out.append((parent, child, tuple(p + x * a for p, a in zip(xyz, axis_in_parent, strict=True)), q0))
             else:
-                xyz, R = j.xyz, j.R @ axis_angle(j.axis, x)
-            out.append((j.parent, j.child, tuple(xyz.tolist()), quaternion(R)))
+                s, c = math.sin(0.5 * x), math.cos(0.5 * x)
+                turn = (axis[0] * s, axis[1] * s, axis[2] * s, c)
+                out.append((parent, child, xyz, quaternion_multiply(q0, turn)))
         return out
 
 

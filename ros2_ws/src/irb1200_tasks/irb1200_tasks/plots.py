@@ -60,7 +60,7 @@ SPARE_COLOURS = ("tab:olive", "navy", "darkmagenta", "tab:gray", "black")
 IDLE_COLOUR = "0.6"
 # file, title, caption of the GIF (which has no metadata to carry them)
 ANIMATION = (
-    "13_mission.gif",
+    "14_mission.gif",
     "Mission animation",
     "The whole mission replayed: the arm as a stick figure, the workpiece, and the tool path so far, coloured by task.",
 )

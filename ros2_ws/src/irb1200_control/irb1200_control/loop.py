@@ -1,0 +1,36 @@
+"""The lockstep chain's cores in one closed loop, without ROS: each tick the plant's F/T
+reading and quantized state go to the controller, whose command the plant integrates, in
+the order the nodes run them. For tests, benchmarks and studies of the cores."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from irb1200_control.encoder import Quantizer
+from irb1200_control.laws import JointController
+from irb1200_control.plant import Command, Plant
+
+
+def run_closed_loop(
+    plant: Plant,
+    quantize: Quantizer,
+    controller: JointController,
+    on_tick: Callable[[Plant, np.ndarray, Command], None] | None = None,
+) -> int:
+    """Tick until the controller's reference is over (it has no command); `on_tick(plant,
+    measured angles, command)` sees each tick before the plant integrates it. The ticks run."""
+    ticks = 0
+    while True:
+        if plant.contact is not None:
+            controller.wrench[:] = plant.sense_contact()
+        y = quantize(plant.q)
+        controller.observe(plant.tick, y)
+        cmd = controller.command(plant.tick)
+        if cmd is None:
+            return ticks
+        if on_tick is not None:
+            on_tick(plant, y, cmd)
+        plant.step(cmd)
+        ticks += 1
