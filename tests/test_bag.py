@@ -391,17 +391,41 @@ def test_sigkill_then_recover_keeps_everything_up_to_the_last_chunk(tmp_path):
     publisher.proc.send_signal(signal.SIGINT)
     counts = publisher.counts()
     assert not (bag / "metadata.yaml").exists()
+    complete = messages_in_complete_chunks(mcap_file)
     out = run(BIN / "irb1200", "bag", "info", bag)
     assert out.returncode != 0 and "recover" in out.stderr
     out = run(BIN / "irb1200", "bag", "recover", bag)
     assert out.returncode == 0, out.stderr
     indices = readers_agree(bag, topics)
-    for topic, rate_hz in zip(topics, (1000, 1000, 50), strict=True):
+    for topic in topics:
         n = len(indices[topic])
         assert indices[topic] == list(range(n)), f"{topic}: not a gap-free prefix"
-        # lost: at most the open chunk (<= 1 s) plus the last batch, plus the kill-to-stop delay
-        assert counts[topic] - 1.5 * rate_hz <= n <= counts[topic], (topic, n, counts[topic])
+        # exactly what the killed recorder had finished writing: every message of every
+        # complete chunk on disk (read independently, below), nothing of the one cut short
+        assert n == complete[topic] and n <= counts[topic], (topic, n, complete[topic], counts[topic])
+        assert n > 0
     assert bagcore.Bag(bag).info.message_count == sum(len(v) for v in indices.values())
+
+
+def messages_in_complete_chunks(mcap_file: Path) -> dict[str, int]:
+    """Per topic, the messages inside the complete chunks of a file a writer was killed in
+    the middle of (mcap's own stream reader, up to the first record cut short)."""
+    from mcap.exceptions import EndOfFile
+    from mcap.records import Channel, Message
+    from mcap.stream_reader import StreamReader
+
+    topics: dict[int, str] = {}
+    counts: dict[str, int] = {}
+    with open(mcap_file, "rb") as stream:
+        try:
+            for record in StreamReader(stream).records:  # a chunk's records come once it is whole
+                if isinstance(record, Channel):
+                    topics[record.id] = record.topic
+                elif isinstance(record, Message):
+                    counts[topics[record.channel_id]] = counts.get(topics[record.channel_id], 0) + 1
+        except (EndOfFile, ValueError, EOFError):
+            pass
+    return counts
 
 
 # ----------------------------------------------------------------------------------------
