@@ -67,6 +67,18 @@ def ros_context(ros_env, monkeypatch):
         rclpy.shutdown(context=context)
 
 
+def start_node(path, env: dict, params: dict | None = None, log: Path | None = None) -> subprocess.Popen:
+    """A node executable as its own process, its parameters as --ros-args (as `irb1200 mission`
+    passes them), its output piped (text) or written to a log file."""
+    from irb1200_tasks.mission import ros_args
+
+    args = [str(path), *(ros_args(params) if params else [])]
+    if log is None:
+        return subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    with open(log, "w") as out:  # the child has its own copy of the file
+        return subprocess.Popen(args, env=env, stdout=out, stderr=out)
+
+
 IRB1200 = str(Path(sys.executable).parent / "irb1200")
 # name -> `irb1200 mission` options. "torque" runs alone as separate processes; the rest run
 # in one process each, two missions at a time on two domains: "torque_inprocess" and

@@ -21,6 +21,7 @@ import threading
 import time
 from pathlib import Path
 
+import conftest
 import pytest
 import rclpy
 import yaml
@@ -95,10 +96,8 @@ class Publisher:
 
 
 def start_node(executable: str, **params) -> subprocess.Popen:
-    args = [str(BIN / executable), "--ros-args"]
-    for name, value in params.items():
-        args += ["-p", f"{name}:={value}"]
-    return subprocess.Popen(args, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    """A node of the pip install on this module's domain."""
+    return conftest.start_node(BIN / executable, ENV, params)
 
 
 def stop(proc: subprocess.Popen, sig=signal.SIGINT, timeout: float = 30.0) -> tuple[int, str]:

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pytest
 import rclpy
+from conftest import start_node
 
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / "ros2_ws" / "src"
@@ -62,12 +63,10 @@ def test_nodes_start_and_stop_cleanly(ros_env, ros_context):
         pytest.skip("no node executables declared yet")
     procs = {}
     for pkg, exe in nodes:
-        args = [str(INSTALL / pkg / "lib" / pkg / exe)]
         if exe == "bag_player":
             continue  # needs a bag to play; covered by tests/test_bag.py
-        if exe == "bag_recorder":
-            args += ["--ros-args", "-p", f"output:={ros_env['TMP']}/install_bag"]
-        procs[exe] = subprocess.Popen(args, env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        params = {"output": f"{ros_env['TMP']}/install_bag"} if exe == "bag_recorder" else None
+        procs[exe] = start_node(INSTALL / pkg / "lib" / pkg / exe, ros_env, params)
     # until every node is in the graph (it is up and spinning), as a probe on their domain sees it
     probe = rclpy.create_node("install_probe", context=ros_context)
     deadline = time.monotonic() + 60

@@ -17,10 +17,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import start_node
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from irb1200_tasks.goal import goal_label
-from irb1200_tasks.mission import executable, ros_args
+from irb1200_tasks.mission import executable
 from irb1200_tasks.tasks import COMMANDS, TASKS
 
 pytestmark = pytest.mark.ros
@@ -41,9 +42,9 @@ class Graph:
             self.start(name)
 
     def start(self, name: str) -> None:
-        log = open(self.log_dir / f"{name}.{len(self.procs)}.log", "w")  # noqa: SIM115 - the child owns it
-        args = ros_args({"wait_for_subscribers": START_GATE}) if name == "plant_simulator" else []
-        self.procs[name] = subprocess.Popen([executable(name), *args], env=self.env, stdout=log, stderr=log)
+        params = {"wait_for_subscribers": START_GATE} if name == "plant_simulator" else None
+        log = self.log_dir / f"{name}.{len(self.procs)}.log"
+        self.procs[name] = start_node(executable(name), self.env, params, log)
 
     def kill(self, name: str) -> None:
         self.procs[name].kill()
