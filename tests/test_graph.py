@@ -407,3 +407,6 @@ def test_every_mission_clears_the_cell_outside_its_planned_contacts(missions, na
         assert c["clearance_mm"] > 0.0, (task, c)
     running = [s for s in run.statuses if s.get("segment")]
     assert len(running) == len(run.segments) and all(s["clearance"] > 0 and s["closest"] for s in running)
+    # the only planned contacts: the gripper on the workpiece in the pick, the workpiece on the belt in the sweep
+    planned = {s["segment"]: s["allowed"] for s in running if s["allowed"]}
+    assert planned == {"pick": [["gripper", "workpiece"]], "polish/sweep": [["workpiece", "pulley"]]}

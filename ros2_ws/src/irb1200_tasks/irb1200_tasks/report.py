@@ -38,6 +38,7 @@ class Segment:
     law: str
     start: int  # tick of the first point
     q: np.ndarray  # (N, 6) reference
+    allowed: tuple = ()  # the contacts it planned (pairs of body names), from its running status
 
     @property
     def end(self) -> int:
@@ -116,7 +117,8 @@ def load_run(path: str | Path) -> Run:
     segments = []
     for start, q in trajectories:
         info = next((s for s in segment_info if round(s["stamp"] / (dt_ns * 1e-9)) == start), {})
-        segments.append(Segment(info.get("segment", "hold"), info.get("law", ""), start, q))
+        allowed = tuple(tuple(pair) for pair in info.get("allowed", ()))
+        segments.append(Segment(info.get("segment", "hold"), info.get("law", ""), start, q, allowed))
     order = np.argsort(ticks, kind="stable")
     return Run(
         dt=dt_ns * 1e-9,
@@ -220,10 +222,6 @@ def polish_metrics(run: Run) -> dict | None:
     }
 
 
-# the contacts each segment plans (the rest of the cell must stay clear): tasks.py's
-ALLOWED_CONTACTS = {"pick": [("gripper", "workpiece")], "polish/sweep": [("workpiece", "pulley")]}
-
-
 def clearance_metrics(run: Run) -> dict:
     """Per task, from the recorded joint states (every tick): the smallest distance between
     any two bodies of the cell outside the contacts the task plans, and that pair."""
@@ -244,7 +242,7 @@ def clearance_metrics(run: Run) -> dict:
         if was_held and not held:
             workpiece = robot.kin.fkine(q[0])  # let go where it was
         scene.set_workpiece(workpiece)
-        check = scene.trace(q, held, ALLOWED_CONTACTS.get(seg.label, ()))
+        check = scene.trace(q, held, seg.allowed)  # the contacts its running status says it planned
         task = seg.label.split("/")[0]
         if check.closest is not None and check.clearance < out.get(task, {}).get("clearance_mm", math.inf) / 1000:
             out[task] = {"clearance_mm": round(1000 * check.clearance, 3), "closest": pair_name(check.closest)}

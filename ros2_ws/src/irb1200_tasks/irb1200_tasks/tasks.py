@@ -167,6 +167,7 @@ class Move:
     payload_mass: float  # what the controller's model carries during the segment
     clearance: float = math.inf  # m: the planned path's smallest distance outside the planned contacts
     closest: tuple[str, str] | None = None  # the pair at that distance
+    allowed: tuple = ()  # the planned contacts: pairs of body names
 
 
 @dataclass
@@ -248,7 +249,7 @@ class Context:
         check = self._checks[key]
         self.q_ref = traj.q[-1].copy()
         gains = self.gains(task) if law is None else self.gains(task).with_(law=law)
-        return Move(label, traj, gains, self.payload_mass, check.clearance, check.closest)
+        return Move(label, traj, gains, self.payload_mass, check.clearance, check.closest, tuple(map(tuple, allowed)))
 
     def grip(self, close: bool) -> Grip:
         """The gripper action; what the plan assumes from here on (a release leaves the

@@ -322,9 +322,9 @@ class TaskSequencer(Node):
         start = self.tick
         # announce first: whoever collects the segment (the payload estimator) must know
         # before its ticks come
-        clearance = {}
+        clearance = {"allowed": [list(pair) for pair in move.allowed]}
         if move.closest is not None:
-            clearance = {"clearance": round(move.clearance, 5), "closest": pair_name(move.closest)}
+            clearance.update(clearance=round(move.clearance, 5), closest=pair_name(move.closest))
         self.publish_status(
             move.label.split("/")[0],
             "running",
