@@ -13,6 +13,7 @@ import pytest
 from irb1200_description.frames import FrameTree, compose, parse_joints, quaternion, quaternion_matrix
 from irb1200_description.kinematics import rotation_error
 from irb1200_description.urdf import generate
+from irb1200_tasks.report import transforms_of
 
 UPSTREAM_TF_HASH = "RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087"
 NS = 1_000_000_000
@@ -82,12 +83,6 @@ def stamp_ns(stamp) -> int:
     return stamp.sec * NS + stamp.nanosec
 
 
-def tf_tuples(msg) -> list:
-    return [(t.header.frame_id, t.child_frame_id, (t.transform.translation.x, t.transform.translation.y,
-             t.transform.translation.z), (t.transform.rotation.x, t.transform.rotation.y, t.transform.rotation.z,
-                                          t.transform.rotation.w)) for t in msg.transforms]
-
-
 @pytest.mark.parametrize("name", ["torque", "torque_inprocess"])
 def test_the_bags_frames_are_the_arms_forward_kinematics(missions, robot, name):
     """/tf_static and /tf composed from base_link to tool0 equal the model's forward kinematics
@@ -110,7 +105,7 @@ def test_the_bags_frames_are_the_arms_forward_kinematics(missions, robot, name):
         stamp = stamp.pop()
         stamps.append(stamp)
         q = states[stamp]
-        T = compose(tf_tuples(static) + tf_tuples(msg), "base_link", "tool0")
+        T = compose(transforms_of(static) + transforms_of(msg), "base_link", "tool0")
         E = robot.fkine(q)
         assert np.linalg.norm(T[:3, 3] - E[:3, 3]) <= 1e-6 and rotation_error(T[:3, :3], E[:3, :3]) <= 1e-6
         pin.framesForwardKinematics(model, data, q)

@@ -200,13 +200,6 @@ class Solid:
         return np.vstack(self.faces)
 
 
-def box(lo, hi) -> list[np.ndarray]:
-    (x0, y0, z0), (x1, y1, z1) = lo, hi
-    c = np.array([[x, y, z] for z in (z0, z1) for y in (y0, y1) for x in (x0, x1)], dtype=float)
-    quads = [(0, 1, 3, 2), (4, 5, 7, 6), (0, 1, 5, 4), (2, 3, 7, 6), (0, 2, 6, 4), (1, 3, 7, 5)]
-    return [c[list(q)] for q in quads]
-
-
 def cylinder(base, axis, radius: float, length: float, n: int = 28) -> list[np.ndarray]:
     base, axis = np.asarray(base, float), np.asarray(axis, float) / np.linalg.norm(axis)
     u = np.cross(axis, [1.0, 0.0, 0.0] if abs(axis[0]) < 0.9 else [0.0, 1.0, 0.0])
