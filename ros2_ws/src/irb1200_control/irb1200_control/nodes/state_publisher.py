@@ -5,11 +5,15 @@ Publishes the URDF on /robot_description (latched), its fixed joints once on /tf
 the URDF, header.stamp the state's own. Off the lockstep chain: it takes /joint_states in
 batches (`batch_period`) and publishes the states on a grid of `publish_frequency` Hz of
 sim time, plus the state of every tick where the plant pauses or brakes (from
-/plant/status), so a viewer shows where the arm stopped. Which states go out depends only on
-their stamps: a mission's /tf is the same every run.
+/plant/status), so a viewer shows where the arm stopped. Until a first reader of /tf is
+matched, the last UNSENT_TF messages are kept and sent to it in order. Which states go out
+depends only on their stamps: a mission's /tf is the same every run.
 """
 
 from __future__ import annotations
+
+import copy
+from collections import deque
 
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import TransformStamped
@@ -37,6 +41,8 @@ from irb1200_control.nodes.common import (
     tick_stamp,
 )
 from irb1200_control.nodes.intra import DDS, IntraProcess
+
+UNSENT_TF = 50  # /tf messages kept while no reader is matched (1 s of the 50 Hz grid)
 
 
 def transform_msgs(transforms) -> list[TransformStamped]:
@@ -83,6 +89,7 @@ class StatePublisher(Node):
         self.create_publisher(TFMessage, TF_STATIC, LATCHED_QOS).publish(TFMessage(transforms=static_msgs))
         self.moving = transform_msgs(self.tree.moving_transforms(dict.fromkeys(self.tree.joint_names, 0.0)))
         self.tf = TFMessage(transforms=self.moving)
+        self.unsent: deque[TFMessage] = deque(maxlen=UNSENT_TF)
         bus.create_subscription(self, JointState, JOINT_STATES, self.on_state, STATE_QOS)
         self.create_subscription(DiagnosticStatus, PLANT_STATUS, self.on_plant_status, LATCHED_QOS)
         # the latest state off the grid: (tick, names, positions), copies (a bus message is
@@ -114,7 +121,14 @@ class StatePublisher(Node):
             self.get_logger().error(f"joint state at tick {tick} does not fit the URDF: {err}", once=True)
             return
         fill(self.moving, transforms, tick_stamp(tick, self.dt_ns))
-        self.tf_pub.publish(self.tf)
+        if self.tf_pub.get_subscription_count() == 0:
+            # no reader matched yet (a recorder's subscription can match moments after the first
+            # tick): keep the frames for the first one, so a bag has /tf from its first state
+            self.unsent.append(copy.deepcopy(self.tf))
+        else:
+            while self.unsent:
+                self.tf_pub.publish(self.unsent.popleft())
+            self.tf_pub.publish(self.tf)
         self.published = tick
 
 
