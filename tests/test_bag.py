@@ -233,6 +233,49 @@ def test_log_times_are_header_stamps_on_sim_time_and_never_go_back_per_channel()
     assert wall.log_time(0, 1234, state(1_004_000_000)) == 1234  # on wall time: reception time
 
 
+class FakeClock:
+    """A monotonic clock that only a sleep moves; `late` adds one sleep's overshoot (ns) by index."""
+
+    def __init__(self, late: dict[int, int] | None = None):
+        self.ns, self.sleeps, self.late = 1_000_000_000_000, 0, late or {}
+
+    def now(self) -> int:
+        return self.ns
+
+    def sleep(self, seconds: float) -> None:
+        self.ns += round(seconds * 1e9) + self.late.get(self.sleeps, 0)
+        self.sleeps += 1
+
+
+def test_pacing_is_the_bags_time_over_rate_from_one_start_and_lateness_does_not_accumulate():
+    start, rate, period = 5_000_000_000, 2.0, 10_000_000
+    log_times = [start + k * 1_000_000 for k in (0, 1, 2, 3, 250, 251, 252, 1000)]  # 1 ms steps, 0.25 s gaps
+    messages = [("/t", t, b"%d" % t) for t in log_times]
+    for late in ({}, {2: 40_000_000}):  # one sleep 40 ms late: that message is late, the others are not
+        clock, idle = FakeClock(late), []
+        started = clock.now()
+        sent = [(clock.now(), t, data) for _, t, data in bagcore.paced(
+            messages, start, rate, lambda: False, idle.append, period, clock.now, clock.sleep)]
+        assert [data for _, _, data in sent] == [data for _, _, data in messages]
+        due = [started + (t - start) / rate for t in log_times]
+        for (wall, _, _), d in zip(sent, due, strict=True):
+            assert wall >= d  # never early
+        on_time = [wall == d for (wall, _, _), d in zip(sent, due, strict=True)]
+        assert on_time.count(False) == (1 if late else 0)  # only the overslept message is late
+        # /clock between messages: the bag time reached, never past the next message, >= every period
+        assert idle == sorted(idle) and idle[-1] <= log_times[-1]
+        gaps = [b - a for a, b in zip(idle, idle[1:])]
+        assert max(gaps) <= period * rate + (max(late.values()) * rate if late else 0)
+
+
+def test_pacing_stops_waiting_when_stopped():
+    clock = FakeClock()
+    messages = [("/t", t, b"") for t in (0, 10_000_000_000)]
+    calls = iter([False] * 3 + [True] * 100)
+    sent = list(bagcore.paced(messages, 0, 1.0, lambda: next(calls), None, 10_000_000, clock.now, clock.sleep))
+    assert len(sent) == 1 and clock.sleeps == 3  # three 10 ms waits, then stopped: the 10 s message never goes
+
+
 @pytest.mark.parametrize("type_name, stamped", [
     ("sensor_msgs/msg/JointState", True), ("rosgraph_msgs/msg/Clock", True), ("geometry_msgs/msg/WrenchStamped", True),
     ("std_msgs/msg/String", False), ("diagnostic_msgs/msg/DiagnosticStatus", False)])
@@ -507,7 +550,11 @@ def test_player_reproduces_bytes_order_and_timing_at_rate_2(recorded):
     recorded_span = (lambda m: m[-1][0] - m[0][0])(bag_messages(bag, "/bag_test/joint_states"))
     received = listener.received["/bag_test/joint_states"]
     played_span = received[-1][1] - received[0][1]
-    assert played_span == pytest.approx(recorded_span / 2.0, rel=0.10)
+    # The pacing itself is exact and unit-tested (test_pacing_*); over DDS the span also carries the
+    # first and last deliveries' latencies, unbounded on a busy machine. What the live graph must
+    # show is the rate: half the recorded span, told apart from its neighbours (rate 1 gives the
+    # whole span, no pacing ~0) by splitting the difference: within a quarter of the span.
+    assert abs(played_span - recorded_span / 2.0) < recorded_span / 4.0
 
 
 @pytest.mark.ros

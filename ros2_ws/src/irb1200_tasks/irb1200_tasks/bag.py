@@ -643,6 +643,26 @@ class LogClock:
         return t
 
 
+def paced(messages: Iterable[tuple[str, int, bytes]], start_ns: int, rate: float, stopped: Callable[[], bool],
+          idle: Callable[[int], None] | None = None, period_ns: int = 10_000_000,
+          now_ns: Callable[[], int] = time.monotonic_ns, sleep: Callable[[float], None] = time.sleep
+          ) -> Iterator[tuple[str, int, bytes]]:
+    """Replay pacing: each (topic, log_time, data) is yielded no earlier than its log time after
+    `start_ns`, scaled by `rate`, counted from one start; a late message therefore never delays
+    the ones after it. While waiting, `idle(bag_ns)` gets the bag time reached, at least every
+    `period_ns` (for /clock); stops waiting when `stopped()`."""
+    started = now_ns()
+    for topic, log_time, data in messages:
+        due = started + (log_time - start_ns) / rate
+        while (wait := due - now_ns()) > 0:
+            if stopped():
+                return
+            if idle is not None:
+                idle(start_ns + round((now_ns() - started) * rate))
+            sleep(min(wait, period_ns) / 1e9)
+        yield topic, log_time, data
+
+
 # ----------------------------------------------------------------------------------------
 # `irb1200 bag info|recover`
 

@@ -22,7 +22,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
-from irb1200_tasks.bag import CLOCK_TOPIC, Bag, BagError, message_class, replay_qos
+from irb1200_tasks.bag import CLOCK_TOPIC, Bag, BagError, message_class, paced, replay_qos
 
 CLOCK_PERIOD_NS = 10_000_000  # /clock keeps ticking at least this often (wall time) between messages
 ACK_TIMEOUT = Duration(seconds=5)
@@ -95,19 +95,17 @@ class BagPlayer(Node):
             publisher.wait_for_all_acked(ACK_TIMEOUT)
 
     def play_once(self, stop: threading.Event) -> None:
-        started = time.monotonic_ns()
         self.clock_ns = -1  # a loop starts the bag's time over
-        for topic, log_time, data in self.bag.messages(self.pubs, self.start_ns):
-            due = started + (log_time - self.start_ns) / self.rate
-            while (wait := due - time.monotonic_ns()) > 0:
-                if stop.is_set():
-                    return
-                if self.clock_pub and time.monotonic_ns() - self.clock_wall_ns >= CLOCK_PERIOD_NS:
-                    self.publish_clock(self.start_ns + round((time.monotonic_ns() - started) * self.rate))
-                time.sleep(min(wait, CLOCK_PERIOD_NS) / 1e9)
+        idle = self.clock_between_messages if self.clock_pub else None
+        for topic, log_time, data in paced(self.bag.messages(self.pubs, self.start_ns), self.start_ns, self.rate,
+                                           stop.is_set, idle, CLOCK_PERIOD_NS):
             if self.clock_pub:
                 self.publish_clock(log_time)
             self.pubs[topic].publish(data)
+
+    def clock_between_messages(self, bag_ns: int) -> None:
+        if time.monotonic_ns() - self.clock_wall_ns >= CLOCK_PERIOD_NS:
+            self.publish_clock(bag_ns)
 
     def publish_clock(self, bag_ns: int) -> None:
         """/clock never runs backwards within a pass: one message per new bag time."""
