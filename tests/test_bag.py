@@ -264,7 +264,7 @@ def test_pacing_is_the_bags_time_over_rate_from_one_start_and_lateness_does_not_
         assert on_time.count(False) == (1 if late else 0)  # only the overslept message is late
         # /clock between messages: the bag time reached, never past the next message, >= every period
         assert idle == sorted(idle) and idle[-1] <= log_times[-1]
-        gaps = [b - a for a, b in zip(idle, idle[1:])]
+        gaps = [b - a for a, b in zip(idle, idle[1:], strict=False)]
         assert max(gaps) <= period * rate + (max(late.values()) * rate if late else 0)
 
 
