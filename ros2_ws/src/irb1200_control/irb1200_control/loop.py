@@ -10,7 +10,7 @@ import numpy as np
 
 from irb1200_control.encoder import Quantizer
 from irb1200_control.laws import JointController
-from irb1200_control.plant import Command, Plant
+from irb1200_control.plant import EFFORT, Command, Plant
 
 
 def run_closed_loop(
@@ -34,3 +34,18 @@ def run_closed_loop(
             on_tick(plant, y, cmd)
         plant.step(cmd)
         ticks += 1
+
+
+def logged_closed_loop(plant: Plant, quantize: Quantizer, controller: JointController):
+    """run_closed_loop, logging what the payload estimator sees: (quantized angles (N, 6),
+    commanded values (N, 6), torque-driven joints (6,) bool) of each tick."""
+    angles, values = [], []
+    driven = np.zeros(plant.n, dtype=bool)
+
+    def log(plant, y, cmd):
+        angles.append(y)
+        values.append(cmd.value.copy())
+        driven[:] = cmd.interface == EFFORT
+
+    run_closed_loop(plant, quantize, controller, log)
+    return np.array(angles), np.array(values), driven

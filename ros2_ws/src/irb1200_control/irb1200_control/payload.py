@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
+from irb1200_description.load import Load, pseudo_inertia, theta_of
 from irb1200_description.model import Robot
 
 SMOOTHERS = ("savgol", "lowpass")
@@ -156,6 +157,180 @@ class PayloadEstimator:
             c_link6 = theta[1:4] / mass
             com = self.robot.tool_in_link6.actInv(c_link6)
         return Estimate(mass, float(np.sqrt(cov[0, 0])), com, len(idx), len(b), float(np.sqrt(np.mean(r**2))))
+
+
+LOAD_KEYS = ("mass", "com_x", "com_y", "com_z", "ixx", "iyy", "izz", "ixy", "ixz", "iyz")
+
+
+@dataclass
+class LoadEstimate:
+    """The ten inertial parameters of the payload, identified."""
+
+    load: Load  # mass, COM in tool0, inertia about the COM in tool0 axes
+    theta: np.ndarray  # (10,) dynamic parameters about link_6's origin (Pinocchio's order)
+    theta_std: np.ndarray  # their standard errors
+    load_std: np.ndarray  # standard errors of LOAD_KEYS (first order through the change of frame)
+    projected: bool  # the plain least squares was not a rigid body: the constrained solve's answer
+    samples: int  # rows per joint in the regression
+    residual_rms: np.ndarray  # (6,) N m per joint, of the smoothed rows
+
+    def values(self) -> dict[str, float]:
+        """LOAD_KEYS -> value."""
+        return dict(zip(LOAD_KEYS, [self.load.mass, *self.load.com, *self.load.inertia_values()], strict=True))
+
+
+class LoadIdentifier:
+    """All ten inertial parameters of the payload from quantized angles and applied torques.
+
+    Derivatives: the batch's smooth part is the reference the controller tracked (known
+    exactly, with its analytic rates); only the tracking error y - q_ref, a small signal, is
+    smoothed (Savitzky-Golay, `window`) and differentiated. Smoothing the whole angle would
+    bias the accelerations of a fast excitation, and through the arm's inertia (kg m^2 against
+    the payload's g m^2) the payload's parameters with them.
+    Rows: at every tick the regression tau - tau_robot(q, qd, qdd) = Y(q, qd, qdd) theta holds
+    up to the noise of the estimated acceleration; both sides are then low-passed by the same
+    linear filter (a Savitzky-Golay fit over `row_window`, "parallel filtering"), which leaves
+    the equation intact and removes the noise's high frequencies (the applied torque carries
+    the feedback's reaction to every encoder step, which the smoothed angles do not follow).
+    Weighted least squares: each joint's rows are weighted by the inverse of their residual's
+    RMS (two passes), since the arm's joints carry ~100x the wrist's noise.
+    Physical consistency: if the solution's pseudo-inertia is not positive definite, the
+    weighted least squares is solved again over J = L L^T (Gauss-Newton on L), from the
+    nearest consistent J."""
+
+    def __init__(self, robot: Robot, dt: float, window: int = 101, row_window: int = 401, decimate: int = 10):
+        if robot.payload_mass != 0.0:
+            raise ValueError("the estimator's robot model must carry no payload")
+        self.robot = robot
+        self.dt = dt
+        self.window = window
+        self.row_window = row_window
+        self.decimate = decimate
+
+    def identify(self, q: np.ndarray, tau: np.ndarray, driven: np.ndarray, reference=None) -> LoadEstimate:
+        """q, tau: (N, 6) at consecutive ticks; driven: (6,) bool, the torque-driven joints;
+        reference: (q, qd, qdd) the controller tracked over the same ticks (None: smooth q)."""
+        q = np.asarray(q, float)
+        tau = np.asarray(tau, float)
+        driven = np.asarray(driven, bool)
+        N = len(q)
+        if q.shape != tau.shape or q.ndim != 2 or not driven.any():
+            raise EstimationError("need matching (N, 6) angle and torque batches and at least one driven joint")
+        if not (np.isfinite(q).all() and np.isfinite(tau[:, driven]).all()):
+            raise EstimationError("batch holds non-finite values")
+        if N < self.row_window + 10 * self.decimate:
+            raise EstimationError(f"need at least {self.row_window + 10 * self.decimate} samples, got {N}")
+        if reference is None:
+            qs, qd, qdd = savgol_derivatives(q, self.dt, self.window)
+        else:
+            ref = [np.asarray(r, float) for r in reference]
+            if any(r.shape != q.shape or not np.isfinite(r).all() for r in ref):
+                raise EstimationError("the reference must hold finite (N, 6) positions, rates and accelerations")
+            e, ed, edd = savgol_derivatives(q - ref[0], self.dt, self.window)
+            qs, qd, qdd = ref[0] + e, ref[1] + ed, ref[2] + edd
+        model, data = self.robot.model, self.robot.data
+        A = np.empty((N, 6, 10))
+        b = np.empty((N, 6))
+        for k in range(N):
+            A[k] = pin.computeJointTorqueRegressor(model, data, qs[k], qd[k], qdd[k])[:, -10:]
+            b[k] = tau[k] - pin.rnea(model, data, qs[k], qd[k], qdd[k])
+        A = savgol_derivatives(A.reshape(N, 60), self.dt, self.row_window)[0].reshape(N, 6, 10)
+        b = savgol_derivatives(b, self.dt, self.row_window)[0]
+        keep = np.arange(self.row_window // 2, N - self.row_window // 2, self.decimate)
+        A, b = A[keep][:, driven], b[keep][:, driven]
+        stacked = A.reshape(-1, 10)
+        if np.linalg.cond(stacked / np.maximum(np.linalg.norm(stacked, axis=0), 1e-300)) > 1e6:
+            raise EstimationError("the batch does not excite all ten parameters (move every joint, in two turns of joint 6)")
+        weights = np.ones(A.shape[1])
+        for _ in range(2):
+            theta = np.linalg.lstsq((A * weights[None, :, None]).reshape(-1, 10),
+                                    (b * weights).reshape(-1), rcond=None)[0]
+            rms = np.sqrt(np.mean((b - A @ theta) ** 2, axis=0))
+            weights = 1.0 / np.maximum(rms, 1e-9)
+        Aw = (A * weights[None, :, None]).reshape(-1, 10)
+        bw = (b * weights).reshape(-1)
+        projected = np.linalg.eigvalsh(pseudo_inertia(theta))[0] <= 0.0
+        if projected:
+            theta = consistent_least_squares(Aw, bw, theta)
+        r = bw - Aw @ theta
+        # the filtered rows are correlated over ~row_window ticks: the plain formula would count
+        # each kept row as independent; inflate by the residuals' own long-run variance (Bartlett)
+        cov = (r @ r / max(len(bw) - 10, 1)) * np.linalg.inv(Aw.T @ Aw) * correlation_factor(
+            r.reshape(len(keep), -1), self.row_window // self.decimate)
+        rms = np.zeros(6)
+        rms[driven] = np.sqrt(np.mean((b - A @ theta) ** 2, axis=0))
+        load = self.load_of(theta)
+        J = np.empty((10, 10))  # d(load data)/d(theta), by central differences
+        for i in range(10):
+            h = 1e-7 * max(abs(theta[i]), 1e-3)
+            up, down = theta.copy(), theta.copy()
+            up[i] += h
+            down[i] -= h
+            J[:, i] = (self._values(up) - self._values(down)) / (2 * h)
+        load_std = np.sqrt(np.diag(J @ cov @ J.T))
+        return LoadEstimate(load, theta, np.sqrt(np.diag(cov)), load_std, bool(projected), len(keep), rms)
+
+    def load_of(self, theta: np.ndarray) -> Load:
+        """Dynamic parameters about link_6's origin -> load data in tool0 (COM, inertia about it)."""
+        in_tool = self.robot.tool_in_link6.actInv(pin.Inertia.FromDynamicParameters(np.asarray(theta, float)))
+        return Load(float(in_tool.mass), in_tool.lever.copy(), in_tool.inertia.copy())
+
+    def _values(self, theta: np.ndarray) -> np.ndarray:
+        load = self.load_of(theta)
+        return np.array([load.mass, *load.com, *load.inertia_values()])
+
+
+def correlation_factor(residuals: np.ndarray, lags: int) -> float:
+    """1 + 2 sum_l (1 - l/(lags+1)) rho(l): how much a correlated residual series (n, joints)
+    inflates the variance of a mean, against independent rows (Newey-West's Bartlett weights)."""
+    r = residuals - residuals.mean(axis=0)
+    var = np.sum(r * r)
+    if var <= 0.0:
+        return 1.0
+    factor = 1.0
+    for lag in range(1, min(lags, len(r) - 1) + 1):
+        factor += 2.0 * (1.0 - lag / (lags + 1)) * np.sum(r[lag:] * r[:-lag]) / var
+    return max(factor, 1.0)
+
+
+def consistent_least_squares(A: np.ndarray, b: np.ndarray, theta0: np.ndarray, iterations: int = 50) -> np.ndarray:
+    """min |A theta - b| over physically consistent theta: theta = theta_of(L L^T), L lower
+    triangular with a positive (exponential) diagonal; Gauss-Newton with Levenberg damping,
+    from the eigenvalue-clipped pseudo-inertia of theta0."""
+    J0 = pseudo_inertia(theta0)
+    w, V = np.linalg.eigh(J0)
+    floor = 1e-6 * max(w.max(), 1e-9)
+    L = np.linalg.cholesky((V * np.maximum(w, floor)) @ V.T)
+    rows, cols = np.tril_indices(4)
+    diagonal = rows == cols
+
+    def theta_from(x):
+        M = np.zeros((4, 4))
+        M[rows, cols] = np.where(diagonal, np.exp(x), x)
+        return theta_of(M @ M.T)
+
+    x = np.where(diagonal, np.log(L[rows, cols]), L[rows, cols])
+    cost = np.sum((A @ theta_from(x) - b) ** 2)
+    damping = 1e-3
+    for _ in range(iterations):
+        th = theta_from(x)
+        Jt = np.empty((10, len(x)))  # d theta / d x
+        for i in range(len(x)):
+            dx = np.zeros_like(x)
+            dx[i] = 1e-7
+            Jt[:, i] = (theta_from(x + dx) - th) / 1e-7
+        G = A @ Jt
+        r = b - A @ th
+        H = G.T @ G
+        step = np.linalg.solve(H + damping * np.diag(np.diag(H) + 1e-12), G.T @ r)
+        trial = np.sum((A @ theta_from(x + step) - b) ** 2)
+        if trial < cost:
+            x, cost, damping = x + step, trial, damping / 3
+            if np.linalg.norm(step) < 1e-10:
+                break
+        else:
+            damping *= 10
+    return theta_from(x)
 
 
 def report_experiment(

@@ -73,6 +73,12 @@ payload:
   diameter: 0.06
   mass: 2.0          # the simulator's true value; the estimator is never told it
   com_in_tool: [0.0, 0.0, 0.06]
+  # Other loads the identification is tested on (irb1200 mission --payload-mass/--payload-com/
+  # --payload-inertia): mass kg, COM in tool0 m, inertia about the COM (ixx iyy izz ixy ixz iyz) kg m^2
+  example_loads:
+    off_axis: {mass: 1.5, com: [0.025, 0.0, 0.05], inertia: [0.004, 0.003, 0.002, 0.0, 0.0, 0.0]}
+    heavy: {mass: 5.0, com: [0.0, 0.01, 0.08], inertia: [0.02, 0.02, 0.008, 0.0, 0.0, 0.0]}
+    products: {mass: 3.0, com: [0.01, -0.01, 0.07], inertia: [0.010, 0.008, 0.005, 0.002, 0.001, -0.0015]}
 
 cell:
   desk:
@@ -143,5 +149,14 @@ tasks:
   excitation:               # payload identification motion: [joint, amplitude rad, half-periods]
     duration: 3.0
     joints: [[2, 0.25, 1], [3, 0.30, 2], [5, 0.60, 3]]   # the workpiece rises off the desk
+  identification:           # full load identification (identify_load): all six joints torque-driven
+    pose_deg: [-52.0, 6.0, -6.0, 0.0, 34.0, 0.0]   # joint angles, clear of the cell
+    approach_time: 1.0      # s from the end of the mass excitation to the pose
+    duration: 2.0           # s of excitation in each joint-6 configuration
+    turn: {angle_deg: 90.0, duration: 0.5}   # joint 6 between the two configurations
+    amplitudes: [0.2, 0.15, 0.2, 0.5, 0.6, 0.8]   # rad: each of a joint's two sin^3 terms at most this
+    harmonics: [3, 3, 3, 5, 5, 5]   # half-periods per configuration: each term's count drawn from 1..this
+    candidates: 10          # seeded random trajectories; the best condition number wins
+    seed: 0
   speed_margin: 0.95        # planned joint speeds stay below this share of the limits
   rate: 1000.0              # Hz, control and simulation rate

@@ -54,6 +54,10 @@ class Robot:
         self.model.inertias[PAYLOAD_JOINT] = self._body6 + self.payload_inertia(mass, com_in_tool, inertia_per_kg)
         self.payload_mass = float(mass)
 
+    def attach_load(self, load) -> None:
+        """Add a payload given as load data (irb1200_description.load.Load)."""
+        self.attach_payload(load.mass, load.com, load.inertia / load.mass)
+
     def detach_payload(self) -> None:
         self.model.inertias[PAYLOAD_JOINT] = self._body6.copy()
         self.payload_mass = 0.0

@@ -135,12 +135,27 @@ class PayloadParams:
     diameter: float
     mass: float
     com_in_tool: np.ndarray
+    example_loads: dict  # name -> {mass, com, inertia (ixx iyy izz ixy ixz iyz)}
+
+    def example_load(self, name: str):
+        """One of `example_loads` as load data."""
+        from .load import Load
+
+        raw = self.example_loads[name]
+        return Load.from_values(raw["mass"], raw["com"], raw["inertia"])
 
     def inertia_per_kg(self) -> np.ndarray:
         """Rotational inertia of the solid cylinder about its COM, tool axes, per kg."""
         r, h = 0.5 * self.diameter, self.height
         lateral = (3.0 * r * r + h * h) / 12.0
         return np.diag([lateral, lateral, 0.5 * r * r])
+
+    def load(self, mass: float | None = None):
+        """The workpiece as load data (a solid cylinder on the grip's COM), `mass` kg if given."""
+        from .load import Load
+
+        m = self.mass if mass is None else float(mass)
+        return Load(m, self.com_in_tool.copy(), m * self.inertia_per_kg())
 
 
 @dataclass(frozen=True)
@@ -219,6 +234,7 @@ def _load_cached(path: str) -> Params:
         diameter=float(pl["diameter"]),
         mass=float(pl["mass"]),
         com_in_tool=np.asarray(pl["com_in_tool"], dtype=float),
+        example_loads=dict(pl.get("example_loads", {})),
     )
     return Params(_robot(raw["robot"]), payload, raw["cell"], raw["tasks"], Path(path))
 

@@ -41,6 +41,7 @@ class Planner:
         self.poses = {name: p.pose(name + "_pose") for name in ("pick", "laser", "polish")}
         self.stroke = float(p.tasks["laser_stroke"])
         self.excite = p.tasks["excitation"]
+        self.identify = p.tasks["identification"]
 
     # -- checks --------------------------------------------------------------------
     def check(self, traj: tr.JointTrajectory, what: str) -> tr.JointTrajectory:
@@ -147,6 +148,72 @@ class Planner:
             traj.qd[:, joint - 1] = amplitude * w * np.sin(2 * w * t)
             traj.qdd[:, joint - 1] = 2 * amplitude * w * w * np.cos(2 * w * t)
         return self.check(traj, "payload excitation")
+
+    def identification_pose(self, q: np.ndarray) -> tr.JointTrajectory:
+        """From q to the load identification's pose (config `identification.pose_deg`)."""
+        cfg = self.identify
+        pose = np.radians(np.asarray(cfg["pose_deg"], dtype=float))
+        return self.joint(q, pose, float(cfg["approach_time"]), "identification pose")
+
+    def identification(self, q: np.ndarray) -> tuple[tr.JointTrajectory, float]:
+        """The full load identification's motion from q and its condition number. Every joint
+        moves by two terms a sin^3(pi k t / T) (periodic excitation that starts and ends at rest
+        with zero acceleration, so a smoothed derivative has no corner to miss), in two
+        configurations of joint 6 (q6, then q6 + turn, as ABB's LoadIdentify turns axis 6).
+        Among `candidates` seeded random choices of amplitudes and half-period counts within the
+        limits, the one whose stacked payload regressor (10 columns, each scaled to unit norm)
+        has the smallest condition number: the parameters are then identified with the least
+        amplification of the noise."""
+        cfg = self.identify
+        T = float(cfg["duration"])
+        amplitudes = np.asarray(cfg["amplitudes"], dtype=float)
+        harmonics = [int(k) for k in cfg["harmonics"]]
+        turn = math.radians(float(cfg["turn"]["angle_deg"]))
+        rng = np.random.default_rng(int(cfg["seed"]))
+        best: tuple[float, tr.JointTrajectory] | None = None
+        for _ in range(int(cfg["candidates"])):
+            counts = [rng.choice(np.arange(1, k + 1), 2, replace=False) for k in harmonics]
+            amps = [a * rng.uniform(-1.0, 1.0, 2) for a in amplitudes]
+            turned = q.copy()
+            turned[5] += turn
+            try:
+                traj = self.check(
+                    self.excitation_terms(q, T, amps, counts)
+                    .then(tr.jtraj(q, turned, float(cfg["turn"]["duration"]), self.rate))
+                    .then(self.excitation_terms(turned, T, amps, counts)),
+                    "load identification",
+                )
+            except PlanError:
+                continue  # this draw leaves a limit: the next one
+            cond = self.regressor_condition(traj)
+            if best is None or cond < best[0]:
+                best = (cond, traj)
+        if best is None:
+            raise PlanError("load identification: no candidate motion stays within the limits")
+        return best[1], best[0]
+
+    def excitation_terms(self, q: np.ndarray, T: float, amplitudes, counts) -> tr.JointTrajectory:
+        """q plus, per joint, the terms a sin^3(pi k t / T) with their analytic derivatives."""
+        t = tr.sample_times(T, self.rate)
+        traj = self.hold(q, T)
+        for j, (amps, ks) in enumerate(zip(amplitudes, counts, strict=True)):
+            for a, k in zip(amps, ks, strict=True):
+                w = math.pi * float(k) / T
+                s, c = np.sin(w * t), np.cos(w * t)
+                traj.q[:, j] += a * s**3
+                traj.qd[:, j] += 3.0 * a * w * s * s * c
+                traj.qdd[:, j] += 3.0 * a * w * w * s * (2.0 * c * c - s * s)
+        return traj
+
+    def regressor_condition(self, traj: tr.JointTrajectory, every: int = 20) -> float:
+        """Condition number of the payload regressor stacked over every `every`th sample, its
+        columns scaled to unit norm (the parameters' units then do not matter)."""
+        rows = [self.robot.payload_regressor(traj.q[k], traj.qd[k], traj.qdd[k]) for k in range(0, len(traj), every)]
+        A = np.vstack(rows)
+        norms = np.linalg.norm(A, axis=0)
+        if (norms == 0.0).any():
+            return math.inf
+        return float(np.linalg.cond(A / norms))
 
     # -- polishing -----------------------------------------------------------------
     def polish_geometry(self):

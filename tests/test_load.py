@@ -1,0 +1,207 @@
+"""Unit tests of the full load identification (no ROS): load data and its physical
+consistency, the identification motion (irb1200_tasks.planning), and the ten-parameter
+estimate from 0.1 deg encoders in the closed loop of the cores (plant + quantizer + computed
+torque on all six joints), for the default cylinder and the three example loads of the
+parameter file. The plant alone knows the load; the controller carries only the mass, on the
+grip's nominal COM and shape, as after the mission's mass estimate."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from conftest import DT, STEP
+from irb1200_control.encoder import Quantizer
+from irb1200_control.laws import Gains, JointController, Reference
+from irb1200_control.loop import logged_closed_loop
+from irb1200_control.payload import EstimationError, LoadIdentifier, consistent_least_squares
+from irb1200_control.plant import Plant
+from irb1200_description.load import Load, LoadError, consistency_error, pseudo_inertia, theta_of
+from irb1200_description.model import Robot
+from irb1200_tasks.planning import Planner
+
+LOAD_NAMES = ("cylinder", "off_axis", "heavy", "products")
+
+
+def named_load(robot: Robot, name: str) -> Load:
+    pl = robot.params.payload
+    return pl.load() if name == "cylinder" else pl.example_load(name)
+
+
+# -- load data ---------------------------------------------------------------------------
+def test_the_workpiece_is_the_cylinder_of_the_design(robot):
+    load = robot.params.payload.load()
+    # DESIGN §3: 2 kg, h 0.12 m, d 0.06 m: m (3 r^2 + h^2) / 12 and m r^2 / 2
+    assert load.mass == 2.0
+    assert np.allclose(load.principal_moments(), [0.0009, 0.00285, 0.00285], rtol=1e-12)
+    assert load.checked() is load
+
+
+@pytest.mark.parametrize("name", LOAD_NAMES[1:])
+def test_example_loads_are_what_the_readme_states(robot, name):
+    load = named_load(robot, name).checked()
+    if name == "off_axis":
+        assert math.hypot(load.com[0], load.com[1]) >= 0.020
+    if name == "heavy":
+        assert load.mass > 4.0
+    if name == "products":
+        assert np.count_nonzero(load.inertia - np.diag(np.diag(load.inertia))) == 6
+
+
+@pytest.mark.parametrize(
+    "mass, inertia, reason",
+    [
+        (0.0, np.diag([1.0, 1.0, 1.0]), "mass must be positive"),
+        (-1.0, np.diag([1.0, 1.0, 1.0]), "mass must be positive"),
+        (1.0, np.diag([1.0, 1.0, -0.1]), "positive definite"),
+        (1.0, np.diag([0.1, 0.1, 0.3]), "triangle inequality"),  # 0.3 > 0.1 + 0.1: no body has it
+        (1.0, np.array([[1.0, 0.1, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]), "symmetric"),
+        (math.nan, np.eye(3), "finite"),
+    ],
+)
+def test_inconsistent_loads_are_refused_by_name(mass, inertia, reason):
+    assert reason in consistency_error(mass, np.zeros(3), inertia)
+    with pytest.raises(LoadError, match=reason):
+        Load(mass, np.zeros(3), inertia).checked()
+
+
+def test_the_triangle_inequality_holds_at_equality_for_a_flat_plate():
+    # a thin square plate of side a: Ix = Iy = m a^2 / 12, Iz = m a^2 / 6 = Ix + Iy (the bound)
+    assert consistency_error(1.0, np.zeros(3), np.diag([1.0, 1.0, 2.0]) / 12) is None
+    assert consistency_error(1.0, np.zeros(3), np.diag([1.0, 1.0, 2.0 + 1e-9]) / 12) is not None
+
+
+def test_pseudo_inertia_is_positive_definite_exactly_for_consistent_bodies(robot):
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        m = rng.uniform(0.1, 5.0)
+        c = rng.uniform(-0.1, 0.1, 3)
+        R = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+        I = R @ np.diag(rng.uniform(1e-4, 1e-2, 3)) @ R.T
+        theta = robot.payload_parameters(m, c, I / m)
+        assert np.allclose(theta_of(pseudo_inertia(theta)), theta, rtol=1e-12, atol=1e-15)
+        consistent = consistency_error(m, c, I) is None
+        assert consistent == (np.linalg.eigvalsh(pseudo_inertia(theta))[0] > 0.0)
+
+
+# -- the identification motion -----------------------------------------------------------
+@pytest.fixture(scope="module")
+def identification(robot):
+    planner = Planner(robot)
+    q0 = planner.identification_pose(np.zeros(6)).q[-1]
+    traj, cond = planner.identification(q0)
+    return planner, q0, traj, cond
+
+
+def test_identification_starts_and_ends_at_rest_in_two_joint_6_turns(identification):
+    planner, q0, traj, cond = identification
+    cfg = planner.identify
+    T, turn = float(cfg["duration"]), math.radians(float(cfg["turn"]["angle_deg"]))
+    n = round(T * planner.rate)
+    assert np.array_equal(traj.q[0], q0)
+    turned = q0 + np.eye(6)[5] * turn
+    assert np.allclose(traj.q[-1], turned, atol=1e-12) and np.allclose(traj.q[-1 - n], turned, atol=1e-12)
+    for k in (0, n, len(traj) - 1 - n, len(traj) - 1):  # each configuration's ends: rest, zero acceleration
+        assert np.abs(traj.qd[k]).max() < 1e-9 and np.abs(traj.qdd[k]).max() < 1e-6
+    # every joint moves in each configuration
+    assert (np.ptp(traj.q[:n], axis=0) > 0.05).all() and (np.ptp(traj.q[-n:], axis=0) > 0.05).all()
+
+
+def test_identification_rates_are_the_derivatives_of_its_angles(identification):
+    _, _, traj, _ = identification
+    h = DT
+    qd_fd = (traj.q[2:] - traj.q[:-2]) / (2 * h)
+    qdd_fd = (traj.q[2:] - 2 * traj.q[1:-1] + traj.q[:-2]) / h**2
+    # central differences err by h^2/6 q''' (rates) and, where the jerk jumps (each piece is C2,
+    # not C3, where the turn meets an excitation), by h/6 |jerk+ - jerk-| <= h/3 max|jerk| (accelerations)
+    jerk = np.abs(np.diff(traj.qdd, axis=0)).max() / h
+    assert np.abs(qd_fd - traj.qd[1:-1]).max() <= h * h / 6 * jerk * 1.1 + 1e-12
+    assert np.abs(qdd_fd - traj.qdd[1:-1]).max() <= h / 3 * jerk * 1.1
+
+
+def test_identification_is_the_best_conditioned_candidate(identification):
+    planner, q0, traj, cond = identification
+    assert cond == planner.regressor_condition(traj)
+    # the mass excitation (three joints, the wrist position-driven) tells the ten parameters
+    # apart far worse than the chosen motion
+    mass_excitation = planner.excitation(planner.robot.ikine(planner.poses["pick"]))
+    assert cond < planner.regressor_condition(mass_excitation) / 4
+    within = np.abs(traj.qd).max(axis=0) <= planner.margin * planner.r.v_max
+    assert within.all()
+    assert (traj.q >= planner.r.q_min).all() and (traj.q <= planner.r.q_max).all()
+
+
+# -- the estimate --------------------------------------------------------------------------
+def identify(robot: Robot, traj, load: Load, step: float = STEP):
+    plant = Plant(Robot(), DT)
+    plant.reset(traj.q[0])
+    plant.robot.attach_load(load)
+    model = Robot()
+    model.attach_payload(load.mass)  # the mass estimate, on the grip's nominal COM and shape
+    controller = JointController(model, DT)
+    controller.set_reference(Reference(0, traj.q, traj.qd, traj.qdd, Gains(law="torque", torque_joints=6)))
+    y, tau, driven = logged_closed_loop(plant, Quantizer(step), controller)
+    n = len(y)
+    assert driven.all(), "the identification drives every joint by torque"
+    return LoadIdentifier(Robot(), DT).identify(y, tau, driven, (traj.q[:n], traj.qd[:n], traj.qdd[:n]))
+
+
+@pytest.mark.parametrize("name", LOAD_NAMES)
+def test_ten_parameters_from_tenth_of_a_degree_encoders(robot, identification, name):
+    """The issue's figures: mass within 0.5 %, every COM coordinate within 1 mm, each
+    principal moment within 10 %."""
+    truth = named_load(robot, name)
+    est = identify(robot, identification[2], truth)
+    found = est.load
+    assert consistency_error(found.mass, found.com, found.inertia) is None
+    assert abs(found.mass - truth.mass) <= 0.005 * truth.mass
+    assert np.abs(found.com - truth.com).max() <= 0.001
+    moments, true_moments = found.principal_moments(), truth.principal_moments()
+    assert (np.abs(moments - true_moments) <= 0.10 * true_moments).all(), (moments, true_moments)
+    # the standard errors: finite and positive; the mass's error (noise-dominated) within 5 of its
+    # sigmas (the COM's tiny errors, ~0.05 mm, are biases of the quantization, not noise)
+    assert np.isfinite(est.load_std).all() and (est.load_std > 0).all()
+    assert abs(found.mass - truth.mass) <= 5 * est.load_std[0]
+
+
+def test_coarser_encoders_give_larger_errors_and_larger_standard_errors(robot, identification):
+    truth = robot.params.payload.load()
+    fine = identify(robot, identification[2], truth, math.radians(0.01))
+    coarse = identify(robot, identification[2], truth, math.radians(0.5))
+    assert (coarse.theta_std > fine.theta_std).all()
+    assert abs(coarse.load.mass - truth.mass) > abs(fine.load.mass - truth.mass)
+
+
+def test_the_consistent_solve_keeps_a_rigid_body_where_least_squares_breaks_it(robot):
+    # a thin rod (moments 1e-6, 1e-3, 1e-3 kg m^2) seen through noisy rows: the plain least
+    # squares gives a negative moment; the constrained solve a body, no worse than needed
+    rng = np.random.default_rng(7)
+    rod = Load(1.0, np.array([0.0, 0.0, 0.05]), np.diag([1e-3, 1e-3, 1e-6]))
+    theta_true = robot.payload_parameters(rod.mass, rod.com, rod.inertia / rod.mass)
+    A = rng.normal(size=(400, 10))
+    b = A @ theta_true + 0.02 * rng.normal(size=400)
+    plain = np.linalg.lstsq(A, b, rcond=None)[0]
+    assert np.linalg.eigvalsh(pseudo_inertia(plain))[0] < 0.0, "the example must break consistency"
+    fixed = consistent_least_squares(A, b, plain)
+    assert np.linalg.eigvalsh(pseudo_inertia(fixed))[0] > 0.0
+    cost = lambda th: float(np.sum((A @ th - b) ** 2))  # noqa: E731
+    assert cost(plain) <= cost(fixed) <= cost(theta_true) * 1.0001
+
+
+@pytest.mark.parametrize(
+    "change, reason",
+    [
+        (lambda q, tau, d: (q, tau, np.zeros(6, bool)), "at least one driven joint"),
+        (lambda q, tau, d: (q[:300], tau[:300], d), "need at least"),
+        (lambda q, tau, d: (np.where(np.arange(len(q))[:, None] == 9, np.nan, q), tau, d), "non-finite"),
+        (lambda q, tau, d: (np.repeat(q[:1], len(q), 0), np.repeat(tau[:1], len(q), 0), d), "does not excite"),
+    ],
+)
+def test_unusable_batches_are_refused_by_name(robot, identification, change, reason):
+    traj = identification[2]
+    q = traj.q[:2000]
+    tau = np.ones_like(q)
+    q, tau, driven = change(q, tau, np.ones(6, bool))
+    with pytest.raises(EstimationError, match=reason):
+        LoadIdentifier(Robot(), DT).identify(q, tau, driven)
