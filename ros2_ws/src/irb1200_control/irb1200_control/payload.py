@@ -240,7 +240,7 @@ class LoadIdentifier:
         A, b = A[keep][:, driven], b[keep][:, driven]
         stacked = A.reshape(-1, 10)
         if np.linalg.cond(stacked / np.maximum(np.linalg.norm(stacked, axis=0), 1e-300)) > 1e6:
-            raise EstimationError("the batch does not excite all ten parameters (move every joint, in two turns of joint 6)")
+            raise EstimationError("the batch does not excite all ten parameters (move every joint, two joint-6 turns)")
         weights = np.ones(A.shape[1])
         for _ in range(2):
             theta = np.linalg.lstsq((A * weights[None, :, None]).reshape(-1, 10),
