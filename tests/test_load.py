@@ -205,3 +205,36 @@ def test_unusable_batches_are_refused_by_name(robot, identification, change, rea
     q, tau, driven = change(q, tau, np.ones(6, bool))
     with pytest.raises(EstimationError, match=reason):
         LoadIdentifier(Robot(), DT).identify(q, tau, driven)
+
+
+# -- the plant and the mission take the true load ---------------------------------------
+@pytest.mark.parametrize(
+    "flags, reason",
+    [
+        (["--payload-inertia", "0.1", "0.1", "0.3", "0", "0", "0"], "triangle inequality"),
+        (["--payload-mass", "-1"], "mass must be positive"),
+        (["--payload-inertia", "0.01", "0.01", "-0.01", "0", "0", "0"], "positive definite"),
+    ],
+)
+def test_the_mission_refuses_a_load_no_body_has_before_anything_starts(tmp_path, capsys, flags, reason):
+    from irb1200_tasks.cli import main
+
+    bag = tmp_path / "bag"
+    assert main(["mission", "--bag", str(bag), *flags]) == 2
+    assert reason in capsys.readouterr().err
+    assert not bag.exists()
+
+
+def test_the_gripped_workpiece_is_the_plants_load(robot):
+    from irb1200_control.plant import Gripper
+
+    load = named_load(robot, "products")
+    plant_robot = Robot()
+    gripper = Gripper(plant_robot, load)
+    gripper.command(True, gripper.grip_pose)
+    assert gripper.holding
+    expected = robot.payload_parameters(load.mass, load.com, load.inertia / load.mass)
+    body6 = Robot().model.inertias[6].toDynamicParameters()
+    assert np.allclose(plant_robot.model.inertias[6].toDynamicParameters() - body6, expected, atol=1e-15)
+    with pytest.raises(LoadError, match="triangle"):
+        Gripper(Robot(), Load(1.0, np.zeros(3), np.diag([0.1, 0.1, 0.3])))

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 from irb1200_description.kinematics import cross
+from irb1200_description.load import Load
 from irb1200_description.model import Robot
 from irb1200_description.scene import Guard, Scene
 
@@ -215,11 +216,15 @@ class Gripper:
     The workpiece stands on the desk until gripped; released, it stays where it was let go.
     """
 
-    def __init__(self, robot: Robot, payload_mass: float, reach: float = 0.002):
-        if not np.isfinite(payload_mass) or payload_mass <= 0:
-            raise ValueError(f"payload_mass must be a positive number of kg, got {payload_mass}")
+    def __init__(self, robot: Robot, payload: float | Load, reach: float = 0.002):
+        """payload: the workpiece's load data, or its mass (the configured cylinder's shape)."""
+        if not isinstance(payload, Load):
+            if not np.isfinite(payload) or payload <= 0:
+                raise ValueError(f"payload_mass must be a positive number of kg, got {payload}")
+            payload = robot.params.payload.load(payload)
         self.robot = robot
-        self.payload_mass = float(payload_mass)
+        self.load = payload.checked()
+        self.payload_mass = self.load.mass
         self.reach = reach
         # while not held: the tool0 pose that grips it (on its top face, z into it)
         self.grip_pose = Scene.desk_grip_pose(robot.params)
@@ -236,7 +241,7 @@ class Gripper:
             self.closed = True
             self.holding = bool(np.linalg.norm(tool_pose[:3, 3] - self.workpiece_top) <= self.reach)
             if self.holding:
-                self.robot.attach_payload(self.payload_mass)
+                self.robot.attach_load(self.load)
         elif not close and self.closed:
             if self.holding:
                 self.grip_pose = np.array(tool_pose, dtype=float)

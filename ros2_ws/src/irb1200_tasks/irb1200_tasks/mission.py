@@ -25,6 +25,9 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from irb1200_description import params as params_mod
+from irb1200_description.load import Load, LoadError
+
 EXECUTABLES = {
     "plant_simulator": "irb1200_control",
     "encoder_quantizer": "irb1200_control",
@@ -85,6 +88,15 @@ def graph_nodes(args) -> list[str]:
     return [name for name in EXECUTABLES if args.view or name not in VIEW]
 
 
+def true_load(args) -> Load:
+    """The plant's workpiece from --payload-mass/--payload-com/--payload-inertia, the rest from
+    the config's cylinder (its inertia scaled with a given mass); LoadError if no body has it."""
+    workpiece = params_mod.load().payload.load(args.payload_mass)
+    com = workpiece.com if args.payload_com is None else args.payload_com
+    inertia = workpiece.inertia_values() if args.payload_inertia is None else args.payload_inertia
+    return Load.from_values(workpiece.mass, com, inertia).checked()
+
+
 def node_parameters(args, bag: Path) -> dict[str, dict]:
     readers = dict(GRAPH_READERS)
     if args.view:
@@ -92,8 +104,8 @@ def node_parameters(args, bag: Path) -> dict[str, dict]:
             readers[topic] = readers.get(topic, 0) + n
     gate = [f"{topic}={n + 1}" for topic, n in readers.items()]
     plant = {"real_time_factor": float(args.real_time_factor), "wait_for_subscribers": gate}
-    if args.payload_mass is not None:
-        plant["payload_mass"] = float(args.payload_mass)
+    load = true_load(args)
+    plant.update(payload_mass=load.mass, payload_com=load.com.tolist(), payload_inertia=load.inertia_values())
     if args.belt_friction is not None:
         plant["belt_friction"] = float(args.belt_friction)
     return {
@@ -354,6 +366,11 @@ def run(args) -> int:
         args.bag = str(run_dir / "bag")
         args.report = args.report or str(run_dir / "report")
         args.log_dir = args.log_dir or str(run_dir / "logs")
+    try:
+        true_load(args)
+    except LoadError as err:
+        print(f"irb1200 mission: the payload given is refused: {err}", file=sys.stderr)
+        return 2
     bag = Path(args.bag)
     if bag.exists():
         print(f"irb1200 mission: bag directory {bag} already exists", file=sys.stderr)
@@ -397,6 +414,11 @@ def add_commands(commands) -> None:
     parser.add_argument("--report", help="directory for the report (metrics.json, plots)")
     parser.add_argument("--controller", choices=("angle", "rate", "torque"), default="torque")
     parser.add_argument("--payload-mass", type=float, help="true workpiece mass on the plant, kg (default: config)")
+    parser.add_argument("--payload-com", type=float, nargs=3, metavar=("X", "Y", "Z"),
+                        help="true workpiece COM in tool0, m (default: config)")
+    parser.add_argument("--payload-inertia", type=float, nargs=6, metavar=("IXX", "IYY", "IZZ", "IXY", "IXZ", "IYZ"),
+                        help="true workpiece inertia about its COM, tool0 axes, kg m^2 (default: the config's "
+                             "cylinder, scaled with --payload-mass)")
     parser.add_argument(
         "--payload-model", help="what the controller's model carries: estimate (default), none, or a mass in kg"
     )

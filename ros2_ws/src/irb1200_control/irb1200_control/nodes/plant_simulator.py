@@ -22,6 +22,7 @@ from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from irb1200_description import params as params_mod
 from irb1200_description.frames import quaternion
+from irb1200_description.load import Load
 from irb1200_description.model import Robot
 from irb1200_description.scene import Guard, Scene, pair_name, workpiece_in_tool
 from rclpy.node import Node
@@ -73,7 +74,14 @@ class PlantSimulator(Node):
         substeps = declare(self, "substeps", 1, "integration sub-steps per 1 ms tick")
         self.rtf = declare(self, "real_time_factor", 0.0, "sim seconds per wall second; 0 = as fast as possible")
         self.timeout = declare(self, "command_timeout", 0.5, "wall seconds without a command before braking")
-        payload_mass = declare(self, "payload_mass", p.payload.mass, "true workpiece mass, kg (no other node reads it)")
+        workpiece = p.payload.load()
+        payload_mass = declare(self, "payload_mass", workpiece.mass, "true workpiece mass, kg (no other node reads it)")
+        payload_com = declare(self, "payload_com", workpiece.com.tolist(), "true workpiece COM in tool0, m")
+        payload_inertia = declare(
+            self, "payload_inertia", workpiece.inertia_values(),
+            "true workpiece inertia about its COM in tool0 axes: ixx iyy izz ixy ixz iyz, kg m^2",
+        )
+        load = Load.from_values(payload_mass, payload_com, payload_inertia).checked()
         q0 = declare(self, "initial_positions", [0.0] * n, "joint angles at start, rad")
         self.clock_period = declare(
             self, "clock_period", 10, "publish /clock every N ticks (and on every pause and brake tick)"
@@ -103,7 +111,7 @@ class PlantSimulator(Node):
         self.plant.contact = PulleyContact(self.robot)
         friction = declare(self, "belt_friction", self.plant.contact.mu, "belt friction coefficient mu")
         self.plant.contact.mu = float(friction)
-        self.gripper = Gripper(self.robot, payload_mass, reach)
+        self.gripper = Gripper(self.robot, load, reach)
         self.workpiece_in_tool = workpiece_in_tool(p)
         self.dt_ns = round(1e9 / rate)
         self.joint_names = list(p.robot.joint_names)
