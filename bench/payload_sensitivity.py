@@ -12,6 +12,13 @@ Two scenarios, both through irb1200_control.payload (no ROS):
     which the rigid-body model cannot explain.
 "used" is the samples left after the estimator drops the batch ends (10% each side at most).
 
+(c) load: the full load identification (irb1200_control.payload.LoadIdentifier): the 2 kg
+    cylinder, the identification motion (two sin^3 terms per joint, two joint-6 configurations)
+    under computed torque on all six joints, the controller carrying the true mass on the grip's
+    nominal COM and shape. One closed loop per encoder step; "samples" is the rows per joint
+    the regression keeps (every 40th, 20th, 10th or 5th tick of the filtered rows). Errors in
+    mass, each COM coordinate and each principal moment.
+
 Smoothers: savgol (local cubic fit, zero phase; window 201 in (a), the whole batch in (b)) and
 lowpass (the report's eq. 27 first-order low-pass, tau 0.01 s, then backward differences). The
 estimator passes the torques through the same filter as the angles.
@@ -31,8 +38,8 @@ from functools import partial
 import numpy as np
 from irb1200_control.encoder import Quantizer
 from irb1200_control.laws import Gains, JointController, Reference
-from irb1200_control.loop import run_closed_loop
-from irb1200_control.payload import SMOOTHERS, EstimationError, PayloadEstimator, report_experiment
+from irb1200_control.loop import logged_closed_loop, run_closed_loop
+from irb1200_control.payload import SMOOTHERS, EstimationError, LoadIdentifier, PayloadEstimator, report_experiment
 from irb1200_control.plant import EFFORT, Gripper, Plant
 from irb1200_description.model import Robot
 from irb1200_tasks.planning import Planner
@@ -112,6 +119,48 @@ def report_rows(steps_deg, sample_counts) -> list[dict]:
     return rows
 
 
+def load_rows(steps_deg, decimations) -> list[dict]:
+    robot = Robot()
+    dt = 1.0 / float(robot.params.tasks["rate"])
+    planner = Planner(robot)
+    traj, cond = planner.identification(planner.identification_pose(np.zeros(6)).q[-1])
+    truth = robot.params.payload.load()
+    rows = []
+    for step in steps_deg:
+        plant = Plant(Robot(), dt)
+        plant.reset(traj.q[0])
+        plant.robot.attach_load(truth)
+        model = Robot()
+        model.attach_payload(truth.mass)
+        controller = JointController(model, dt)
+        controller.set_reference(Reference(0, traj.q, traj.qd, traj.qdd, Gains(law="torque", torque_joints=6)))
+        y, tau, driven = logged_closed_loop(plant, Quantizer(math.radians(step)), controller)
+        n = len(y)
+        for decimate in decimations:
+            est = LoadIdentifier(Robot(), dt, decimate=decimate).identify(
+                y, tau, driven, (traj.q[:n], traj.qd[:n], traj.qdd[:n]))
+            moments, true_moments = est.load.principal_moments(), truth.principal_moments()
+            rows.append({
+                "scenario": "load", "step_deg": step, "samples": est.samples, "condition": round(cond, 3),
+                "mass_error_pct": round(100 * (est.load.mass - truth.mass) / truth.mass, 4),
+                "com_error_mm": [round(1000 * e, 4) for e in est.load.com - truth.com],
+                "moment_error_pct": [round(100 * e, 2) for e in (moments - true_moments) / true_moments],
+                "projected": est.projected,
+            })
+    return rows
+
+
+def print_load_table(rows: list[dict]) -> None:
+    print(f"\nfull load identification (2 kg cylinder; regressor condition number {rows[0]['condition']})")
+    head = f"{'step°':>6}{'rows':>6}{'mass %':>9}  {'COM error x, y, z (mm)':<24}{'principal moments error %':<26}"
+    print(head)
+    print("-" * len(head))
+    for r in rows:
+        com = ", ".join(f"{e:+.3f}" for e in r["com_error_mm"])
+        moments = ", ".join(f"{e:+.1f}" for e in r["moment_error_pct"])
+        print(f"{r['step_deg']:>6g}{r['samples']:>6}{r['mass_error_pct']:>+9.3f}  {com:<24}{moments:<26}")
+
+
 def print_table(rows: list[dict]) -> None:
     head = f"{'scenario':<11}{'step°':>6}{'n':>6}{'used':>6}  {'smoother':<8}{'estimate kg':>12}{'error kg':>10}" \
            f"{'error %':>9}{'std kg':>9}{'resid N m':>10}"
@@ -135,6 +184,9 @@ def main(argv=None) -> None:
     t0 = time.perf_counter()
     rows = excitation_rows(steps, counts) + report_rows(steps, counts)
     print_table(rows)
+    loads = load_rows(steps, (10,) if args.quick else (40, 20, 10, 5))
+    print_load_table(loads)
+    rows += loads
     seconds = round(time.perf_counter() - t0, 1)
     print(json.dumps({"bench": "payload_sensitivity", "quick": args.quick, "seconds": seconds, "rows": rows}))
 
