@@ -91,12 +91,21 @@ MISSIONS = {
     "rate": ("--controller", "rate", "--inprocess"),
     "known_payload": ("--payload-model", "2.0", "--inprocess"),
     "no_payload_model": ("--payload-model", "none", "--inprocess"),
-    "payload_0.5kg": ("--payload-mass", "0.5", "--inprocess"),
-    "payload_5kg": ("--payload-mass", "5.0", "--inprocess"),
     "no_friction": ("--belt-friction", "0.0", "--inprocess"),
 }
+EXAMPLE_LOADS = ("off_axis", "heavy", "products")  # the parameter file's payload.example_loads
+
+
+def load_flags(name: str) -> tuple[str, ...]:
+    """The mission's flags that give the plant one of the example loads."""
+    raw = params_mod.load().payload.example_loads[name]
+    return ("--payload-mass", str(raw["mass"]), "--payload-com", *map(str, raw["com"]),
+            "--payload-inertia", *map(str, raw["inertia"]))
+
+
+MISSIONS.update({name: (*load_flags(name), "--inprocess") for name in EXAMPLE_LOADS})
 ROUNDS = [["torque"], ["torque_inprocess", "torque_twin"], ["angle", "rate"], ["known_payload", "no_payload_model"],
-          ["payload_0.5kg", "payload_5kg"], ["no_friction"]]
+          ["off_axis", "heavy"], ["no_friction", "products"]]
 
 
 @pytest.fixture(scope="session")

@@ -11,9 +11,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import MISSIONS
+from conftest import EXAMPLE_LOADS, MISSIONS
 from irb1200_description import params as params_mod
 from irb1200_description.kinematics import Kinematics
+from irb1200_description.load import INERTIA_KEYS, Load
 from irb1200_tasks import bag as bag_mod
 from irb1200_tasks.report import load_run as read_run
 from irb1200_tasks.report import metrics as run_metrics
@@ -198,15 +199,43 @@ def test_angle_law_tracks_exactly_and_the_rate_law_lags_by_speed_over_gain(missi
 
 def payload_status(bag: Path) -> dict:
     statuses = load_run(bag).statuses
-    return next(s for s in statuses if s["task"] == "estimate_payload" and s["state"] == "succeeded")
+    return next(s for s in statuses if s["task"] == "identify_load" and s["state"] == "succeeded")
 
 
-@pytest.mark.parametrize("name,mass", [("torque", 2.0), ("payload_0.5kg", 0.5), ("payload_5kg", 5.0)])
-def test_payload_estimate_within_one_percent(missions, name, mass):
+def true_load(name: str) -> Load:
+    payload = params_mod.load().payload
+    return payload.example_load(name) if name in EXAMPLE_LOADS else payload.load()
+
+
+@pytest.mark.parametrize("name", ["torque", *EXAMPLE_LOADS])
+def test_load_identified_from_the_encoders_in_the_mission(missions, name):
+    """Issue 16's figures, from the real nodes (the truth given to the plant only): mass within
+    0.5 %, every COM coordinate within 1 mm, each principal moment within 10 %; the identified
+    load on /payload/inertia (tool0, latched) is the one the task reported."""
+    truth = true_load(name)
     status = payload_status(missions[name])
-    print(f"\n{name}: estimate {status['mass']:.4f} +- {status['mass_std']:.4f} kg (true {mass} kg)")
-    assert abs(status["mass"] - mass) <= 0.01 * mass
-    assert 0 < status["mass_std"] < 0.01 * mass
+    values = status["load"]
+    found = Load.from_values(values["mass"], [values[k] for k in ("com_x", "com_y", "com_z")],
+                             [values[k] for k in INERTIA_KEYS])
+    moments, true_moments = found.principal_moments(), truth.principal_moments()
+    print(f"\n{name}: mass {found.mass:.5f} (true {truth.mass}), COM error "
+          f"{np.round(1000 * (found.com - truth.com), 3)} mm, moments {moments} (true {true_moments}), "
+          f"condition {status['condition']}")
+    assert abs(found.mass - truth.mass) <= 0.005 * truth.mass
+    assert np.abs(found.com - truth.com).max() <= 0.001
+    assert (np.abs(moments - true_moments) <= 0.10 * true_moments).all()
+    assert 0 < values["mass_std"] < 0.005 * truth.mass
+    from geometry_msgs.msg import InertiaStamped
+    from rclpy.serialization import deserialize_message
+
+    published = [data for _, _, data in bag_mod.Bag(missions[name]).messages(["/payload/inertia"])]
+    assert len(published) == 2, "one load data message per estimate: the mass, then the whole load"
+    last = deserialize_message(published[-1], InertiaStamped)
+    assert last.header.frame_id == "tool0"
+    assert last.inertia.m == pytest.approx(found.mass, rel=1e-8)
+    assert [last.inertia.com.x, last.inertia.com.y, last.inertia.com.z] == pytest.approx(found.com, abs=1e-9)
+    i = last.inertia
+    assert [i.ixx, i.iyy, i.izz, i.ixy, i.ixz, i.iyz] == pytest.approx(found.inertia_values(), rel=1e-6, abs=1e-12)
 
 
 def laser_rms(bag: Path) -> float:
@@ -378,7 +407,7 @@ def test_sigint_of_the_mission_cli_finalizes_everything(ros_env, tmp_path):
     assert not left, f"node processes still running: {left}"
 
 
-@pytest.mark.parametrize("name", ["torque", "no_friction", "no_payload_model", "payload_5kg"])
+@pytest.mark.parametrize("name", ["torque", "no_friction", "no_payload_model", "heavy"])
 def test_the_polish_leaves_the_belt_and_never_touches_it_again(missions, name):
     """Issue 17: the retract pressed the finished part onto the belt again. From the sweep's
     last tick (its force ramped down to zero) to the end of the polish task the F/T sensor
@@ -402,7 +431,7 @@ def test_every_mission_clears_the_cell_outside_its_planned_contacts(missions, na
     run = load_run(missions[name])
     clearance = metrics(run)["clearance"]
     print(f"\n{name}: {clearance}")
-    assert set(clearance) == {"pick", "estimate_payload", "laser", "polish", "home"}
+    assert set(clearance) == {"pick", "identify_load", "laser", "polish", "home"}
     for task, c in clearance.items():
         assert c["clearance_mm"] > 0.0, (task, c)
     running = [s for s in run.statuses if s.get("segment")]

@@ -34,7 +34,8 @@ CONFIG = yaml.safe_load(
     (Path(__file__).resolve().parents[1] / "ros2_ws/src/irb1200_description/config/irb1200.yaml").read_text()
 )
 DT_NS = round(1e9 / float(CONFIG["tasks"]["rate"]))
-FIXED_FIGURES = ("10_payload_estimate.png", "11_tool_path.png", "12_key_poses.png", "13_view_3d.png")
+FIXED_FIGURES = ("10_payload_estimate.png", "10_load_identification.png", "11_tool_path.png", "12_key_poses.png",
+                 "13_view_3d.png")
 
 
 # -- the bag, read independently -------------------------------------------------------------
@@ -148,7 +149,7 @@ def test_report_files(report, raw):
     out, elapsed = report
     print(f"irb1200 report took {elapsed:.1f} s")
     names = task_names(raw["statuses"])
-    assert names[:3] == ["pick", "estimate_payload", "laser"], names
+    assert names[:3] == ["pick", "identify_load", "laser"], names
     expected = [f"{k:02d}_tracking_{name}.png" for k, name in enumerate(names, start=1)]
     expected += [*FIXED_FIGURES, "metrics.json", "report.md", "report.html"]
     missing = [name for name in expected if not (out / name).is_file()]
@@ -218,7 +219,7 @@ def test_report_metrics_match_bag(report, raw):
     assert data["mission"] == {"state": "succeeded", "sim_time_s": final[-1]["stamp"]}
     # the pages show the bag's numbers
     md = (out / "report.md").read_text(encoding="utf-8")
-    est = next(s for s in raw["statuses"] if s.get("task") == "estimate_payload" and "mass" in s)
+    est = next(s for s in raw["statuses"] if s.get("task") == "identify_load" and "mass" in s)
     assert f"{est['mass']:.4f} ± {est['mass_std']:.4f} kg" in md
     for seg in data["segments"]:
         row = next(line for line in md.splitlines() if line.startswith(f"| {seg['label']} |"))

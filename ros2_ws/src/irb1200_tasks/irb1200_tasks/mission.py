@@ -123,8 +123,8 @@ def node_parameters(args, bag: Path) -> dict[str, dict]:
 def ros_args(params: dict) -> list[str]:
     out = ["--ros-args"]
     for key, value in params.items():
-        if isinstance(value, list):
-            value = "[" + ",".join(f"'{v}'" for v in value) + "]"
+        if isinstance(value, list):  # quoted strings, or numbers as YAML reads them (repr keeps every digit)
+            value = "[" + ",".join(repr(float(v)) if isinstance(v, float) else f"'{v}'" for v in value) + "]"
         elif isinstance(value, bool):
             value = str(value).lower()
         out += ["-p", f"{key}:={value}"]
@@ -340,6 +340,12 @@ def summary_table(data: dict) -> str:
     if "payload" in data:
         p = data["payload"]
         lines.append(f"payload estimate: {p['mass']:.4f} +- {p['mass_std']:.4f} kg")
+    if "truth" in data.get("load", {}):
+        d = data["load"]
+        com = ", ".join(f"{e:+.3f}" for e in d["com_error_mm"])
+        moments = ", ".join(f"{e:+.1f}" for e in d["moment_error_pct"])
+        lines.append(f"load identified against the truth: mass {d['mass_error_pct']:+.3f} %, COM ({com}) mm, "
+                     f"principal moments ({moments}) %, condition number {d['condition']}")
     if data.get("polish", {}).get("contact"):
         p = data["polish"]
         lines.append(
@@ -396,7 +402,7 @@ def run(args) -> int:
     if args.report and (bag / "metadata.yaml").is_file():
         from .report import write_report
 
-        data = write_report(bag, Path(args.report), result)
+        data = write_report(bag, Path(args.report), result, true_load(args))
         print(summary_table(data))
         print(f"bag: {bag}\nreport: {Path(args.report) / 'report.md'}")
     if interrupted.is_set():
@@ -408,7 +414,7 @@ def run(args) -> int:
 
 def add_commands(commands) -> None:
     parser = commands.add_parser(
-        "mission", help="pick -> estimate_payload -> laser -> polish -> home on the whole graph, recorded in a bag"
+        "mission", help="pick -> identify_load -> laser -> polish -> home on the whole graph, recorded in a bag"
     )
     parser.add_argument("--bag", help="bag directory to write (must not exist; default runs/<timestamp>/bag)")
     parser.add_argument("--report", help="directory for the report (metrics.json, plots)")

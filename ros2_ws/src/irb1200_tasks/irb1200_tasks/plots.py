@@ -37,6 +37,51 @@ if TYPE_CHECKING:  # report imports ROS message code; plots only needs its data 
 
 JOINTS = (2, 3, 5)  # the joints the report's Fig. 6/10/13 compare (1-based)
 DPI = 110
+def fig_load(ctx: PlotContext) -> list[Plot]:
+    """The identified load data (mass, COM, inertia) with 2-sigma bars, beside the truth when given."""
+    load = ctx.metrics.get("load")
+    if not load:
+        return []
+    found, truth = load["identified"], load.get("truth")
+    groups = [
+        ("mass (kg)", ["mass"], 1.0),
+        ("COM in tool0 (mm)", ["com_x", "com_y", "com_z"], 1000.0),
+        ("inertia about the COM (g m²)", ["ixx", "iyy", "izz", "ixy", "ixz", "iyz"], 1000.0),
+    ]
+    fig = Figure(figsize=(13, 4.6), dpi=DPI, layout="constrained")
+    axes = fig.subplots(1, 3, width_ratios=(1, 2.2, 4))
+    for ax, (label, keys, scale) in zip(axes, groups, strict=True):
+        x = np.arange(len(keys))
+        values = np.array([found[k] for k in keys]) * scale
+        sigma2 = 2.0 * np.array([found.get(k + "_std", 0.0) for k in keys]) * scale
+        ax.bar(x - 0.2, values, width=0.4, color="tab:purple", alpha=0.85, label="identified ± 2σ")
+        ax.errorbar(x - 0.2, values, yerr=sigma2, fmt="none", ecolor="black", capsize=5, lw=1.2)
+        if truth:
+            ax.bar(x + 0.2, np.array([truth[k] for k in keys]) * scale, width=0.4, color="tab:green", alpha=0.85,
+                   label="true (given to the plant only)")
+        ax.set_xticks(x, keys)
+        ax.set_ylabel(label)
+        ax.axhline(0.0, color="0.3", lw=0.8)
+        ax.grid(True, axis="y", alpha=0.3)
+    axes[0].legend(loc="lower center", fontsize=8)
+    title = "Load identification: mass, centre of mass and inertia"
+    fig.suptitle(title, fontsize=12)
+    if truth:
+        com = ", ".join(f"{e:+.3f}" for e in load["com_error_mm"])
+        moments = ", ".join(f"{e:+.1f}" for e in load["moment_error_pct"])
+        against = (f" Against the truth: mass {load['mass_error_pct']:+.3f} %, COM ({com}) mm, principal moments "
+                   f"({moments}) %.")
+    else:
+        against = " The true load is not recorded in the bag."
+    caption = (
+        "All ten inertial parameters of the gripped workpiece, identified from the 0.1° encoder angles and the "
+        "applied torques of the identification motion (all six joints under computed torque, two joint-6 "
+        f"configurations; regressor condition number {load.get('condition')}), in tool0: COM, and inertia about "
+        f"the COM in tool0 axes.{against}"
+    )
+    return [Plot("10_load_identification.png", title, caption, fig)]
+
+
 GIF_FRAMES = 100
 GIF_SECONDS = 8.0  # playing time of the animation
 GIF_BUDGET_S = 10.0  # rendering time: past it, the rest of the mission gets fewer frames
@@ -44,6 +89,7 @@ GIF_BUDGET_S = 10.0  # rendering time: past it, the rest of the mission gets few
 TASK_TITLES = {
     "pick": "Pick",
     "estimate_payload": "Payload identification",
+    "identify_load": "Load identification",
     "laser": "Laser rust removal",
     "home": "Home",
     "polish": "Polishing",
@@ -52,6 +98,7 @@ TASK_TITLES = {
 TASK_COLOURS = {
     "pick": "tab:blue",
     "estimate_payload": "tab:purple",
+    "identify_load": "tab:purple",
     "laser": "tab:orange",
     "home": "tab:cyan",
     "polish": "tab:pink",
@@ -121,10 +168,10 @@ def group_tasks(segments: list[Segment]) -> list[TaskRun]:
 
 
 def payload_estimate(statuses: list[dict]) -> tuple[float, float] | None:
-    """(mass, standard error) in kg from the last successful estimate_payload status."""
+    """(mass, standard error) in kg from the last successful estimate_payload or identify_load status."""
     found = None
     for s in statuses:
-        if s.get("task") == "estimate_payload" and s.get("state") == "succeeded" and "mass" in s:
+        if s.get("task") in ("estimate_payload", "identify_load") and s.get("state") == "succeeded" and "mass" in s:
             found = (float(s["mass"]), float(s.get("mass_std", float("nan"))))
     return found
 
@@ -842,7 +889,7 @@ def fig_view_3d(ctx: PlotContext) -> list[Plot]:
     return [Plot("13_view_3d.png", title, caption, fig)]
 
 
-FIGURES: list[Callable[[PlotContext], list[Plot]]] = [fig_tracking, fig_polish, fig_payload, fig_tool_path,
+FIGURES: list[Callable[[PlotContext], list[Plot]]] = [fig_tracking, fig_polish, fig_payload, fig_load, fig_tool_path,
                                                       fig_poses, fig_view_3d, fig_animation]
 
 

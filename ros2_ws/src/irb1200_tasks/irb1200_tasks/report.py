@@ -26,8 +26,10 @@ from irb1200_control.nodes.common import (
     TRAJECTORY,
     stamp_tick,
 )
+from irb1200_control.payload import LOAD_KEYS
 from irb1200_description import params as params_mod
 from irb1200_description.kinematics import Kinematics, rotation_error
+from irb1200_description.load import INERTIA_KEYS, Load
 
 from . import bag as bag_mod
 
@@ -274,9 +276,11 @@ def metrics(run: Run) -> dict:
                 "position_error_mm": round(1000 * float(np.linalg.norm(T[:3, 3] - goal[:3, 3])), 4),
                 "angle_error_deg": round(math.degrees(rotation_error(T[:3, :3], goal[:3, :3])), 4),
             }
-    estimates = [s for s in run.statuses if s.get("task") == "estimate_payload" and "mass" in s]
+    estimates = [s for s in run.statuses if s.get("task") in ("estimate_payload", "identify_load") and "mass" in s]
     if estimates:
         out["payload"] = {"mass": estimates[-1]["mass"], "mass_std": estimates[-1]["mass_std"]}
+        if estimates[-1].get("load"):
+            out["load"] = {"identified": estimates[-1]["load"], "condition": estimates[-1].get("condition")}
     polish = polish_metrics(run)
     if polish is not None:
         out["polish"] = polish
@@ -288,12 +292,32 @@ def metrics(run: Run) -> dict:
     return out
 
 
-def write_report(bag: Path, out_dir: Path, result=None) -> dict:
+def load_comparison(identified: dict, truth: Load) -> dict:
+    """The identified load data against the truth: the truth's values and the errors in mass
+    (%), each COM coordinate (mm) and each principal moment (%, ascending)."""
+    found = Load.from_values(identified["mass"], [identified[k] for k in ("com_x", "com_y", "com_z")],
+                             [identified[k] for k in INERTIA_KEYS])
+    moments, true_moments = found.principal_moments(), truth.principal_moments()
+    return {
+        "truth": dict(zip(LOAD_KEYS, [truth.mass, *truth.com.tolist(), *truth.inertia_values()], strict=True)),
+        "mass_error_pct": round(100 * (found.mass - truth.mass) / truth.mass, 4),
+        "com_error_mm": [round(1000 * float(e), 4) for e in found.com - truth.com],
+        "principal_moments": [round(float(m), 8) for m in moments],
+        "true_principal_moments": [round(float(m), 8) for m in true_moments],
+        "moment_error_pct": [round(100 * float(e), 3) for e in (moments - true_moments) / true_moments],
+    }
+
+
+def write_report(bag: Path, out_dir: Path, result=None, truth: Load | None = None) -> dict:
+    """metrics.json, the figures and the page; `truth` (the plant's load, which the bag does not
+    hold) is set beside the identified load when given."""
     from . import plots, report_page
 
     out_dir.mkdir(parents=True, exist_ok=True)
     run_data = load_run(bag)
     data = metrics(run_data)
+    if truth is not None and "load" in data:
+        data["load"].update(load_comparison(data["load"]["identified"], truth))
     if result is not None:
         data.setdefault("mission", {})
         data["mission"].update(
@@ -302,7 +326,7 @@ def write_report(bag: Path, out_dir: Path, result=None) -> dict:
         if result.wall_time > 0:
             data["mission"]["real_time_factor"] = round(result.sim_time / result.wall_time, 3)
     (out_dir / "metrics.json").write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
-    figures = plots.write_plots(run_data, data, out_dir)
+    figures = plots.write_plots(run_data, data, out_dir, true_mass=None if truth is None else truth.mass)
     report_page.write_page(run_data, data, figures, out_dir, source=bag)
     return data
 

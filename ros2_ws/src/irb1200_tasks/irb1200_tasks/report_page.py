@@ -84,6 +84,22 @@ def payload_table(statuses: list[dict]) -> Table | None:
     return Table(["", "value"], rows, ["l", "l"])
 
 
+def load_table(metrics: dict) -> Table | None:
+    """Identified load data with standard errors, beside the truth (when the mission gave it)."""
+    load = metrics.get("load")
+    if not load:
+        return None
+    found, truth = load["identified"], load.get("truth") or {}
+    units = {"mass": ("kg", 1.0), "com": ("mm", 1000.0), "i": ("g m²", 1000.0)}
+    rows = []
+    for key in ("mass", "com_x", "com_y", "com_z", "ixx", "iyy", "izz", "ixy", "ixz", "iyz"):
+        unit, scale = units["mass" if key == "mass" else key[:3] if key.startswith("com") else "i"]
+        true_value = f"{_num(truth[key] * scale, 4)}" if key in truth else "not recorded"
+        rows.append([key, f"{_num(found[key] * scale, 4)} ± {_num(found.get(key + '_std', math.nan) * scale, 4)}",
+                     true_value, unit])
+    return Table(["parameter", "identified ± standard error", "truth", "unit"], rows, ["l", "r", "r", "l"])
+
+
 def clearance_table(metrics: dict) -> Table | None:
     c = metrics.get("clearance")
     if not c:
@@ -130,6 +146,7 @@ def tables(run, metrics: dict, source: str | None) -> list[tuple[str, Table]]:
     for title, table in (
         ("Grip", grip_table(metrics)),
         ("Payload estimate", payload_table(run.statuses)),
+        ("Load data (tool0; inertia about the COM)", load_table(metrics)),
         ("Clearance outside the planned contacts (every recorded tick)", clearance_table(metrics)),
     ):
         if table is not None:

@@ -17,11 +17,12 @@ from dataclasses import dataclass, field
 import numpy as np
 from irb1200_control.laws import LAWS, Gains
 from irb1200_description import trajectory as tr
+from irb1200_description.load import Load
 from irb1200_description.scene import Collision
 
 from .planning import PlanError, Planner
 
-TASKS = ("pick", "estimate_payload", "laser", "polish", "home", "move", "mission")
+TASKS = ("pick", "estimate_payload", "identify_load", "laser", "polish", "home", "move", "mission")
 COMMANDS = ("abort",)
 MAX_GOAL_LENGTH = 4096
 # option name -> (type, lower bound, upper bound) for numbers
@@ -157,6 +158,8 @@ class Observation:
     q: np.ndarray
     holding: bool = False
     payload: tuple[float, float] | None = None  # the last estimate: mass, standard error (kg)
+    load: Load | None = None  # the last estimate's load data (the grip's shape after a mass estimate)
+    load_status: dict | None = None  # its values and standard errors, as the estimator gave them
 
 
 @dataclass
@@ -164,7 +167,7 @@ class Move:
     label: str  # task segment name, e.g. "pick", "laser/stroke"
     traj: tr.JointTrajectory
     gains: Gains
-    payload_mass: float  # what the controller's model carries during the segment
+    payload: Load | None  # what the controller's model carries during the segment (None: nothing)
     clearance: float = math.inf  # m: the planned path's smallest distance outside the planned contacts
     closest: tuple[str, str] | None = None  # the pair at that distance
     allowed: tuple = ()  # the planned contacts: pairs of body names
@@ -216,7 +219,9 @@ class Context:
         # always identifies the payload, then carries the estimate unless told otherwise
         self.payload_choice = goal.options.get("payload", "estimate")
         known = self.payload_choice if isinstance(self.payload_choice, float) else 0.0
-        self.payload_mass = 0.0 if goal.task == "mission" else known
+        self.payload_params = planner.robot.params.payload
+        self.payload = self.payload_params.load(known) if known > 0.0 and goal.task != "mission" else None
+        self.identification_condition = math.nan  # of the load identification's motion, once planned
         p = planner.robot.params
         self.rate_gains = p.tasks["rate_gain"]
         self.polish_force = float(p.tasks["polish"]["force"])
@@ -235,7 +240,8 @@ class Context:
             self._plans[key] = getattr(self.planner, method)(self.q_ref.copy(), *args)
         return self._plans[key]
 
-    def move(self, label: str, traj: tr.JointTrajectory, task: str, law: str | None = None, allowed=()) -> Move:
+    def move(self, label: str, traj: tr.JointTrajectory, task: str, law: str | None = None, allowed=(),
+             torque_joints: int | None = None) -> Move:
         """The segment, checked for collisions along its whole path: only the `allowed`
         contacts (pairs of names) may happen (PlanError names the pair and the time)."""
         key = (label, id(traj), self.holding, self.workpiece.tobytes(), tuple(allowed))
@@ -249,7 +255,18 @@ class Context:
         check = self._checks[key]
         self.q_ref = traj.q[-1].copy()
         gains = self.gains(task) if law is None else self.gains(task).with_(law=law)
-        return Move(label, traj, gains, self.payload_mass, check.clearance, check.closest, tuple(map(tuple, allowed)))
+        if torque_joints is not None:
+            gains = gains.with_(torque_joints=torque_joints)
+        return Move(label, traj, gains, self.payload, check.clearance, check.closest, tuple(map(tuple, allowed)))
+
+    def carry(self, estimate: Load) -> None:
+        """What later segments carry, by the goal's payload choice: the estimate, nothing, or
+        the named mass on the grip's shape."""
+        choice = self.payload_choice
+        if choice == "estimate":
+            self.payload = estimate
+        else:
+            self.payload = None if choice == "none" else self.payload_params.load(choice)
 
     def grip(self, close: bool) -> Grip:
         """The gripper action; what the plan assumes from here on (a release leaves the
@@ -288,15 +305,32 @@ def pick(ctx: Context, obs: Observation) -> Task:
     return obs
 
 
-def estimate_payload(ctx: Context, obs: Observation) -> Task:
+def estimate_payload(ctx: Context, obs: Observation, label: str = "estimate_payload/excitation") -> Task:
     """Identification motion under computed torque (the controller's model as it stands),
-    then the estimator's answer; later segments carry the identified payload."""
+    then the estimator's mass (on the grip's COM and shape); later segments carry it."""
     excitation = ctx.plan("excitation")
-    obs = yield ctx.move("estimate_payload/excitation", excitation, "estimate_payload", law="torque")
+    obs = yield ctx.move(label, excitation, "estimate_payload", law="torque")
     obs = yield AwaitEstimate(obs.tick - 1)
-    mass, _ = obs.payload
-    choice = ctx.payload_choice
-    ctx.payload_mass = mass if choice == "estimate" else (0.0 if choice == "none" else choice)
+    ctx.carry(ctx.payload_params.load(obs.payload[0]))
+    return obs
+
+
+def identify_load(ctx: Context, obs: Observation) -> Task:
+    """The whole load, as ABB's LoadIdentify: the mass first (the wrist position-driven, so
+    that the unknown load cannot throw it about), then, carrying that mass on the grip's shape,
+    the identification motion (Planner.identification) with all six joints under computed
+    torque, and the estimator's ten parameters; later segments carry the identified load."""
+    obs = yield from estimate_payload(ctx, obs, "identify_load/mass")
+    mass_only = ctx.payload_params.load(obs.payload[0])
+    obs = yield ctx.move("identify_load/approach", ctx.plan("identification_pose"), "identify_load")
+    traj, condition = ctx.plan("identification")
+    ctx.identification_condition = condition
+    chosen, ctx.payload = ctx.payload, mass_only
+    move = ctx.move("identify_load/excitation", traj, "identify_load", law="torque", torque_joints=6)
+    ctx.payload = chosen
+    obs = yield move
+    obs = yield AwaitEstimate(obs.tick - 1)
+    ctx.carry(obs.load)
     return obs
 
 
@@ -335,10 +369,11 @@ def move(ctx: Context, obs: Observation) -> Task:
     return obs
 
 
-MISSION = ("pick", "estimate_payload", "laser", "polish", "home")
+MISSION = ("pick", "identify_load", "laser", "polish", "home")
 TASK_FUNCTIONS = {
     "pick": pick,
     "estimate_payload": estimate_payload,
+    "identify_load": identify_load,
     "laser": laser,
     "polish": polish,
     "home": home,
@@ -360,8 +395,11 @@ def run_task(ctx: Context, obs: Observation) -> Task:
                 yield Report(name, "failed", str(err))
             raise
         extra = {}
-        if name == "estimate_payload":
+        if name in ("estimate_payload", "identify_load"):
             extra = {"mass": round(obs.payload[0], 6), "mass_std": round(obs.payload[1], 6)}
+        if name == "identify_load":
+            extra["load"] = obs.load_status or {}
+            extra["condition"] = round(ctx.identification_condition, 4)
         if len(names) > 1:
             yield Report(name, "succeeded", extra=extra)
     yield Report(ctx.goal.task, "succeeded", extra=extra if len(names) == 1 else {})
@@ -387,7 +425,10 @@ def dry_run(ctx: Context, obs: Observation) -> list[Move | Grip]:
                 holding = action.close
             if isinstance(action, Move | Grip):
                 actions.append(action)
-            payload = (0.0, 0.0) if isinstance(action, AwaitEstimate) else None
-            action = task.send(Observation(tick, q, holding, payload))
+            if isinstance(action, AwaitEstimate):  # stands in for any estimate: the nominal workpiece
+                nominal = ctx.payload_params.load()
+                action = task.send(Observation(tick, q, holding, (nominal.mass, 0.0), nominal))
+                continue
+            action = task.send(Observation(tick, q, holding))
     except StopIteration:
         return actions

@@ -32,6 +32,7 @@ FORCE_REFERENCE = "/joint_controller/force_reference"
 PAYLOAD_ESTIMATE = "/payload/estimate"
 PAYLOAD_MASS = "/payload/mass"
 PAYLOAD_STATUS = "/payload/status"
+PAYLOAD_INERTIA = "/payload/inertia"
 TASK_GOAL = "/task_goal"
 TASK_STATUS = "/task_status"
 ROBOT_DESCRIPTION = "/robot_description"
@@ -184,3 +185,27 @@ def declare(node, name: str, default, description: str):
     from rcl_interfaces.msg import ParameterDescriptor
 
     return node.declare_parameter(name, default, ParameterDescriptor(description=description)).value
+
+
+def trajectory_arrays(msg, joint_names: list[str], dt: float):
+    """(start tick, q, qd, qdd) of a JointTrajectory sampled one point per tick from
+    time_from_start 0 (ValueError naming what is wrong); None for an empty one (a stop)."""
+    import numpy as np
+
+    if not msg.points:
+        return None
+    if list(msg.joint_names) != joint_names:
+        raise ValueError(f"joint names {list(msg.joint_names)[:8]} are not {joint_names}")
+    n = len(msg.points)
+    t = np.array([pt.time_from_start.sec + 1e-9 * pt.time_from_start.nanosec for pt in msg.points])
+    if not np.allclose(t, np.arange(n) * dt, atol=1e-7):
+        raise ValueError("points must be one per control tick from time_from_start = 0")
+    try:
+        q = np.array([pt.positions for pt in msg.points], dtype=float)
+        qd = np.array([pt.velocities for pt in msg.points], dtype=float)
+        qdd = np.array([pt.accelerations for pt in msg.points], dtype=float)
+    except ValueError as err:
+        raise ValueError("every point needs positions, velocities and accelerations for all joints") from err
+    if q.shape != (n, len(joint_names)) or qd.shape != q.shape or qdd.shape != q.shape:
+        raise ValueError("every point needs positions, velocities and accelerations for all joints")
+    return stamp_tick(msg.header.stamp, round(dt * 1e9)), q, qd, qdd

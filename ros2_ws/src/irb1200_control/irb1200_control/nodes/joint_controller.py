@@ -8,6 +8,8 @@ An empty JointTrajectory stops the running segment, as joint_trajectory_controll
 one: the reference decelerates to rest under the same law from the tick being answered,
 then holds for `settle_time`. A stamped stop (the sequencer's abort) is at rest
 `abort_stop_time` after its stamp: one that arrives late brakes harder (over 2 ticks at least).
+The model's payload is `payload_mass`, `payload_com` and `payload_inertia` (set per segment by
+the sequencer, and by the estimator's latched /payload/inertia).
 """
 
 from __future__ import annotations
@@ -16,8 +18,9 @@ import array
 import math
 
 import numpy as np
-from geometry_msgs.msg import WrenchStamped
+from geometry_msgs.msg import InertiaStamped, WrenchStamped
 from irb1200_description import params as params_mod
+from irb1200_description.load import Load
 from irb1200_description.model import Robot
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
@@ -34,7 +37,7 @@ from irb1200_control.nodes.common import (
     FT_WRENCH,
     JOINT_COMMANDS,
     LATCHED_QOS,
-    PAYLOAD_ESTIMATE,
+    PAYLOAD_INERTIA,
     REFERENCE,
     STATE_QOS,
     TRAJECTORY,
@@ -43,6 +46,7 @@ from irb1200_control.nodes.common import (
     run_node,
     stamp_tick,
     tick_stamp,
+    trajectory_arrays,
 )
 from irb1200_control.nodes.intra import DDS, IntraProcess
 from irb1200_control.plant import EFFORT, POSITION, VELOCITY
@@ -78,7 +82,11 @@ class JointControllerNode(Node):
         defaults = Gains(force_reference=float(p.tasks["polish"]["force"]))
         for name in GAIN_NAMES:
             declare(self, name, getattr(defaults, name), GAIN_DESCRIPTIONS[name])
-        declare(self, "payload_mass", 0.0, "payload in the controller's model, kg (set by /payload/estimate too)")
+        workpiece = p.payload.load()
+        declare(self, "payload_mass", 0.0, "model payload, kg (0: none; also set by /payload/inertia)")
+        declare(self, "payload_com", workpiece.com.tolist(), "the model's payload COM in tool0, m")
+        declare(self, "payload_inertia", workpiece.inertia_values(),
+                "the model's payload inertia about its COM, tool0 axes: ixx iyy izz ixy ixz iyz, kg m^2")
         estimator = declare(self, "velocity_estimator", "observer", "observer | lowpass (report eq. 27)")
         bandwidth = declare(self, "estimator_bandwidth", 150.0, "observer omega or low-pass 1/tau, rad/s")
         self.gains = self.read_gains()
@@ -102,7 +110,7 @@ class JointControllerNode(Node):
         self.reference_msg = JointState(name=self.joint_names)
         bus.create_subscription(self, JointState, ENCODER_STATES, self.on_state, STATE_QOS)
         self.create_subscription(JointTrajectory, TRAJECTORY, self.on_trajectory, EVENT_QOS)
-        self.create_subscription(WrenchStamped, PAYLOAD_ESTIMATE, self.on_payload, LATCHED_QOS)
+        self.create_subscription(InertiaStamped, PAYLOAD_INERTIA, self.on_payload, LATCHED_QOS)
         # the F/T reading matters to the hybrid law only: through DDS it is taken as CDR bytes
         # and decoded when the law asks for it (WrenchStamped's five nested messages cost
         # more to build every tick than the reading is worth outside polishing)
@@ -138,9 +146,17 @@ class JointControllerNode(Node):
         mass = float(values.get("payload_mass", self.robot.payload_mass))
         if not (np.isfinite(mass) and 0.0 <= mass <= 50.0):
             return SetParametersResult(successful=False, reason=f"payload_mass {mass} is not in [0, 50] kg")
-        self.gains = gains
+        load = None
         if mass > 0.0:
-            self.robot.attach_payload(mass)
+            com = values.get("payload_com", self.get_parameter("payload_com").value)
+            inertia = values.get("payload_inertia", self.get_parameter("payload_inertia").value)
+            try:
+                load = Load.from_values(mass, com, inertia).checked()
+            except (TypeError, ValueError) as err:  # LoadError is a ValueError
+                return SetParametersResult(successful=False, reason=f"payload: {err}")
+        self.gains = gains
+        if load is not None:
+            self.robot.attach_load(load)
         else:
             self.robot.detach_payload()
         return SetParametersResult(successful=True)
@@ -194,33 +210,23 @@ class JointControllerNode(Node):
         if self.held_latest and ref.covers(self.latest_tick):
             self.answer()  # the plant is paused at the latest tick, waiting for this
 
-    def on_payload(self, msg: WrenchStamped) -> None:
-        f = msg.wrench.force
-        mass = float(np.linalg.norm([f.x, f.y, f.z]) / np.linalg.norm(self.robot.params.robot.gravity))
-        result = self.set_parameters([Parameter("payload_mass", Parameter.Type.DOUBLE, mass)])[0]
+    def on_payload(self, msg: InertiaStamped) -> None:
+        i = msg.inertia
+        values = [
+            Parameter("payload_mass", Parameter.Type.DOUBLE, float(i.m)),
+            Parameter("payload_com", Parameter.Type.DOUBLE_ARRAY, [float(i.com.x), float(i.com.y), float(i.com.z)]),
+            Parameter("payload_inertia", Parameter.Type.DOUBLE_ARRAY,
+                      [float(v) for v in (i.ixx, i.iyy, i.izz, i.ixy, i.ixz, i.iyz)]),
+        ]
+        result = self.set_parameters_atomically(values)
         if result.successful:
-            self.get_logger().info(f"controller model now carries a {mass:.4f} kg payload")
+            self.get_logger().info(f"controller model now carries the identified {i.m:.4f} kg payload")
         else:
             self.get_logger().error(f"ignoring payload estimate: {result.reason}")
 
     def to_reference(self, msg: JointTrajectory) -> Reference | None:
-        if not msg.points:
-            return None
-        if list(msg.joint_names) != self.joint_names:
-            raise ValueError(f"joint names {list(msg.joint_names)[:8]} are not {self.joint_names}")
-        n = len(msg.points)
-        t = np.array([pt.time_from_start.sec + 1e-9 * pt.time_from_start.nanosec for pt in msg.points])
-        if not np.allclose(t, np.arange(n) * self.core.dt, atol=1e-7):
-            raise ValueError("points must be one per control tick from time_from_start = 0")
-        try:
-            q = np.array([pt.positions for pt in msg.points], dtype=float)
-            qd = np.array([pt.velocities for pt in msg.points], dtype=float)
-            qdd = np.array([pt.accelerations for pt in msg.points], dtype=float)
-        except ValueError as err:
-            raise ValueError("every point needs positions, velocities and accelerations for all joints") from err
-        if q.shape != (n, self.core.n) or qd.shape != q.shape or qdd.shape != q.shape:
-            raise ValueError("every point needs positions, velocities and accelerations for all joints")
-        return Reference(stamp_tick(msg.header.stamp, self.dt_ns), q, qd, qdd, self.gains)
+        arrays = trajectory_arrays(msg, self.joint_names, self.core.dt)
+        return None if arrays is None else Reference(*arrays, self.gains)
 
     # -- output --------------------------------------------------------------------
     def answer(self) -> None:

@@ -1,11 +1,14 @@
 """payload_estimator: identifies the gripped payload from encoder angles and applied torques.
 
 It buffers /encoder/joint_states and /joint_commands by tick. When the sequencer announces
-an identification segment on /task_status ({"segment": "estimate_payload/excitation",
-"stamp": start, "samples": N}), it waits for those N ticks, solves the least squares and
-publishes /payload/mass, /payload/estimate (the payload's gravity wrench at tool0 at the
-last sample) and /payload/status (mass, standard error, samples), all latched. It never
-reads the plant's `payload_mass`.
+an identification segment on /task_status ({"segment": ..., "stamp": start, "samples": N}),
+it waits for those N ticks and solves the least squares: the mass (segments
+"estimate_payload/excitation" and "identify_load/mass": the grip's COM and shape known), or
+all ten inertial parameters ("identify_load/excitation", against the reference the controller
+tracked, taken from its /joint_controller/joint_trajectory). It publishes /payload/mass,
+/payload/estimate (the payload's gravity wrench at tool0 at the last sample), /payload/inertia
+(geometry_msgs/InertiaStamped in tool0: mass, COM, inertia about the COM) and /payload/status
+(the values with their standard errors), all latched. It never reads the plant's load.
 """
 
 from __future__ import annotations
@@ -15,12 +18,14 @@ from collections import deque
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
-from geometry_msgs.msg import WrenchStamped
+from geometry_msgs.msg import InertiaStamped, WrenchStamped
 from irb1200_description import params as params_mod
+from irb1200_description.load import Load
 from irb1200_description.model import Robot
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
+from trajectory_msgs.msg import JointTrajectory
 
 from irb1200_control.nodes.common import (
     ENCODER_STATES,
@@ -28,19 +33,23 @@ from irb1200_control.nodes.common import (
     JOINT_COMMANDS,
     LATCHED_QOS,
     PAYLOAD_ESTIMATE,
+    PAYLOAD_INERTIA,
     PAYLOAD_MASS,
     PAYLOAD_STATUS,
     STATE_QOS,
     TASK_STATUS,
+    TRAJECTORY,
     declare,
     default_to_sim_time,
     run_node,
     stamp_tick,
+    trajectory_arrays,
 )
 from irb1200_control.nodes.intra import DDS, IntraProcess
-from irb1200_control.payload import EstimationError, PayloadEstimator
+from irb1200_control.payload import LOAD_KEYS, EstimationError, LoadIdentifier, PayloadEstimator
 
-EXCITATION_SEGMENT = "estimate_payload/excitation"
+# identification segment -> what it identifies
+SEGMENTS = {"estimate_payload/excitation": "mass", "identify_load/mass": "mass", "identify_load/excitation": "load"}
 
 
 class PayloadEstimatorNode(Node):
@@ -58,8 +67,13 @@ class PayloadEstimatorNode(Node):
         self.batch_period = declare(
             self, "batch_period", 0.005, "s between batches of input when run alone (0: each message as it comes)"
         )
+        load_window = declare(self, "load_window", 101, "load identification: tracking-error smoothing window")
+        row_window = declare(self, "load_row_window", 401, "load identification: the rows' low-pass window")
+        decimate = declare(self, "load_decimate", 10, "load identification: keep every Nth filtered row")
         self.robot = Robot(p)
         self.estimator = PayloadEstimator(self.robot, 1.0 / rate, model, smoother, window, tau)
+        self.identifier = LoadIdentifier(self.robot, 1.0 / rate, load_window, row_window, decimate)
+        self.payload_params = p.payload
         self.dt_ns = round(1e9 / rate)
         self.joint_names = list(p.robot.joint_names)
         self.gravity = p.robot.gravity
@@ -67,6 +81,10 @@ class PayloadEstimatorNode(Node):
         self.mass_pub = self.create_publisher(Float64, PAYLOAD_MASS, LATCHED_QOS)
         self.wrench_pub = self.create_publisher(WrenchStamped, PAYLOAD_ESTIMATE, LATCHED_QOS)
         self.status_pub = self.create_publisher(DiagnosticStatus, PAYLOAD_STATUS, LATCHED_QOS)
+        self.inertia_pub = self.create_publisher(InertiaStamped, PAYLOAD_INERTIA, LATCHED_QOS)
+        self.create_subscription(JointTrajectory, TRAJECTORY, self.on_trajectory, EVENT_QOS)
+        self.references: deque = deque(maxlen=4)  # (start tick, q, qd, qdd) of the latest segments
+        self.kind = "mass"
         bus.create_subscription(self, JointState, ENCODER_STATES, self.on_state, STATE_QOS)
         bus.create_subscription(self, JointState, JOINT_COMMANDS, self.on_command, STATE_QOS)
         self.create_subscription(String, TASK_STATUS, self.on_task_status, EVENT_QOS)
@@ -84,12 +102,29 @@ class PayloadEstimatorNode(Node):
             status = json.loads(msg.data)
         except ValueError:
             return
-        if status.get("segment") == EXCITATION_SEGMENT and status.get("state") == "running":
+        if status.get("segment") in SEGMENTS and status.get("state") == "running":
+            self.kind = SEGMENTS[status["segment"]]
             start = round(float(status["stamp"]) * 1e9 / self.dt_ns)
             self.window = (start, start + int(status["samples"]) - 1)
             self.q = {t: v for t, v in self.recent_q if self.in_window(t)}
             self.cmd = {t: v for t, v in self.recent_cmd if self.in_window(t)}
             self.get_logger().info(f"collecting ticks {self.window[0]}..{self.window[1]}")
+
+    def on_trajectory(self, msg: JointTrajectory) -> None:
+        try:
+            arrays = trajectory_arrays(msg, self.joint_names, self.estimator.dt)
+        except ValueError:
+            return  # the controller says why it refused it
+        if arrays is not None:
+            self.references.append(arrays)
+
+    def reference(self, first: int, last: int):
+        """The tracked reference's (q, qd, qdd) over ticks first..last (EstimationError if none covers them)."""
+        for start, q, qd, qdd in reversed(self.references):
+            if start <= first and last - start < len(q):
+                window = slice(first - start, last - start + 1)
+                return q[window], qd[window], qdd[window]
+        raise EstimationError(f"no reference trajectory covers ticks {first}..{last}")
 
     def in_window(self, tick: int) -> bool:
         return self.window is not None and self.window[0] <= tick <= self.window[1]
@@ -123,30 +158,53 @@ class PayloadEstimatorNode(Node):
         effort = np.array([self.cmd[t] for t in ticks], dtype=float)
         driven = np.isfinite(effort).all(axis=0)
         try:
-            est = self.estimator.estimate(q, effort, driven, self.samples or None)
+            if self.kind == "load":
+                found = self.identifier.identify(q, effort, driven, self.reference(first, last))
+                load, std, samples = found.load, dict(zip(LOAD_KEYS, found.load_std, strict=True)), found.samples
+                extra = {"projected": str(found.projected).lower(),
+                         "residual_rms": ",".join(f"{r:.6f}" for r in found.residual_rms)}
+            else:
+                est = self.estimator.estimate(q, effort, driven, self.samples or None)
+                # the grip's nominal shape, scaled with the mass found
+                load = Load(est.mass, est.com_in_tool, est.mass * self.payload_params.inertia_per_kg())
+                std, samples = {"mass": est.mass_std}, est.samples
+                extra = {"rows": str(est.rows), "residual_rms": f"{est.residual_rms:.6f}"}
         except EstimationError as err:
             self.publish_status(DiagnosticStatus.ERROR, f"no estimate: {err}", {})
             return
-        self.mass_pub.publish(Float64(data=est.mass))
+        self.publish_load(load, q[-1])
+        values = {"model": self.kind}
+        for key, value in zip(LOAD_KEYS, [load.mass, *load.com, *load.inertia_values()], strict=True):
+            values[key] = f"{value:.9g}"
+            if key in std:
+                values[f"{key}_std"] = f"{std[key]:.3g}"
+        values.update({"samples": str(samples), **extra, "tick": str(last)})
+        com_mm = ", ".join(f"{1000 * c:.2f}" for c in load.com)
+        message = f"{load.mass:.4f} +- {std['mass']:.4f} kg"
+        if self.kind == "load":
+            message += f", COM ({com_mm}) mm, principal moments {np.round(load.principal_moments(), 6).tolist()} kg m^2"
+        self.publish_status(DiagnosticStatus.OK, message, values)
+        self.get_logger().info(f"payload {message} from {samples} samples")
+
+    def publish_load(self, load: Load, q_last: np.ndarray) -> None:
+        self.mass_pub.publish(Float64(data=load.mass))
         wrench = WrenchStamped()
         wrench.header.stamp = self.stamp
         wrench.header.frame_id = "tool0"
-        R = self.robot.kin.fkine(q[-1])[:3, :3]
-        force = R.T @ (est.mass * self.gravity)  # the payload's weight, in tool axes
-        torque = np.cross(est.com_in_tool, force)
+        R = self.robot.kin.fkine(q_last)[:3, :3]
+        force = R.T @ (load.mass * self.gravity)  # the payload's weight, in tool axes
+        torque = np.cross(load.com, force)
         wrench.wrench.force.x, wrench.wrench.force.y, wrench.wrench.force.z = force.tolist()
         wrench.wrench.torque.x, wrench.wrench.torque.y, wrench.wrench.torque.z = torque.tolist()
         self.wrench_pub.publish(wrench)
-        values = {
-            "mass": f"{est.mass:.6f}",
-            "mass_std": f"{est.mass_std:.6f}",
-            "samples": str(est.samples),
-            "rows": str(est.rows),
-            "residual_rms": f"{est.residual_rms:.6f}",
-            "tick": str(last),
-        }
-        self.publish_status(DiagnosticStatus.OK, f"{est.mass:.4f} +- {est.mass_std:.4f} kg", values)
-        self.get_logger().info(f"payload {est.mass:.4f} +- {est.mass_std:.4f} kg from {est.samples} samples")
+        inertia = InertiaStamped()
+        inertia.header.stamp = self.stamp
+        inertia.header.frame_id = "tool0"
+        inertia.inertia.m = load.mass
+        inertia.inertia.com.x, inertia.inertia.com.y, inertia.inertia.com.z = load.com.tolist()
+        i = inertia.inertia
+        i.ixx, i.iyy, i.izz, i.ixy, i.ixz, i.iyz = load.inertia_values()
+        self.inertia_pub.publish(inertia)
 
     def publish_status(self, level, message: str, values: dict) -> None:
         status = DiagnosticStatus(level=level, name="payload_estimator", message=message)

@@ -43,7 +43,9 @@ from irb1200_control.nodes.common import (
     tick_stamp,
 )
 from irb1200_control.nodes.intra import DDS, IntraProcess
+from irb1200_control.payload import LOAD_KEYS
 from irb1200_description import params as params_mod
+from irb1200_description.load import INERTIA_KEYS, Load
 from irb1200_description.model import Robot
 from irb1200_description.scene import pair_name
 from rclpy.clock import Clock, ClockType
@@ -69,6 +71,9 @@ from irb1200_tasks.tasks import (
     parse_goal,
     run_task,
 )
+
+# the estimate's values the task reports: load data and their standard errors
+LOAD_VALUE_KEYS = LOAD_KEYS + tuple(f"{k}_std" for k in LOAD_KEYS)
 
 
 def guarded(callback):
@@ -147,6 +152,8 @@ class TaskSequencer(Node):
         self.holding = False
         self.gripper_closed = False
         self.payload: tuple[float, float] | None = None
+        self.load: Load | None = None  # the estimate's load data
+        self.load_status: dict | None = None  # its values and standard errors
         self.payload_tick = -1  # last tick of the batch behind self.payload
         # where tool0 would grip the workpiece while it is not held (moved by a release)
         self.workpiece = self.planner.scene.desk_grip_pose(p)
@@ -193,6 +200,13 @@ class TaskSequencer(Node):
                 self.finish(f"payload estimator: {msg.message}")
             return
         self.payload = (float(values["mass"]), float(values["mass_std"]))
+        try:
+            self.load = Load.from_values(
+                float(values["mass"]), [float(values[k]) for k in ("com_x", "com_y", "com_z")],
+                [float(values[k]) for k in INERTIA_KEYS])
+        except (KeyError, ValueError):
+            self.load = None  # an estimator that gives the mass only
+        self.load_status = {k: float(v) for k, v in values.items() if k in LOAD_VALUE_KEYS}
         self.payload_tick = int(values["tick"])
         if self.waiting and self.waiting[0] == "estimate" and self.payload_tick == self.waiting[1]:
             self.advance()
@@ -239,7 +253,7 @@ class TaskSequencer(Node):
         self.step(None)
 
     def observation(self) -> Observation:
-        return Observation(self.tick, self.position, self.holding, self.payload)
+        return Observation(self.tick, self.position, self.holding, self.payload, self.load, self.load_status)
 
     def advance(self) -> None:
         self.waiting = None
@@ -304,7 +318,11 @@ class TaskSequencer(Node):
         if not self.params.services_are_ready():
             return  # the watchdog tries again
         values = [Parameter(name, value=getattr(move.gains, name)) for name in GAIN_NAMES]
-        values.append(Parameter("payload_mass", value=float(move.payload_mass)))
+        load = move.payload
+        values.append(Parameter("payload_mass", value=0.0 if load is None else float(load.mass)))
+        if load is not None:
+            values.append(Parameter("payload_com", value=[float(c) for c in load.com]))
+            values.append(Parameter("payload_inertia", value=load.inertia_values()))
         future = self.params.set_parameters(values)
         self.gains_request = (future, time.monotonic())
         future.add_done_callback(lambda f: self.on_gains_set(f, move))
