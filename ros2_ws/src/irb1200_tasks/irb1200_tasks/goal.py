@@ -79,7 +79,7 @@ def run(args) -> int:
 
 def add_commands(commands) -> None:
     parser = commands.add_parser("goal", help="send a goal on /task_goal and follow /task_status to its end")
-    parser.add_argument("goal", help="a task name (pick, estimate_payload, laser, polish, home, mission, abort) "
-                        "or a JSON object")
+    parser.add_argument("goal", help="a task name (pick, estimate_payload, identify_load, laser, polish, home, "
+                        "mission, abort) or a JSON object")
     parser.add_argument("--timeout", type=float, default=300.0, help="give up after this many wall seconds")
     parser.set_defaults(func=run)
