@@ -7,6 +7,7 @@ grip's nominal COM and shape, as after the mission's mass estimate."""
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -238,3 +239,45 @@ def test_the_gripped_workpiece_is_the_plants_load(robot):
     assert np.allclose(plant_robot.model.inertias[6].toDynamicParameters() - body6, expected, atol=1e-15)
     with pytest.raises(LoadError, match="triangle"):
         Gripper(Robot(), Load(1.0, np.zeros(3), np.diag([0.1, 0.1, 0.3])))
+
+
+# -- the task ------------------------------------------------------------------------------
+@pytest.mark.parametrize("choice", ["estimate", "none", 3.0])
+def test_identify_load_measures_the_mass_first_then_drives_all_six_joints_carrying_it(robot, choice):
+    from irb1200_tasks.tasks import Context, Move, Observation, parse_goal, run_task
+
+    planner = Planner(robot)
+    q_lift = planner.lift(robot.ikine(planner.poses["pick"])).q[-1]
+    goal = parse_goal(json.dumps({"task": "identify_load", "payload": choice}))
+    ctx = Context(planner, goal, q_lift, holding=True)
+    task = run_task(ctx, Observation(0, q_lift, True))
+    whole = named_load(robot, "products")  # stand-ins for what the estimator gives: 2.1 kg, then this
+    moves, action, estimates = [], next(task), 0
+    try:
+        while True:
+            if isinstance(action, Move):
+                moves.append(action)
+                obs = Observation(0, action.traj.q[-1], True)
+            elif type(action).__name__ == "AwaitEstimate":
+                estimates += 1
+                obs = Observation(0, moves[-1].traj.q[-1], True, (2.1, 0.002) if estimates == 1 else (3.0, 0.003),
+                                  None if estimates == 1 else whole)
+            else:
+                obs = Observation(0, moves[-1].traj.q[-1] if moves else q_lift, True)
+            action = task.send(obs)
+    except StopIteration:
+        pass
+    labels = [m.label for m in moves]
+    assert labels == ["identify_load/mass", "identify_load/approach", "identify_load/excitation"]
+    mass_move, _, excitation = moves
+    assert mass_move.gains.law == "torque" and mass_move.gains.torque_joints == 3  # the wrist position-driven
+    assert excitation.gains.law == "torque" and excitation.gains.torque_joints == 6
+    # the excitation carries the mass just found, on the grip's nominal COM and shape, whatever the choice
+    assert excitation.payload.mass == 2.1 and np.array_equal(excitation.payload.com, robot.params.payload.com_in_tool)
+    # afterwards: the whole load, nothing, or the mass named
+    if choice == "estimate":
+        assert ctx.payload is whole
+    elif choice == "none":
+        assert ctx.payload is None
+    else:
+        assert ctx.payload.mass == 3.0 and np.array_equal(ctx.payload.com, robot.params.payload.com_in_tool)
