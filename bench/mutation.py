@@ -78,6 +78,28 @@ FAULTS = [
     ("irb1200_tasks/irb1200_tasks/tasks.py", 'allowed=[("gripper", "workpiece")]', "allowed=[]"),
     ("irb1200_tasks/irb1200_tasks/planning.py", 'T[:3, 3] += float(cfg["retract"]) * normal(0.0)',
      'T[:3, 3] -= float(cfg["retract"]) * normal(0.0)'),
+    # the full load identification
+    ("irb1200_description/irb1200_description/load.py", "    if c > a + b:\n", "    if c > a + b + a:\n"),
+    ("irb1200_description/irb1200_description/load.py", "    if moments[0] <= 0.0:\n", "    if moments[0] < -1.0:\n"),
+    ("irb1200_description/irb1200_description/load.py", "J[:3, :3] = 0.5 * np.trace(I_o) * np.eye(3) - I_o",
+     "J[:3, :3] = np.trace(I_o) * np.eye(3) - I_o"),
+    ("irb1200_control/irb1200_control/payload.py", "qs, qd, qdd = ref[0] + e, ref[1] + ed, ref[2] + edd",
+     "qs, qd, qdd = ref[0] + e, ref[1] + ed, ref[2]"),
+    ("irb1200_control/irb1200_control/payload.py", "            weights = 1.0 / np.maximum(rms, 1e-9)\n",
+     "            weights = np.ones_like(rms)\n"),
+    ("irb1200_control/irb1200_control/payload.py", "        if projected:\n            theta = consistent",
+     "        if False:\n            theta = consistent"),
+    ("irb1200_control/irb1200_control/payload.py", "A, b = A[keep][:, driven], b[keep][:, driven]",
+     "A, b = A[keep], b[keep]"),
+    ("irb1200_control/irb1200_control/payload.py", "if trial < cost:", "if trial > cost:"),
+    ("irb1200_tasks/irb1200_tasks/planning.py", "            if best is None or cond < best[0]:",
+     "            if best is None or cond > best[0]:"),
+    ("irb1200_tasks/irb1200_tasks/planning.py", "traj.qdd[:, j] += 3.0 * a * w * w * s * (2.0 * c * c - s * s)",
+     "traj.qdd[:, j] += 3.0 * a * w * w * s * (c * c - s * s)"),
+    ("irb1200_tasks/irb1200_tasks/planning.py", "            turned[5] += turn\n", "            turned[4] += turn\n"),
+    ("irb1200_tasks/irb1200_tasks/tasks.py", 'law="torque", torque_joints=6)', 'law="torque")'),
+    ("irb1200_control/irb1200_control/plant.py", "                self.robot.attach_load(self.load)\n",
+     "                self.robot.attach_payload(self.load.mass)\n"),
 ]
 
 

@@ -145,7 +145,7 @@ tasks:
   settle_time: 0.1          # s, hold at a segment's end before checking the pose
   abort_stop_time: 0.008    # s: an abort's reference is at rest this long after the abort was issued, then holds settle_time
   grip_tolerance: {position: 0.001, angle_deg: 0.5}   # tool vs g_pick before closing
-  rate_gain: {pick: 60.0, laser: 100.0, polish: 60.0, home: 60.0}   # joint rate law k per task (the report's)
+  rate_gain: {pick: 60.0, identify_load: 60.0, laser: 100.0, polish: 60.0, home: 60.0}   # joint rate law k per task (the report's; identify_load: its approach)
   excitation:               # payload identification motion: [joint, amplitude rad, half-periods]
     duration: 3.0
     joints: [[2, 0.25, 1], [3, 0.30, 2], [5, 0.60, 3]]   # the workpiece rises off the desk
