@@ -187,7 +187,49 @@ def test_the_consistent_solve_keeps_a_rigid_body_where_least_squares_breaks_it(r
     fixed = consistent_least_squares(A, b, plain)
     assert np.linalg.eigvalsh(pseudo_inertia(fixed))[0] > 0.0
     cost = lambda th: float(np.sum((A @ th - b) ** 2))  # noqa: E731
-    assert cost(plain) <= cost(fixed) <= cost(theta_true) * 1.0001
+    # its start: the plain solution's pseudo-inertia with the negative eigenvalue clipped
+    w, V = np.linalg.eigh(pseudo_inertia(plain))
+    start = theta_of((V * np.maximum(w, 1e-6 * w.max())) @ V.T)
+    # no consistent body fits better than the plain least squares; the truth is one consistent
+    # body, so the constrained optimum fits at least as well; and the solve improves on its start
+    assert cost(plain) <= cost(fixed) <= cost(theta_true)
+    assert cost(fixed) < cost(start)
+
+
+def test_a_point_mass_is_identified_through_the_consistent_solve(robot, identification):
+    """A load with (almost) no rotational inertia: the plain least squares finds a negative
+    moment within its noise, so the estimate is the constrained one, and still a body with the
+    point's mass and position."""
+    point = Load(2.0, np.array([0.0, 0.0, 0.06]), np.diag([1e-7, 1e-7, 1e-7]))
+    est = identify(robot, identification[2], point)
+    assert est.projected
+    assert consistency_error(est.load.mass, est.load.com, est.load.inertia) is None
+    assert abs(est.load.mass - point.mass) <= 0.005 * point.mass
+    assert np.abs(est.load.com - point.com).max() <= 0.001
+
+
+def test_rows_of_joints_not_torque_driven_are_left_out(robot, identification):
+    """A position-driven joint's command is an angle, not a torque: its rows must not enter.
+    Joint 6's column holding its angles, and marked not driven: the figures still hold."""
+    traj = identification[2]
+    truth = robot.params.payload.load()
+    plant = Plant(Robot(), DT)
+    plant.reset(traj.q[0])
+    plant.robot.attach_load(truth)
+    model = Robot()
+    model.attach_payload(truth.mass)
+    controller = JointController(model, DT)
+    controller.set_reference(Reference(0, traj.q, traj.qd, traj.qdd, Gains(law="torque", torque_joints=6)))
+    y, tau, driven = logged_closed_loop(plant, Quantizer(STEP), controller)
+    n = len(y)
+    tau[:, 5] = traj.q[:n, 5]
+    driven[5] = False
+    est = LoadIdentifier(Robot(), DT).identify(y, tau, driven, (traj.q[:n], traj.qd[:n], traj.qdd[:n]))
+    assert est.residual_rms[5] == 0.0  # no rows of joint 6
+    assert abs(est.load.mass - truth.mass) <= 0.005 * truth.mass
+    assert np.abs(est.load.com - truth.com).max() <= 0.001
+    moments, true_moments = est.load.principal_moments(), truth.principal_moments()
+    assert (np.abs(moments - true_moments) <= 0.10 * true_moments).all()
 
 
 @pytest.mark.parametrize(

@@ -309,7 +309,8 @@ def consistent_least_squares(A: np.ndarray, b: np.ndarray, theta0: np.ndarray, i
         M[rows, cols] = np.where(diagonal, np.exp(x), x)
         return theta_of(M @ M.T)
 
-    x = np.where(diagonal, np.log(L[rows, cols]), L[rows, cols])
+    x = L[rows, cols].copy()
+    x[diagonal] = np.log(x[diagonal])
     cost = np.sum((A @ theta_from(x) - b) ** 2)
     damping = 1e-3
     for _ in range(iterations):
