@@ -18,45 +18,32 @@ import time
 
 import numpy as np
 from irb1200_control.encoder import Quantizer
-from irb1200_control.laws import Gains, JointController, Reference
-from irb1200_control.loop import logged_closed_loop, run_closed_loop
+from irb1200_control.laws import Gains
+from irb1200_control.loop import carrying, logged_closed_loop, run_closed_loop
 from irb1200_control.payload import LoadIdentifier
-from irb1200_control.plant import Plant
+from irb1200_description import params as params_mod
 from irb1200_description.load import Load
 from irb1200_description.model import Robot
 from irb1200_tasks.planning import Planner
 
 GAINS = Gains(law="torque", torque_joints=6)
 STEP = math.radians(0.1)
-
-
-def closed_loop(traj, truth: Load, model: Load | None, on_tick=None):
-    robot = Robot()
-    dt = 1.0 / float(robot.params.tasks["rate"])
-    plant = Plant(robot, dt)
-    plant.reset(traj.q[0])
-    robot.attach_load(truth)
-    controller_robot = Robot()
-    if model is not None:
-        controller_robot.attach_load(model)
-    controller = JointController(controller_robot, dt)
-    controller.set_reference(Reference(0, traj.q, traj.qd, traj.qdd, GAINS))
-    return plant, controller, dt
+DT = 1.0 / float(params_mod.load().tasks["rate"])
 
 
 def identified(planner: Planner, truth: Load) -> Load:
     traj, _ = planner.identification(planner.identification_pose(np.zeros(6)).q[-1])
     mass_only = planner.robot.params.payload.load(truth.mass)
-    plant, controller, dt = closed_loop(traj, truth, mass_only)
+    plant, controller = carrying(traj, truth, mass_only, GAINS, DT)
     y, tau, driven = logged_closed_loop(plant, Quantizer(STEP), controller)
     n = len(y)
-    return LoadIdentifier(Robot(), dt).identify(y, tau, driven, (traj.q[:n], traj.qd[:n], traj.qdd[:n])).load
+    return LoadIdentifier(Robot(), DT).identify(y, tau, driven, (traj.q[:n], traj.qd[:n], traj.qdd[:n])).load
 
 
 def stroke_rms(planner: Planner, truth: Load, model: Load | None) -> list[float]:
     q0 = planner.robot.ikine(planner.poses["laser"])
     stroke = planner.laser_strokes(q0)[0]
-    plant, controller, _ = closed_loop(stroke, truth, model)
+    plant, controller = carrying(stroke, truth, model, GAINS, DT)
     errors = []
     run_closed_loop(plant, Quantizer(STEP), controller,
                     lambda plant, y, cmd: errors.append(plant.q - stroke.q[plant.tick]))

@@ -38,7 +38,7 @@ from functools import partial
 import numpy as np
 from irb1200_control.encoder import Quantizer
 from irb1200_control.laws import Gains, JointController, Reference
-from irb1200_control.loop import logged_closed_loop, run_closed_loop
+from irb1200_control.loop import carrying, logged_closed_loop, run_closed_loop
 from irb1200_control.payload import SMOOTHERS, EstimationError, LoadIdentifier, PayloadEstimator, report_experiment
 from irb1200_control.plant import EFFORT, Gripper, Plant
 from irb1200_description.model import Robot
@@ -127,13 +127,8 @@ def load_rows(steps_deg, decimations) -> list[dict]:
     truth = robot.params.payload.load()
     rows = []
     for step in steps_deg:
-        plant = Plant(Robot(), dt)
-        plant.reset(traj.q[0])
-        plant.robot.attach_load(truth)
-        model = Robot()
-        model.attach_payload(truth.mass)
-        controller = JointController(model, dt)
-        controller.set_reference(Reference(0, traj.q, traj.qd, traj.qdd, Gains(law="torque", torque_joints=6)))
+        mass_only = robot.params.payload.load(truth.mass)
+        plant, controller = carrying(traj, truth, mass_only, Gains(law="torque", torque_joints=6), dt)
         y, tau, driven = logged_closed_loop(plant, Quantizer(math.radians(step)), controller)
         n = len(y)
         for decimate in decimations:

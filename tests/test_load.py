@@ -14,10 +14,9 @@ import numpy as np
 import pytest
 from conftest import DT, STEP
 from irb1200_control.encoder import Quantizer
-from irb1200_control.laws import Gains, JointController, Reference
-from irb1200_control.loop import logged_closed_loop
+from irb1200_control.laws import Gains
+from irb1200_control.loop import carrying, logged_closed_loop
 from irb1200_control.payload import EstimationError, LoadIdentifier, consistent_least_squares
-from irb1200_control.plant import Plant
 from irb1200_description.load import Load, LoadError, consistency_error, pseudo_inertia, theta_of
 from irb1200_description.model import Robot
 from irb1200_tasks.planning import Planner
@@ -134,14 +133,12 @@ def test_identification_is_the_best_conditioned_candidate(identification):
 
 
 # -- the estimate --------------------------------------------------------------------------
+ALL_SIX = Gains(law="torque", torque_joints=6)
+
+
 def identify(robot: Robot, traj, load: Load, step: float = STEP):
-    plant = Plant(Robot(), DT)
-    plant.reset(traj.q[0])
-    plant.robot.attach_load(load)
-    model = Robot()
-    model.attach_payload(load.mass)  # the mass estimate, on the grip's nominal COM and shape
-    controller = JointController(model, DT)
-    controller.set_reference(Reference(0, traj.q, traj.qd, traj.qdd, Gains(law="torque", torque_joints=6)))
+    # the controller carries the mass estimate, on the grip's nominal COM and shape
+    plant, controller = carrying(traj, load, robot.params.payload.load(load.mass), ALL_SIX, DT)
     y, tau, driven = logged_closed_loop(plant, Quantizer(step), controller)
     n = len(y)
     assert driven.all(), "the identification drives every joint by torque"
@@ -213,13 +210,7 @@ def test_rows_of_joints_not_torque_driven_are_left_out(robot, identification):
     Joint 6's column holding its angles, and marked not driven: the figures still hold."""
     traj = identification[2]
     truth = robot.params.payload.load()
-    plant = Plant(Robot(), DT)
-    plant.reset(traj.q[0])
-    plant.robot.attach_load(truth)
-    model = Robot()
-    model.attach_payload(truth.mass)
-    controller = JointController(model, DT)
-    controller.set_reference(Reference(0, traj.q, traj.qd, traj.qdd, Gains(law="torque", torque_joints=6)))
+    plant, controller = carrying(traj, truth, robot.params.payload.load(truth.mass), ALL_SIX, DT)
     y, tau, driven = logged_closed_loop(plant, Quantizer(STEP), controller)
     n = len(y)
     tau[:, 5] = traj.q[:n, 5]

@@ -7,9 +7,11 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
+from irb1200_description.load import Load
+from irb1200_description.model import Robot
 
 from irb1200_control.encoder import Quantizer
-from irb1200_control.laws import JointController
+from irb1200_control.laws import Gains, JointController, Reference
 from irb1200_control.plant import EFFORT, Command, Plant
 
 
@@ -49,3 +51,17 @@ def logged_closed_loop(plant: Plant, quantize: Quantizer, controller: JointContr
 
     run_closed_loop(plant, quantize, controller, log)
     return np.array(angles), np.array(values), driven
+
+
+def carrying(traj, truth: Load, model: Load | None, gains: Gains, dt: float) -> tuple[Plant, JointController]:
+    """A plant holding `truth` at the start of `traj` (a JointTrajectory), and a controller
+    tracking it under `gains` whose model carries `model` (None: no payload)."""
+    plant = Plant(Robot(), dt)
+    plant.reset(traj.q[0])
+    plant.robot.attach_load(truth)
+    controller_robot = Robot()
+    if model is not None:
+        controller_robot.attach_load(model)
+    controller = JointController(controller_robot, dt)
+    controller.set_reference(Reference(0, traj.q, traj.qd, traj.qdd, gains))
+    return plant, controller

@@ -64,6 +64,19 @@ def lowpass_derivatives(y: np.ndarray, dt: float, tau: float):
     return f, v, a
 
 
+def checked_batch(q, tau, driven) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(q, tau, driven) as arrays, or EstimationError: matching (N, 6) batches, at least one
+    driven joint, finite angles and driven torques."""
+    q = np.asarray(q, float)
+    tau = np.asarray(tau, float)
+    driven = np.asarray(driven, bool)
+    if q.shape != tau.shape or q.ndim != 2 or not driven.any():
+        raise EstimationError("need matching (N, 6) angle and torque batches and at least one driven joint")
+    if not (np.isfinite(q).all() and np.isfinite(tau[:, driven]).all()):
+        raise EstimationError("batch holds non-finite values")
+    return q, tau, driven
+
+
 @dataclass
 class Estimate:
     mass: float
@@ -105,13 +118,7 @@ class PayloadEstimator:
         """q, tau: (N, 6) at consecutive ticks; driven: (6,) bool, the joints whose torque was
         commanded (their rows enter the regression). `samples` picks that many evenly spaced
         ticks from the batch (after smoothing, which uses them all)."""
-        q = np.asarray(q, float)
-        tau = np.asarray(tau, float)
-        driven = np.asarray(driven, bool)
-        if q.shape != tau.shape or q.ndim != 2 or not driven.any():
-            raise EstimationError("need matching (N, 6) angle and torque batches and at least one driven joint")
-        if not (np.isfinite(q).all() and np.isfinite(tau[:, driven]).all()):
-            raise EstimationError("batch holds non-finite values")
+        q, tau, driven = checked_batch(q, tau, driven)
         if len(q) < 5:
             raise EstimationError(f"need at least 5 samples, got {len(q)}")
         qs, qd, qdd = self.derivatives(q)
@@ -210,14 +217,8 @@ class LoadIdentifier:
     def identify(self, q: np.ndarray, tau: np.ndarray, driven: np.ndarray, reference=None) -> LoadEstimate:
         """q, tau: (N, 6) at consecutive ticks; driven: (6,) bool, the torque-driven joints;
         reference: (q, qd, qdd) the controller tracked over the same ticks (None: smooth q)."""
-        q = np.asarray(q, float)
-        tau = np.asarray(tau, float)
-        driven = np.asarray(driven, bool)
+        q, tau, driven = checked_batch(q, tau, driven)
         N = len(q)
-        if q.shape != tau.shape or q.ndim != 2 or not driven.any():
-            raise EstimationError("need matching (N, 6) angle and torque batches and at least one driven joint")
-        if not (np.isfinite(q).all() and np.isfinite(tau[:, driven]).all()):
-            raise EstimationError("batch holds non-finite values")
         if N < self.row_window + 10 * self.decimate:
             raise EstimationError(f"need at least {self.row_window + 10 * self.decimate} samples, got {N}")
         if reference is None:
