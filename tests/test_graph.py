@@ -14,7 +14,7 @@ import pytest
 from conftest import EXAMPLE_LOADS, MISSIONS
 from irb1200_description import params as params_mod
 from irb1200_description.kinematics import Kinematics
-from irb1200_description.load import INERTIA_KEYS, Load
+from irb1200_description.load import Load
 from irb1200_tasks import bag as bag_mod
 from irb1200_tasks.report import load_run as read_run
 from irb1200_tasks.report import metrics as run_metrics
@@ -215,8 +215,7 @@ def test_load_identified_from_the_encoders_in_the_mission(missions, name):
     truth = true_load(name)
     status = payload_status(missions[name])
     values = status["load"]
-    found = Load.from_values(values["mass"], [values[k] for k in ("com_x", "com_y", "com_z")],
-                             [values[k] for k in INERTIA_KEYS])
+    found = Load.from_named(values)
     moments, true_moments = found.principal_moments(), truth.principal_moments()
     print(f"\n{name}: mass {found.mass:.5f} (true {truth.mass}), COM error "
           f"{np.round(1000 * (found.com - truth.com), 3)} mm, moments {moments} (true {true_moments}), "

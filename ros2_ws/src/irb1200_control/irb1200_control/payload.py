@@ -166,9 +166,6 @@ class PayloadEstimator:
         return Estimate(mass, float(np.sqrt(cov[0, 0])), com, len(idx), len(b), float(np.sqrt(np.mean(r**2))))
 
 
-LOAD_KEYS = ("mass", "com_x", "com_y", "com_z", "ixx", "iyy", "izz", "ixy", "ixz", "iyz")
-
-
 @dataclass
 class LoadEstimate:
     """The ten inertial parameters of the payload, identified."""
@@ -180,10 +177,6 @@ class LoadEstimate:
     projected: bool  # the plain least squares was not a rigid body: the constrained solve's answer
     samples: int  # rows per joint in the regression
     residual_rms: np.ndarray  # (6,) N m per joint, of the smoothed rows
-
-    def values(self) -> dict[str, float]:
-        """LOAD_KEYS -> value."""
-        return dict(zip(LOAD_KEYS, [self.load.mass, *self.load.com, *self.load.inertia_values()], strict=True))
 
 
 class LoadIdentifier:
@@ -277,8 +270,7 @@ class LoadIdentifier:
         return Load(float(in_tool.mass), in_tool.lever.copy(), in_tool.inertia.copy())
 
     def _values(self, theta: np.ndarray) -> np.ndarray:
-        load = self.load_of(theta)
-        return np.array([load.mass, *load.com, *load.inertia_values()])
+        return self.load_of(theta).vector()
 
 
 def correlation_factor(residuals: np.ndarray, lags: int) -> float:

@@ -16,6 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 
 INERTIA_KEYS = ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")  # geometry_msgs/Inertia's order
+COM_KEYS = ("com_x", "com_y", "com_z")
+LOAD_KEYS = ("mass", *COM_KEYS, *INERTIA_KEYS)  # the load data by name (statuses, reports)
 
 
 class LoadError(ValueError):
@@ -34,6 +36,19 @@ class Load:
         ixx, iyy, izz, ixy, ixz, iyz = (float(v) for v in inertia6)
         I = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
         return cls(float(mass), np.array(com, dtype=float).reshape(3), I)
+
+    @classmethod
+    def from_named(cls, values: dict) -> Load:
+        """From a mapping that holds LOAD_KEYS (KeyError if one is missing)."""
+        return cls.from_values(values["mass"], [values[k] for k in COM_KEYS], [values[k] for k in INERTIA_KEYS])
+
+    def named(self) -> dict[str, float]:
+        """LOAD_KEYS -> value."""
+        return dict(zip(LOAD_KEYS, self.vector().tolist(), strict=True))
+
+    def vector(self) -> np.ndarray:
+        """The values of LOAD_KEYS, in that order."""
+        return np.array([self.mass, *self.com, *self.inertia_values()])
 
     def inertia_values(self) -> list[float]:
         """ixx, iyy, izz, ixy, ixz, iyz."""

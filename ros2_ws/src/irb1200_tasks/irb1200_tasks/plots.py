@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from irb1200_description import params as params_mod
 from irb1200_description.kinematics import Kinematics
+from irb1200_description.load import COM_KEYS, INERTIA_KEYS
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import LightSource
 from matplotlib.figure import Figure
@@ -45,8 +46,8 @@ def fig_load(ctx: PlotContext) -> list[Plot]:
     found, truth = load["identified"], load.get("truth")
     groups = [
         ("mass (kg)", ["mass"], 1.0),
-        ("COM in tool0 (mm)", ["com_x", "com_y", "com_z"], 1000.0),
-        ("inertia about the COM (g m²)", ["ixx", "iyy", "izz", "ixy", "ixz", "iyz"], 1000.0),
+        ("COM in tool0 (mm)", list(COM_KEYS), 1000.0),
+        ("inertia about the COM (g m²)", list(INERTIA_KEYS), 1000.0),
     ]
     fig = Figure(figsize=(13, 4.6), dpi=DPI, layout="constrained")
     axes = fig.subplots(1, 3, width_ratios=(1, 2.2, 4))

@@ -26,10 +26,9 @@ from irb1200_control.nodes.common import (
     TRAJECTORY,
     stamp_tick,
 )
-from irb1200_control.payload import LOAD_KEYS
 from irb1200_description import params as params_mod
 from irb1200_description.kinematics import Kinematics, rotation_error
-from irb1200_description.load import INERTIA_KEYS, Load
+from irb1200_description.load import Load
 
 from . import bag as bag_mod
 
@@ -295,11 +294,10 @@ def metrics(run: Run) -> dict:
 def load_comparison(identified: dict, truth: Load) -> dict:
     """The identified load data against the truth: the truth's values and the errors in mass
     (%), each COM coordinate (mm) and each principal moment (%, ascending)."""
-    found = Load.from_values(identified["mass"], [identified[k] for k in ("com_x", "com_y", "com_z")],
-                             [identified[k] for k in INERTIA_KEYS])
+    found = Load.from_named(identified)
     moments, true_moments = found.principal_moments(), truth.principal_moments()
     return {
-        "truth": dict(zip(LOAD_KEYS, [truth.mass, *truth.com.tolist(), *truth.inertia_values()], strict=True)),
+        "truth": truth.named(),
         "mass_error_pct": round(100 * (found.mass - truth.mass) / truth.mass, 4),
         "com_error_mm": [round(1000 * float(e), 4) for e in found.com - truth.com],
         "principal_moments": [round(float(m), 8) for m in moments],

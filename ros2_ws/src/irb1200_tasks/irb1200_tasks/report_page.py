@@ -12,6 +12,8 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+from irb1200_description.load import LOAD_KEYS
+
 from . import plots
 
 TITLE = "IRB 1200 mission report"
@@ -92,7 +94,7 @@ def load_table(metrics: dict) -> Table | None:
     found, truth = load["identified"], load.get("truth") or {}
     units = {"mass": ("kg", 1.0), "com": ("mm", 1000.0), "i": ("g m²", 1000.0)}
     rows = []
-    for key in ("mass", "com_x", "com_y", "com_z", "ixx", "iyy", "izz", "ixy", "ixz", "iyz"):
+    for key in LOAD_KEYS:
         unit, scale = units["mass" if key == "mass" else key[:3] if key.startswith("com") else "i"]
         true_value = f"{_num(truth[key] * scale, 4)}" if key in truth else "not recorded"
         rows.append([key, f"{_num(found[key] * scale, 4)} ± {_num(found.get(key + '_std', math.nan) * scale, 4)}",

@@ -20,7 +20,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import InertiaStamped, WrenchStamped
 from irb1200_description import params as params_mod
-from irb1200_description.load import Load
+from irb1200_description.load import LOAD_KEYS, Load
 from irb1200_description.model import Robot
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -46,7 +46,7 @@ from irb1200_control.nodes.common import (
     trajectory_arrays,
 )
 from irb1200_control.nodes.intra import DDS, IntraProcess
-from irb1200_control.payload import LOAD_KEYS, EstimationError, LoadIdentifier, PayloadEstimator
+from irb1200_control.payload import EstimationError, LoadIdentifier, PayloadEstimator
 
 # identification segment -> what it identifies
 SEGMENTS = {"estimate_payload/excitation": "mass", "identify_load/mass": "mass", "identify_load/excitation": "load"}
@@ -174,7 +174,7 @@ class PayloadEstimatorNode(Node):
             return
         self.publish_load(load, q[-1])
         values = {"model": self.kind}
-        for key, value in zip(LOAD_KEYS, [load.mass, *load.com, *load.inertia_values()], strict=True):
+        for key, value in load.named().items():
             values[key] = f"{value:.9g}"
             if key in std:
                 values[f"{key}_std"] = f"{std[key]:.3g}"

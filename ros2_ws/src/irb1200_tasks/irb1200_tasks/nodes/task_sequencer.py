@@ -43,9 +43,8 @@ from irb1200_control.nodes.common import (
     tick_stamp,
 )
 from irb1200_control.nodes.intra import DDS, IntraProcess
-from irb1200_control.payload import LOAD_KEYS
 from irb1200_description import params as params_mod
-from irb1200_description.load import INERTIA_KEYS, Load
+from irb1200_description.load import LOAD_KEYS, Load
 from irb1200_description.model import Robot
 from irb1200_description.scene import pair_name
 from rclpy.clock import Clock, ClockType
@@ -201,9 +200,7 @@ class TaskSequencer(Node):
             return
         self.payload = (float(values["mass"]), float(values["mass_std"]))
         try:
-            self.load = Load.from_values(
-                float(values["mass"]), [float(values[k]) for k in ("com_x", "com_y", "com_z")],
-                [float(values[k]) for k in INERTIA_KEYS])
+            self.load = Load.from_named(values)
         except (KeyError, ValueError):
             self.load = None  # an estimator that gives the mass only
         self.load_status = {k: float(v) for k, v in values.items() if k in LOAD_VALUE_KEYS}
