@@ -12,7 +12,7 @@ import copy
 import json
 import math
 from collections.abc import Generator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from irb1200_control.laws import LAWS, Gains
@@ -325,10 +325,8 @@ def identify_load(ctx: Context, obs: Observation) -> Task:
     obs = yield ctx.move("identify_load/approach", ctx.plan("identification_pose"), "identify_load")
     traj, condition = ctx.plan("identification")
     ctx.identification_condition = condition
-    chosen, ctx.payload = ctx.payload, mass_only
     move = ctx.move("identify_load/excitation", traj, "identify_load", law="torque", torque_joints=6)
-    ctx.payload = chosen
-    obs = yield move
+    obs = yield replace(move, payload=mass_only)
     obs = yield AwaitEstimate(obs.tick - 1)
     ctx.carry(obs.load)
     return obs
