@@ -6,6 +6,7 @@ from __future__ import annotations
 import itertools
 import math
 import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -16,12 +17,48 @@ from irb1200_description import params as params_mod
 DT = 1.0 / float(params_mod.load().tasks["rate"])  # the lockstep tick, s
 STEP = math.radians(0.1)  # encoder_quantizer's default resolution_deg (DESIGN §5)
 
-# Domains 0-99 are free for the graph tests; 100-149 are test_bag.py's; 150-232 for the rest.
-_domains = itertools.cycle(range(20 + (os.getpid() % 8) * 10, 20 + (os.getpid() % 8) * 10 + 10))
+# Domains 0-99 are the graph tests'; 100-149 are test_bag.py's; 150-232 for the rest. A session
+# takes them in turn from a start of its own, so a domain comes back only after 100 others (a
+# session of `make test` uses fewer) and two sessions at once start far apart.
+_domains = (d % 100 for d in itertools.count((os.getpid() % 10) * 10))
 
 
 def next_domain() -> int:
     return next(_domains)
+
+
+# every process this session starts inherits the marker, orphans included
+SESSION_MARKER = f"IRB1200_TEST_SESSION={os.getpid()}"
+os.environ["IRB1200_TEST_SESSION"] = str(os.getpid())
+
+
+def session_processes() -> list[tuple[int, str]]:
+    """(pid, command line) of the live processes this test session started, at any depth."""
+    marker, found = SESSION_MARKER.encode(), []
+    for proc in Path("/proc").glob("[0-9]*"):
+        try:
+            if int(proc.name) == os.getpid() or marker not in (proc / "environ").read_bytes().split(b"\0"):
+                continue
+            if (proc / "stat").read_text().rsplit(")", 1)[1].split()[0] == "Z":
+                continue  # exited, not yet reaped
+            found.append((int(proc.name), (proc / "cmdline").read_bytes().replace(b"\0", b" ").decode()[:120]))
+        except OSError:
+            continue  # it exited meanwhile
+    return found
+
+
+@pytest.fixture(autouse=True)
+def no_process_outlives_its_test():
+    """A process a test started and left running would answer on its domain in a later test:
+    it is killed here and the test that left it fails."""
+    yield
+    left = session_processes()
+    for pid, _ in left:
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    assert not left, f"processes left running by this test (killed now): {left}"
 
 
 def pytest_collection_modifyitems(items):
