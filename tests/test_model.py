@@ -7,6 +7,7 @@ import logging
 import numpy as np
 import pinocchio as pin
 import pytest
+from irb1200_description import kinematics
 from irb1200_description import params as params_mod
 from irb1200_description import trajectory as tr
 from irb1200_description.kinematics import IKError, rotation_error, wrap
@@ -133,9 +134,12 @@ def test_ikine_selects_nearest_and_is_stable_along_ctraj(robot):
         np.testing.assert_allclose(robot.kin.fkine(jt.q[k]), path.T[k], atol=1e-9)
 
 
-def test_ikine_path_is_repeated_ikine(robot):
+@pytest.mark.parametrize("rounds", [1, 2, kinematics.FOLLOW_ROUNDS])
+def test_ikine_path_is_repeated_ikine(robot, rounds, monkeypatch):
     """The batched path IK picks what one ikine call per sample (nearest the previous) picks,
-    also across the wrist singularity (q5 = 0, taken by ikine itself) and with 2 pi shifts."""
+    also across the wrist singularity (q5 = 0, taken by ikine itself) and with 2 pi shifts,
+    however few rounds the batched recurrence gets before it hands back what it has."""
+    monkeypatch.setattr(kinematics, "FOLLOW_ROUNDS", rounds)
     r = robot.params.robot
     rng = np.random.default_rng(7)
     for _ in range(10):

@@ -79,6 +79,9 @@ def wrap(angle: np.ndarray | float) -> np.ndarray | float:
     return -((-np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi)
 
 
+FOLLOW_ROUNDS = 8  # _follow's rounds before it hands back the prefix it has
+
+
 class Kinematics:
     """DH forward kinematics and the closed-form inverse of the spherical-wrist arm."""
 
@@ -242,18 +245,74 @@ class Kinematics:
         with np.errstate(invalid="ignore"):  # a bad pose's NaNs: it is not generic, ikine reports it
             raw, valid, generic = self._branches(Ts)
             ok = valid & self._reproduce_all(raw, Ts, tol)
+        fast = generic & ok.any(axis=1)
+        raw = np.where(ok[..., None], raw, 0.0)  # a branch that does not exist is never chosen
         out = np.empty((len(Ts), 6))
         prev = np.asarray(q_start, dtype=float)
-        for k in range(len(Ts)):
-            if generic[k] and ok[k].any():
-                shifted, fits = self._nearest_equivalents(raw[k][ok[k]], prev)
-                shifted = shifted[fits]
-                if len(shifted):
-                    prev = shifted[np.argmin(np.linalg.norm(shifted - prev, axis=1))]
-                    out[k] = prev
+        k = 0
+        while k < len(Ts):
+            if fast[k]:
+                end = k + int(np.argmin(fast[k:])) if not fast[k:].all() else len(Ts)
+                done = self._follow(raw[k:end], ok[k:end], prev, out[k:end])
+                if done:
+                    k += done
+                    prev = out[k - 1]
                     continue
             prev = out[k] = self.ikine(Ts[k], prev, tol)
+            k += 1
         return out
+
+    def _follow(self, raw: np.ndarray, ok: np.ndarray, q_start: np.ndarray, out: np.ndarray) -> int:
+        """The recurrence "each sample's solution is its branch nearest the previous one" over a
+        run of samples, all at once. A round guesses every sample's predecessor by following the
+        last exact solution's branch (unwrapped), lets every sample choose given its guess (A),
+        then given A (B): a sample whose predecessor's B equals its A chose exactly as one at a
+        time would, so the prefix that agrees is exact, and it grows by at least one sample a
+        round (the smooth path's whole run in one). Writes the solved prefix into out and
+        returns its length; it ends early at a sample with no solution nearest its exact
+        predecessor (ikine's to decide)."""
+        n = len(raw)
+        before = np.empty((n, 6))  # the guess of each sample's predecessor's solution
+        prev, branch, solved = np.asarray(q_start, dtype=float), None, 0
+        for _ in range(FOLLOW_ROUNDS):
+            rest = slice(solved, n)
+            if branch is None:  # the start has no branch: its successors start from it
+                before[rest] = prev
+            else:
+                step = np.diff(raw[solved - 1:n - 1, branch], axis=0)
+                step -= 2.0 * np.pi * np.round(step / (2.0 * np.pi))
+                before[solved] = prev
+                before[solved + 1:] = prev + np.cumsum(step, axis=0)
+            guessed, _, _ = self._nearest_branches(raw[rest], ok[rest], before[rest])
+            before[solved + 1:] = guessed[:-1]
+            chosen, has, branches = self._nearest_branches(raw[rest], ok[rest], before[rest])
+            agree = np.ones(n - solved, dtype=bool)
+            agree[1:] = (chosen[:-1] == guessed[:-1]).all(axis=1)
+            good = agree & has
+            m = n - solved if good.all() else int(np.argmin(good))
+            out[solved:solved + m] = chosen[:m]
+            if m < n - solved and agree[m]:  # exact predecessor, yet no branch fits: ikine's
+                return solved + m
+            solved += m
+            if solved == n:
+                return n
+            prev, branch = chosen[m - 1], branches[m - 1]
+        return solved
+
+    def _nearest_branches(self, raw: np.ndarray, ok: np.ndarray, prev: np.ndarray) -> tuple[np.ndarray, ...]:
+        """For each sample (raw (N, 8, 6), ok (N, 8)): the 2 pi-equivalent of its valid branches
+        nearest prev (N, 6) within the limits, the nearest of them first in branch order (as
+        ikine_solutions orders), whether it has one, and which branch it is."""
+        two_pi = 2.0 * np.pi
+        k = np.round((prev[:, None, :] - raw) / two_pi)
+        cands = raw + two_pi * (k + np.array([-1.0, 0.0, 1.0])[:, None, None, None])  # (3, N, 8, 6)
+        inside = (cands >= self.p.q_min - 1e-9) & (cands <= self.p.q_max + 1e-9)
+        dist = np.where(inside, np.abs(cands - prev[:, None, :]), np.inf)
+        shifted = np.take_along_axis(cands, np.argmin(dist, axis=0)[None], axis=0)[0]  # (N, 8, 6)
+        usable = ok & inside.any(axis=0).all(axis=2)
+        norms = np.where(usable, np.linalg.norm(shifted - prev[:, None, :], axis=2), np.inf)
+        best = np.argmin(norms, axis=1)
+        return shifted[np.arange(len(raw)), best], usable.any(axis=1), best
 
     def _branches(self, Ts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The 8 closed-form branches of every pose (N, 8, 6) in ikine_all's order, which of
