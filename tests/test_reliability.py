@@ -142,6 +142,12 @@ class Probe:
                         f"{task} to move")
         return next(s for s in self.statuses if s["task"] == task and "segment" in s)
 
+    def wait_approach(self, task: str, ticks: int = 400) -> None:
+        """Until the plant is `ticks` of sim time into the task's first segment (wall time
+        says nothing of how far a loaded machine has simulated)."""
+        start = round(self.wait_running(task)["stamp"] * 1000)
+        self.spin_until(lambda: max(self.states) >= start + ticks, 30, f"{ticks} ticks of {task}")
+
     def close(self) -> None:
         self.executor.remove_node(self.node)
         self.node.destroy_node()
@@ -311,8 +317,7 @@ REST_SPEED = {"angle": 1e-9, "torque": 0.1}  # rad/s
 def test_busy_goal_is_rejected_and_abort_stops_within_10_ms(graph, controller):
     nodes, probe = graph
     probe.send(json.dumps({"task": "pick", "controller": controller}))
-    probe.wait_running("pick")
-    probe.spin_for(0.4)  # well into the approach: the arm is moving
+    probe.wait_approach("pick")  # well into the approach: the arm is moving
     start = len(probe.statuses)
     probe.send("laser")
     busy = probe.wait_final("laser", start, 10)
@@ -346,8 +351,7 @@ def test_killed_node_brakes_the_arm_and_a_restart_resumes(graph, victim):
     nodes, probe = graph
     plant_pid = nodes.procs["plant_simulator"].pid
     probe.send("pick")
-    probe.wait_running("pick")
-    probe.spin_for(0.4)
+    probe.wait_approach("pick")
     start, plant_start = len(probe.statuses), len(probe.plant)
     nodes.kill(victim)
     t_kill = max(probe.states)  # the plant is at this tick or later: nothing answers it now
@@ -382,3 +386,73 @@ def test_killed_node_brakes_the_arm_and_a_restart_resumes(graph, victim):
     probe.spin_for(0.3)
     assert len(probe.finals(start)) == 1, "more than one final status for one goal"
     assert nodes.procs["plant_simulator"].pid == plant_pid and not nodes.dead()
+
+
+def test_a_braking_plant_resumes_on_a_hold_stamped_with_any_held_tick(ros_context):
+    """The plant brakes when its controller goes silent and publishes held ticks at wall-clock
+    pace; a restarted controller answers them from the first it got, behind the plant. Any
+    hold stamped since the brake resumes lockstep (paused where the plant stands); a hold
+    stamped before the brake, or a motion command, does not."""
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticStatus
+    from irb1200_control.nodes.common import JOINT_COMMANDS, JOINT_STATES, LATCHED_QOS, PLANT_STATUS, STATE_QOS
+    from irb1200_control.nodes.plant_simulator import PlantSimulator
+    from rclpy.experimental import EventsExecutor
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import JointState
+
+    executor = EventsExecutor(context=ros_context)
+    plant = PlantSimulator(context=ros_context, parameter_overrides=[
+        Parameter("start_grace", value=0.0), Parameter("command_timeout", value=0.1)])
+    driver = rclpy.create_node("driver", context=ros_context)
+    names = list(plant.joint_names)
+    states: dict[int, list] = {}
+    statuses: list[str] = []
+    pub = driver.create_publisher(JointState, JOINT_COMMANDS, STATE_QOS)
+
+    def command(tick: int, positions=()) -> None:
+        msg = JointState(name=names, position=list(positions))
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(tick * 1_000_000, 1_000_000_000)
+        pub.publish(msg)
+
+    def on_state(msg):
+        tick = msg.header.stamp.sec * 1000 + msg.header.stamp.nanosec // 1_000_000
+        states[tick] = list(msg.position)
+        if tick < 20:
+            command(tick, msg.position)  # lockstep for 20 ticks, then silence
+
+    def spin_until(condition, what: str, timeout: float = 30.0) -> None:
+        deadline = time.monotonic() + timeout
+        while not condition():
+            assert time.monotonic() < deadline, f"timed out waiting for {what}"
+            executor.spin_once(timeout_sec=0.01)
+
+    driver.create_subscription(JointState, JOINT_STATES, on_state, STATE_QOS)
+    driver.create_subscription(DiagnosticStatus, PLANT_STATUS, lambda m: statuses.append(m.message), LATCHED_QOS)
+    executor.add_node(plant)
+    executor.add_node(driver)
+    try:
+        spin_until(lambda: statuses and statuses[-1].startswith("braking"), "the brake")
+        assert statuses[-1] == "braking: no command for 0.10 s"
+        brake = max(states)
+        assert brake == 20  # the last state answered: the plant stands at the tick after it
+        spin_until(lambda: max(states) >= brake + 50, "50 held ticks")
+        for stale in (lambda: command(brake - 1), lambda: command(brake + 10, states[brake])):
+            stale()  # a hold from before the brake, a motion command: still braking
+            end = time.monotonic() + 0.1
+            while time.monotonic() < end:
+                executor.spin_once(timeout_sec=0.01)
+            assert statuses[-1].startswith("braking"), statuses[-3:]
+        command(brake + 10)  # a hold for a held tick, 40 ticks or more behind the plant
+        spin_until(lambda: statuses[-1] == "paused: no reference", "the hold to resume lockstep")
+        stood = max(states)
+        end = time.monotonic() + 0.2
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.01)
+        assert max(states) == stood, "time ran on after the hold"
+        assert all(states[t] == states[brake] for t in states if t >= brake), "moved while braking"
+    finally:
+        executor.remove_node(plant)
+        executor.remove_node(driver)
+        plant.destroy_node()
+        driver.destroy_node()

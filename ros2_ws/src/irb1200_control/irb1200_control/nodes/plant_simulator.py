@@ -5,8 +5,9 @@ stamped k, integrate to k+1. A command with empty arrays means "no reference: ho
 pauses the simulation at k (time stands still, nothing moves). No answer within
 `command_timeout` (wall seconds) and the plant brakes: the joints stop at tick k+1, time
 runs on at wall-clock pace, the state keeps being published. Lockstep resumes with a hold
-(an empty command for the current stamp): a controller that was cut off must drop its
-stale reference before it moves the arm again.
+(an empty command) stamped with any tick since the brake: a controller that was cut off must
+drop its stale reference before it moves the arm again, and a restarted one answers the held
+states from the first it got, however far behind the plant that is.
 
 /clock follows every `clock_period`-th tick and every tick where the simulation pauses or
 brakes: the handshake rides on the stamped states and commands, never on /clock.
@@ -135,6 +136,7 @@ class PlantSimulator(Node):
         self.clock = Clock()
         self.clock_tick: int | None = None  # the tick /clock last said
         self.phase = STARTING
+        self.brake_tick = 0  # where the last brake began
         self.problem = ""
         self.limits = ""
         self.last_publish_wall = self.waiting_since = time.monotonic()
@@ -182,13 +184,17 @@ class PlantSimulator(Node):
         if phase != self.phase or problem != self.problem:
             if phase == BRAKING:
                 self.get_logger().warning(f"{phase}: {problem}")
+                if self.phase != BRAKING:
+                    self.brake_tick = self.plant.tick
             self.phase, self.problem = phase, problem
             if phase in (PAUSED, BRAKING):
                 self.publish_clock()  # sim time as it stands while nothing moves
             self.publish_status()
 
     def on_command(self, msg: JointState) -> None:
-        if self.phase == STARTING or stamp_tick(msg.header.stamp, self.dt_ns) != self.plant.tick:
+        tick = stamp_tick(msg.header.stamp, self.dt_ns)
+        held = self.phase == BRAKING and self.brake_tick <= tick <= self.plant.tick
+        if self.phase == STARTING or (tick != self.plant.tick and not held):
             return  # not an answer to the state we published: never integrate it
         n = self.plant.n
         if msg.name != self.joint_names:
