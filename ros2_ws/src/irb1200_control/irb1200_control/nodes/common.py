@@ -80,21 +80,24 @@ def stamp_tick(stamp: Time, dt_ns: int) -> int:
     return round((stamp.sec * 1_000_000_000 + stamp.nanosec) / dt_ns)
 
 
+def wall_timer(node, period: float, callback):
+    """A timer on the steady wall clock: sim time stands still while the plant waits for a node."""
+    from rclpy.clock import Clock, ClockType
+
+    return node.create_timer(period, callback, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+
 def default_to_sim_time(node) -> None:
     """Nodes run on sim time unless the user says otherwise (`-p use_sim_time:=false`)."""
     if "use_sim_time" not in getattr(node, "_parameter_overrides", {}):
         node.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, True)])
 
 
-def spin_nodes(nodes, stop: threading.Event | None = None, timeout_sec: float = 0.1, batch_period: float = 0.0,
-               drain: bool = False) -> None:
+def spin_nodes(nodes, stop: threading.Event | None = None, timeout_sec: float = 0.1, drain: bool = False) -> None:
     """Spin until SIGINT/SIGTERM or `stop`.
 
     EventsExecutor dispatches about 5x faster than SingleThreadedExecutor here; its spin()
     busy-loops and ignores SIGINT in this rclpy, so spin_once with a timeout instead.
-    batch_period > 0: sleep that long, then handle everything that came meanwhile, for a node
-    off the lockstep chain that reads 1 kHz streams (one wake per message costs its process
-    about twice the CPU of a batch).
     drain: once stopped, wait until every reader has what the nodes published, and handle
     what reached these nodes meanwhile (a graph in one process recording itself)."""
     executor = EventsExecutor()
@@ -103,11 +106,7 @@ def spin_nodes(nodes, stop: threading.Event | None = None, timeout_sec: float = 
     stop = stop or threading.Event()
     try:
         while rclpy.ok() and not stop.is_set():
-            if batch_period > 0.0:
-                time.sleep(batch_period)
-                run_queued(executor)
-            else:
-                executor.spin_once(timeout_sec=timeout_sec)
+            executor.spin_once(timeout_sec=timeout_sec)
         if drain and rclpy.ok():
             deadline = time.monotonic() + DRAIN_TIMEOUT_S  # for all of them: a stuck reader only delays
             for node in nodes:
@@ -123,6 +122,37 @@ def spin_nodes(nodes, stop: threading.Event | None = None, timeout_sec: float = 
 
 
 DRAIN_TIMEOUT_S = 5.0
+
+
+class Inbox:
+    """A 1 kHz stream that a node off the lockstep chain reads in batches, as CDR bytes: its
+    messages wait in the DDS reader until `take` hands over all of them at once (rclpy has no
+    batch take: the subscription handle's take_message is what its executors call), and the
+    node takes them every `period` wall seconds, or whenever it needs the latest. The reader
+    sits on a hidden node of the same context that no executor spins, so no message wakes
+    the process, and none is turned into a Python message unless the node asks
+    (rclpy.serialization.deserialize_message). Measured here for a JointState stream: ~90 us
+    of CPU a message taken every 10 ms, ~230 us dispatched as messages in 2 ms batches."""
+
+    def __init__(self, node, msg_type, topic: str, qos):
+        from rclpy.node import Node
+
+        self.msg_type = msg_type
+        self.reader = Node(f"_{node.get_name()}_inbox_{topic.strip('/').replace('/', '_')}",
+                           namespace=node.get_namespace(), context=node.context, start_parameter_services=False)
+        self.subscription = self.reader.create_subscription(msg_type, topic, lambda _: None, qos, raw=True)
+
+    def take(self) -> list[bytes]:
+        """Every message received since the last take, oldest first."""
+        taken = []
+        handle = self.subscription.handle
+        with handle:
+            while (message := handle.take_message(self.msg_type, True)) is not None:
+                taken.append(message[0])
+        return taken
+
+    def destroy(self) -> None:
+        self.reader.destroy_node()
 
 
 def run_queued(executor) -> None:
@@ -159,8 +189,8 @@ def init_ros(args=None) -> threading.Event:
 
 
 def run_node(node_class, args=None) -> int:
-    """`main()` of a node executable: init, spin (in batches if the node has a `batch_period`),
-    clean shutdown on SIGINT or SIGTERM; a bad parameter is one line on stderr and exit code 1."""
+    """`main()` of a node executable: init, spin, clean shutdown on SIGINT or SIGTERM; a bad
+    parameter is one line on stderr and exit code 1."""
     from rclpy.exceptions import ParameterException
 
     stop = init_ros(args)
@@ -171,7 +201,7 @@ def run_node(node_class, args=None) -> int:
         except (ValueError, ParameterException) as err:
             print(f"{node_class.__name__}: error: {err}", file=sys.stderr)
             return 1
-        spin_nodes([node], stop, batch_period=getattr(node, "batch_period", 0.0))
+        spin_nodes([node], stop)
     finally:
         if node is not None:
             node.destroy_node()

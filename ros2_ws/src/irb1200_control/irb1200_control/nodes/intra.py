@@ -22,9 +22,7 @@ import time
 from collections import deque
 from collections.abc import Callable
 
-from rclpy.clock import Clock, ClockType
-
-from irb1200_control.nodes.common import CLOCK, ENCODER_STATES, FT_WRENCH, JOINT_COMMANDS, JOINT_STATES
+from irb1200_control.nodes.common import CLOCK, ENCODER_STATES, FT_WRENCH, JOINT_COMMANDS, JOINT_STATES, wall_timer
 
 STREAMS = frozenset({CLOCK, JOINT_STATES, ENCODER_STATES, JOINT_COMMANDS, FT_WRENCH})
 # deliveries per executor turn: the executor serves goals, services and timers between
@@ -94,8 +92,7 @@ class IntraProcess:
         """Dispatch from a timer of one node on the shared executor (call once). A timer, as
         rclpy's EventsExecutor takes no guard conditions: armed on a publish, it fires at
         the executor's next turn and is disarmed while the queue is being delivered."""
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.timer = node.create_timer(WAKE_PERIOD_S, self.dispatch, clock=steady)
+        self.timer = wall_timer(node, WAKE_PERIOD_S, self.dispatch)
         self.timer.cancel()
 
     def create_publisher(self, node, msg_type, topic: str, qos):

@@ -23,10 +23,12 @@ from irb1200_description import params as params_mod
 from irb1200_description.load import LOAD_KEYS, Load
 from irb1200_description.model import Robot
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
 from trajectory_msgs.msg import JointTrajectory
 
+from irb1200_control.cdr import leading_stamp_ns
 from irb1200_control.nodes.common import (
     ENCODER_STATES,
     EVENT_QOS,
@@ -39,17 +41,30 @@ from irb1200_control.nodes.common import (
     STATE_QOS,
     TASK_STATUS,
     TRAJECTORY,
+    Inbox,
     declare,
     default_to_sim_time,
     run_node,
     stamp_tick,
+    tick_stamp,
     trajectory_arrays,
+    wall_timer,
 )
 from irb1200_control.nodes.intra import DDS, IntraProcess
 from irb1200_control.payload import EstimationError, LoadIdentifier, PayloadEstimator
 
 # identification segment -> what it identifies
 SEGMENTS = {"estimate_payload/excitation": "mass", "identify_load/mass": "mass", "identify_load/excitation": "load"}
+
+
+def positions(sample: tuple | bytes) -> tuple:
+    """The angles of a sample: kept as they came, or decoded from an inbox's CDR bytes."""
+    return tuple(deserialize_message(sample, JointState).position) if isinstance(sample, bytes) else sample
+
+
+def efforts(sample: tuple | bytes) -> tuple:
+    """The efforts of a command sample (empty for a hold or a segment without torque-driven joints)."""
+    return tuple(deserialize_message(sample, JointState).effort) if isinstance(sample, bytes) else sample
 
 
 class PayloadEstimatorNode(Node):
@@ -65,7 +80,8 @@ class PayloadEstimatorNode(Node):
         tau = declare(self, "lowpass_tau", 0.01, "low-pass time constant, s")
         self.samples = declare(self, "samples", 0, "samples used in the regression (0: every tick)")
         self.batch_period = declare(
-            self, "batch_period", 0.005, "s between batches of input when run alone (0: each message as it comes)"
+            self, "batch_period", 0.01,
+            "s between takes of the 1 kHz input when run alone (0: each message as it comes)",
         )
         load_window = declare(self, "load_window", 101, "load identification: tracking-error smoothing window")
         row_window = declare(self, "load_row_window", 401, "load identification: the rows' low-pass window")
@@ -85,17 +101,40 @@ class PayloadEstimatorNode(Node):
         self.create_subscription(JointTrajectory, TRAJECTORY, self.on_trajectory, EVENT_QOS)
         self.references: deque = deque(maxlen=4)  # (start tick, q, qd, qdd) of the latest segments
         self.kind = "mass"
-        bus.create_subscription(self, JointState, ENCODER_STATES, self.on_state, STATE_QOS)
-        bus.create_subscription(self, JointState, JOINT_COMMANDS, self.on_command, STATE_QOS)
+        self.inboxes = None  # of /encoder/joint_states and /joint_commands when run alone in batches
+        if intra_process is None and self.batch_period > 0.0:
+            self.inboxes = (Inbox(self, JointState, ENCODER_STATES, STATE_QOS),
+                            Inbox(self, JointState, JOINT_COMMANDS, STATE_QOS))
+            wall_timer(self, self.batch_period, self.poll)
+        else:
+            bus.create_subscription(self, JointState, ENCODER_STATES, self.on_state, STATE_QOS)
+            bus.create_subscription(self, JointState, JOINT_COMMANDS, self.on_command, STATE_QOS)
         self.create_subscription(String, TASK_STATUS, self.on_task_status, EVENT_QOS)
         self.window: tuple[int, int] | None = None  # ticks [first, last] to collect
         # the segment's first state arrives before its announcement (the plant paused on
-        # it), so the last few samples are kept at all times
+        # it), so the last few samples are kept at all times: (tick, angles or efforts), or
+        # (tick, CDR bytes) as an inbox took them, decoded once they fall in a window
         self.recent_q: deque = deque(maxlen=16)
         self.recent_cmd: deque = deque(maxlen=16)
-        self.q: dict[int, list] = {}
+        self.q: dict[int, tuple] = {}
         self.cmd: dict[int, tuple] = {}
-        self.stamp = None
+        self.latest_tick = 0  # of the latest encoder state: the estimate's stamp
+
+    def destroy_node(self) -> None:
+        for inbox in self.inboxes or ():
+            inbox.destroy()
+        super().destroy_node()
+
+    def poll(self) -> None:
+        """A batch from the inboxes: each message's stamp is read from its bytes, and only the
+        ones inside an identification window are decoded."""
+        if self.inboxes is None:
+            return
+        states, commands = (inbox.take() for inbox in self.inboxes)
+        for data in states:
+            self.add_state(round(leading_stamp_ns(data) / self.dt_ns), data)
+        for data in commands:
+            self.add_command(round(leading_stamp_ns(data) / self.dt_ns), data)
 
     def on_task_status(self, msg: String) -> None:
         try:
@@ -106,8 +145,8 @@ class PayloadEstimatorNode(Node):
             self.kind = SEGMENTS[status["segment"]]
             start = round(float(status["stamp"]) * 1e9 / self.dt_ns)
             self.window = (start, start + int(status["samples"]) - 1)
-            self.q = {t: v for t, v in self.recent_q if self.in_window(t)}
-            self.cmd = {t: v for t, v in self.recent_cmd if self.in_window(t)}
+            self.q = {t: positions(v) for t, v in self.recent_q if self.in_window(t)}
+            self.cmd = {t: e for t, v in self.recent_cmd if self.in_window(t) and (e := efforts(v))}
             self.get_logger().info(f"collecting ticks {self.window[0]}..{self.window[1]}")
 
     def on_trajectory(self, msg: JointTrajectory) -> None:
@@ -130,21 +169,22 @@ class PayloadEstimatorNode(Node):
         return self.window is not None and self.window[0] <= tick <= self.window[1]
 
     def on_state(self, msg: JointState) -> None:
-        tick = stamp_tick(msg.header.stamp, self.dt_ns)
-        position = tuple(msg.position)  # kept past the callback: a copy
-        self.recent_q.append((tick, position))
-        self.stamp = msg.header.stamp
-        if self.in_window(tick):
-            self.q[tick] = position
-            self.try_estimate()
+        self.add_state(stamp_tick(msg.header.stamp, self.dt_ns), tuple(msg.position))  # a copy: kept past the callback
 
     def on_command(self, msg: JointState) -> None:
-        tick = stamp_tick(msg.header.stamp, self.dt_ns)
-        if not msg.effort:
-            return  # a hold, or a segment without torque-driven joints
-        effort = tuple(msg.effort)
-        self.recent_cmd.append((tick, effort))
+        if msg.effort:  # else a hold, or a segment without torque-driven joints
+            self.add_command(stamp_tick(msg.header.stamp, self.dt_ns), tuple(msg.effort))
+
+    def add_state(self, tick: int, position: tuple | bytes) -> None:
+        self.recent_q.append((tick, position))
+        self.latest_tick = tick
         if self.in_window(tick):
+            self.q[tick] = positions(position)
+            self.try_estimate()
+
+    def add_command(self, tick: int, effort: tuple | bytes) -> None:
+        self.recent_cmd.append((tick, effort))
+        if self.in_window(tick) and (effort := efforts(effort)):
             self.cmd[tick] = effort
             self.try_estimate()
 
@@ -189,7 +229,7 @@ class PayloadEstimatorNode(Node):
     def publish_load(self, load: Load, q_last: np.ndarray) -> None:
         self.mass_pub.publish(Float64(data=load.mass))
         wrench = WrenchStamped()
-        wrench.header.stamp = self.stamp
+        tick_stamp(self.latest_tick, self.dt_ns, wrench.header.stamp)
         wrench.header.frame_id = "tool0"
         R = self.robot.kin.fkine(q_last)[:3, :3]
         force = R.T @ (load.mass * self.gravity)  # the payload's weight, in tool axes
@@ -198,7 +238,7 @@ class PayloadEstimatorNode(Node):
         wrench.wrench.torque.x, wrench.wrench.torque.y, wrench.wrench.torque.z = torque.tolist()
         self.wrench_pub.publish(wrench)
         inertia = InertiaStamped()
-        inertia.header.stamp = self.stamp
+        inertia.header.stamp = wrench.header.stamp
         inertia.header.frame_id = "tool0"
         inertia.inertia.m = load.mass
         inertia.inertia.com.x, inertia.inertia.com.y, inertia.inertia.com.z = load.com.tolist()

@@ -3,7 +3,7 @@
 Publishes the URDF on /robot_description (latched), its fixed joints once on /tf_static
 (latched) and its moving joints on /tf from /joint_states: parent and child frames from
 the URDF, header.stamp the state's own. Off the lockstep chain: it takes /joint_states in
-batches (`batch_period`) and publishes the states on a grid of `publish_frequency` Hz of
+batches (`batch_period`), decodes only the states it sends, and publishes the states on a grid of `publish_frequency` Hz of
 sim time, plus the state of every tick where the plant pauses or brakes (from
 /plant/status), so a viewer shows where the arm stopped. Until a first reader of /tf is
 matched, the last UNSENT_TF messages are kept and sent to it in order. Which states go out
@@ -21,10 +21,12 @@ from irb1200_description import params as params_mod
 from irb1200_description.frames import FrameTree
 from irb1200_description.urdf import urdf_path
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from tf2_msgs.msg import TFMessage
 
+from irb1200_control.cdr import leading_stamp_ns
 from irb1200_control.nodes.common import (
     JOINT_STATES,
     LATCHED_QOS,
@@ -34,11 +36,13 @@ from irb1200_control.nodes.common import (
     TF,
     TF_QOS,
     TF_STATIC,
+    Inbox,
     declare,
     default_to_sim_time,
     run_node,
     stamp_tick,
     tick_stamp,
+    wall_timer,
 )
 from irb1200_control.nodes.intra import DDS, IntraProcess
 
@@ -72,7 +76,7 @@ class StatePublisher(Node):
         description = declare(self, "robot_description", "", "URDF to publish and follow (empty: irb1200.urdf)")
         frequency = declare(self, "publish_frequency", 50.0, "Hz of sim time of the /tf grid")
         self.batch_period = declare(
-            self, "batch_period", 0.01, "s between batches of input when run alone (0: each message as it comes)"
+            self, "batch_period", 0.02, "s between takes of /joint_states when run alone (0: each message as it comes)"
         )
         if not 0.0 < frequency <= rate:
             raise ValueError(f"publish_frequency must be in (0, {rate:g}] Hz, got {frequency}")
@@ -90,13 +94,38 @@ class StatePublisher(Node):
         self.moving = transform_msgs(self.tree.moving_transforms(dict.fromkeys(self.tree.joint_names, 0.0)))
         self.tf = TFMessage(transforms=self.moving)
         self.unsent: deque[TFMessage] = deque(maxlen=UNSENT_TF)
-        bus.create_subscription(self, JointState, JOINT_STATES, self.on_state, STATE_QOS)
+        self.states = None  # the inbox of /joint_states when run alone in batches
+        if intra_process is None and self.batch_period > 0.0:
+            self.states = Inbox(self, JointState, JOINT_STATES, STATE_QOS)
+            wall_timer(self, self.batch_period, self.poll)
+        else:
+            bus.create_subscription(self, JointState, JOINT_STATES, self.on_state, STATE_QOS)
         self.create_subscription(DiagnosticStatus, PLANT_STATUS, self.on_plant_status, LATCHED_QOS)
         # the latest state off the grid: (tick, names, positions), copies (a bus message is
         # not ours past the callback)
         self.latest: tuple[int, list, tuple] | None = None
         self.published = -1  # tick of the last state sent
         self.stopped = -1  # the last tick where the plant paused or braked
+
+    def destroy_node(self) -> None:
+        if self.states is not None:
+            self.states.destroy()
+        super().destroy_node()
+
+    def poll(self) -> None:
+        """A batch from the inbox: each state's stamp is read from its bytes, and only the states
+        that go out are decoded (one in `period`, and the last one, should the plant stop there)."""
+        if self.states is None:
+            return
+        taken = self.states.take()
+        for data in taken:
+            tick = round(leading_stamp_ns(data) / self.dt_ns)
+            if tick % self.period == 0 or tick == self.stopped:
+                msg = deserialize_message(data, JointState)
+                self.publish(tick, msg.name, msg.position)
+        if taken and tick % self.period and tick != self.stopped:  # off the grid: kept for a stop there
+            msg = deserialize_message(taken[-1], JointState)
+            self.latest = (tick, msg.name, tuple(msg.position))
 
     def on_state(self, msg: JointState) -> None:
         tick = stamp_tick(msg.header.stamp, self.dt_ns)

@@ -25,10 +25,9 @@ from dataclasses import dataclass, field
 
 import rclpy
 from irb1200_control import cdr
-from irb1200_control.nodes.common import init_ros
+from irb1200_control.nodes.common import init_ros, wall_timer
 from irb1200_control.nodes.intra import IntraProcess
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import NameValidationException, ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -82,11 +81,10 @@ class BagRecorder(Node):
         self.recordings: dict[str, Recording] = {}
         self.arrived: list[tuple[Recording, bytes, int]] = []  # on a shared executor: (recording, CDR, received)
         self.unrecordable: set[str] = set()
-        # wall-clock timer: sim time may stand still (lockstep start-up) while topics appear
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(DISCOVERY_PERIOD_S, self.on_discovery_timer, clock=steady)
+        # wall-clock timers: sim time may stand still (lockstep start-up) while topics appear
+        wall_timer(self, DISCOVERY_PERIOD_S, self.on_discovery_timer)
         if self.bus is not None:
-            self.create_timer(BATCH_PERIOD_S, self.write_taken, clock=steady)
+            wall_timer(self, BATCH_PERIOD_S, self.write_taken)
         self.discover()
         self.get_logger().info(f"recording to {self.bag.path}")
 

@@ -11,8 +11,9 @@ its reference to rest `abort_stop_time` after that stamp under the law already r
 encoder went silent, or a command was refused) fails the running task and stops the
 controller's segment the same way, so a restarted node resumes by holding, never mid-segment.
 A callback that raises fails the running task; the node stays up.
-Run as its own process it takes /joint_states in batches (`batch_period`), off the lockstep
-chain: its ticks, and so an abort's stamp, trail the plant by at most that much.
+Run as its own process it takes /joint_states off the lockstep chain, in batches
+(`batch_period`) and whenever a goal or the plant's status comes, and reads the latest state
+of each batch only (an abort is stamped with its tick).
 """
 
 from __future__ import annotations
@@ -36,21 +37,23 @@ from irb1200_control.nodes.common import (
     TASK_GOAL,
     TASK_STATUS,
     TRAJECTORY,
+    Inbox,
     declare,
     default_to_sim_time,
     run_node,
     stamp_tick,
     tick_stamp,
+    wall_timer,
 )
 from irb1200_control.nodes.intra import DDS, IntraProcess
 from irb1200_description import params as params_mod
 from irb1200_description.load import LOAD_KEYS, Load
 from irb1200_description.model import Robot
 from irb1200_description.scene import pair_name
-from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -124,11 +127,10 @@ class TaskSequencer(Node):
             self, "controller_node", "joint_controller", "node whose gains are set per segment"
         )
         self.stall_timeout = declare(self, "stall_timeout", 5.0, "wall seconds without progress before a task fails")
-        # off the lockstep chain: /joint_states in batches. An abort is stamped with the latest
-        # tick taken, and the controller is at rest abort_stop_time after that stamp only if
-        # the stamp trails the plant by less than that: keep the batch well below it
+        # off the lockstep chain: /joint_states taken in batches, and whenever a goal or the
+        # plant's status comes (an abort is stamped with the latest tick taken)
         self.batch_period = declare(
-            self, "batch_period", 0.002, "s between batches of input when run alone (0: each message as it comes)"
+            self, "batch_period", 0.01, "s between takes of /joint_states when run alone (0: each message as it comes)"
         )
         self.robot = Robot(p)
         self.planner = Planner(self.robot)
@@ -139,12 +141,16 @@ class TaskSequencer(Node):
         self.grip_pub = self.create_publisher(Bool, GRIPPER_COMMAND, EVENT_QOS)
         self.status_pub = self.create_publisher(String, TASK_STATUS, EVENT_QOS)
         self.create_subscription(String, TASK_GOAL, self.on_goal, EVENT_QOS)
-        bus.create_subscription(self, JointState, JOINT_STATES, self.on_state, STATE_QOS)
+        self.states = None  # the inbox of /joint_states when run alone in batches
+        if intra_process is None and self.batch_period > 0.0:
+            self.states = Inbox(self, JointState, JOINT_STATES, STATE_QOS)
+            wall_timer(self, self.batch_period, self.poll)
+        else:
+            bus.create_subscription(self, JointState, JOINT_STATES, self.on_state, STATE_QOS)
         self.create_subscription(DiagnosticStatus, PLANT_STATUS, self.on_plant_status, LATCHED_QOS)
         self.create_subscription(DiagnosticStatus, PAYLOAD_STATUS, self.on_payload_status, LATCHED_QOS)
         self.params = AsyncParameterClient(self, self.controller_name)
-        # wall clock: sim time stands still while the plant waits for this node
-        self.create_timer(0.2, self.watchdog, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        wall_timer(self, 0.2, self.watchdog)
 
         self.position: np.ndarray | None = None  # the latest joint state's angles
         self.tick = -1
@@ -164,7 +170,17 @@ class TaskSequencer(Node):
         self.gains_request = None  # (future, wall time sent) of the request in flight
         self.progress_wall = time.monotonic()
 
+    def destroy_node(self) -> None:
+        if self.states is not None:
+            self.states.destroy()
+        super().destroy_node()
+
     # -- inputs --------------------------------------------------------------------
+    def poll(self) -> None:
+        """A batch of /joint_states: what the sequencer does with a state depends on the latest one only."""
+        if self.states is not None and (taken := self.states.take()):
+            self.on_state(deserialize_message(taken[-1], JointState))
+
     @guarded
     def on_state(self, msg: JointState) -> None:
         self.position = np.array(msg.position)  # a copy: the message is not ours to keep
@@ -180,6 +196,7 @@ class TaskSequencer(Node):
 
     @guarded
     def on_plant_status(self, msg: DiagnosticStatus) -> None:
+        self.poll()  # the states the plant published before it: a stop is stamped with the latest
         values = {kv.key: kv.value for kv in msg.values}
         self.gripper_closed = values.get("gripper") == "closed"
         self.holding = values.get("holding") == "true"
@@ -210,6 +227,7 @@ class TaskSequencer(Node):
 
     @guarded
     def on_goal(self, msg: String) -> None:
+        self.poll()  # the latest state first: an abort is stamped with its tick
         text = msg.data
         try:
             goal = parse_goal(text)
