@@ -3,9 +3,9 @@
 Publishes the URDF on /robot_description (latched), its fixed joints once on /tf_static
 (latched) and its moving joints on /tf from /joint_states: parent and child frames from
 the URDF, header.stamp the state's own. Off the lockstep chain: it takes /joint_states in
-batches (`batch_period`), decodes only the states it sends, and publishes the states on a grid of `publish_frequency` Hz of
-sim time, plus the state of every tick where the plant pauses or brakes (from
-/plant/status), so a viewer shows where the arm stopped. Until a first reader of /tf is
+batches (`batch_period`), decodes only the states it sends, and publishes the states on a
+grid of `publish_frequency` Hz of sim time, plus the state of every tick where the plant
+pauses or brakes (from /plant/status), so a viewer shows where the arm stopped. Until a first reader of /tf is
 matched, the last UNSENT_TF messages are kept and sent to it in order. Which states go out
 depends only on their stamps: a mission's /tf is the same every run.
 """
