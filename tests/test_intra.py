@@ -115,3 +115,37 @@ def test_a_bus_without_an_executor_turn_refuses_to_queue():
     bus.readers[JOINT_STATES] = [lambda m: None]
     with pytest.raises(RuntimeError, match="attach"):
         bus.wake()
+
+
+def test_an_inbox_keeps_every_message_in_order_as_cdr_until_taken(graph):
+    """Off the chain, a node reads a 1 kHz stream from an Inbox: nothing is dispatched per
+    message (its hidden reader is spun by no executor), and a take hands over everything
+    received since the last one, oldest first, as the bytes DDS carried (the stamp readable
+    from them without decoding the rest)."""
+    from irb1200_control.cdr import leading_stamp_ns
+    from irb1200_control.nodes.common import Inbox
+    from rclpy.serialization import deserialize_message
+
+    _, node, executor = graph
+    owner, writer = node("owner"), node("writer")
+    inbox = Inbox(owner, JointState, JOINT_STATES, STATE_QOS)
+    assert inbox.reader.get_name().startswith("_"), "a hidden node: `ros2 node list` leaves it out"
+    pub = writer.create_publisher(JointState, JOINT_STATES, STATE_QOS)
+    deadline = time.monotonic() + 10
+    while pub.get_subscription_count() < 1:
+        assert time.monotonic() < deadline, "the inbox's reader never matched"
+        executor.spin_once(timeout_sec=0.01)
+    msg = JointState(name=["joint_1"], position=[0.0])
+    for tick in range(1, 301):
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(tick * 1_000_000, 1_000_000_000)
+        msg.position = [0.001 * tick]
+        pub.publish(msg)
+    taken: list[bytes] = []
+    while len(taken) < 300:
+        assert time.monotonic() < deadline, f"{len(taken)} of 300 messages taken"
+        executor.spin_once(timeout_sec=0.01)  # the executor runs; the inbox is not its business
+        taken += inbox.take()
+    assert [leading_stamp_ns(data) for data in taken] == [tick * 1_000_000 for tick in range(1, 301)]
+    assert deserialize_message(taken[-1], JointState).position.tolist() == [0.3]
+    assert inbox.take() == []
+    inbox.destroy()
