@@ -134,14 +134,14 @@ def test_ikine_selects_nearest_and_is_stable_along_ctraj(robot):
         np.testing.assert_allclose(robot.kin.fkine(jt.q[k]), path.T[k], atol=1e-9)
 
 
-@pytest.mark.parametrize("rounds", [1, 2, kinematics.FOLLOW_ROUNDS])
-def test_ikine_path_is_repeated_ikine(robot, rounds, monkeypatch):
-    """The batched path IK picks what one ikine call per sample (nearest the previous) picks,
-    also across the wrist singularity (q5 = 0, taken by ikine itself) and with 2 pi shifts,
-    however few rounds the batched recurrence gets before it hands back what it has."""
-    monkeypatch.setattr(kinematics, "FOLLOW_ROUNDS", rounds)
+@pytest.fixture(scope="module")
+def sampled_paths(robot) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Ten straight joint-space paths of 200 samples as poses (Ts, q_start, expected): the
+    expected solutions from one ikine call per sample, nearest the previous one; half start
+    at the wrist singularity (q5 = 0, taken by ikine itself), some from a 2 pi-shifted start."""
     r = robot.params.robot
     rng = np.random.default_rng(7)
+    paths = []
     for _ in range(10):
         q_a, q_b = random_q(rng, r), random_q(rng, r)
         if rng.random() < 0.5:
@@ -154,6 +154,16 @@ def test_ikine_path_is_repeated_ikine(robot, rounds, monkeypatch):
         for T in Ts:
             prev = robot.ikine(T, prev)
             expected.append(prev)
+        paths.append((Ts, q_start, np.array(expected)))
+    return paths
+
+
+@pytest.mark.parametrize("rounds", [1, 2, kinematics.FOLLOW_ROUNDS])
+def test_ikine_path_is_repeated_ikine(robot, sampled_paths, rounds, monkeypatch):
+    """The batched path IK picks what one ikine call per sample (nearest the previous) picks,
+    however few rounds the batched recurrence gets before it hands back what it has."""
+    monkeypatch.setattr(kinematics, "FOLLOW_ROUNDS", rounds)
+    for Ts, q_start, expected in sampled_paths:
         np.testing.assert_allclose(robot.kin.ikine_path(Ts, q_start), expected, atol=1e-9, rtol=0)
 
 
