@@ -136,9 +136,10 @@ def test_ikine_selects_nearest_and_is_stable_along_ctraj(robot):
 
 @pytest.fixture(scope="module")
 def sampled_paths(robot) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
-    """Ten straight joint-space paths of 200 samples as poses (Ts, q_start, expected): the
-    expected solutions from one ikine call per sample, nearest the previous one; half start
-    at the wrist singularity (q5 = 0, taken by ikine itself), some from a 2 pi-shifted start."""
+    """Straight joint-space paths as poses (Ts, q_start, expected): the expected solutions
+    from one ikine call per sample, nearest the previous one. Ten random ones, half starting
+    at the wrist singularity (q5 = 0, taken by ikine itself), some from a 2 pi-shifted
+    start, and one that takes joint 6 past its upper limit."""
     r = robot.params.robot
     rng = np.random.default_rng(7)
     paths = []
@@ -155,6 +156,16 @@ def sampled_paths(robot) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
             prev = robot.ikine(T, prev)
             expected.append(prev)
         paths.append((Ts, q_start, np.array(expected)))
+    # joint 6 runs on past its upper limit: the solutions there are another branch or 2 pi below
+    q_a = np.array([0.3, -0.2, 0.1, 0.4, 0.8, r.q_max[5] - 0.2])
+    qs = q_a + np.linspace(0.0, 0.5, 100)[:, None] * np.eye(6)[5]
+    Ts = np.array([robot.kin.fkine(q) for q in qs])
+    expected, prev = [], q_a
+    for T in Ts:
+        prev = robot.ikine(T, prev)
+        expected.append(prev)
+    assert qs[-1][5] > r.q_max[5] and np.abs(expected[-1] - qs[-1]).max() > 1.0, "no solution left the path"
+    paths.append((Ts, q_a, np.array(expected)))
     return paths
 
 
