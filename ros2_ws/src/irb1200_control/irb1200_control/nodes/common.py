@@ -217,6 +217,21 @@ def declare(node, name: str, default, description: str):
     return node.declare_parameter(name, default, ParameterDescriptor(description=description)).value
 
 
+def stream_inputs(node, intra_process, period: float, poll, streams) -> tuple[Inbox, ...] | None:
+    """The 1 kHz `streams` ((msg_type, topic, callback), STATE_QOS) of a node off the lockstep
+    chain. Run alone with period > 0: inboxes, returned, that `poll` takes every `period` wall
+    seconds (and the node destroys with itself). Else, and on a graph's bus in one process:
+    message by message to each callback, and None."""
+    from irb1200_control.nodes.intra import DDS
+
+    if intra_process is None and period > 0.0:
+        wall_timer(node, period, poll)
+        return tuple(Inbox(node, msg_type, topic, STATE_QOS) for msg_type, topic, _ in streams)
+    for msg_type, topic, callback in streams:
+        (intra_process or DDS).create_subscription(node, msg_type, topic, callback, STATE_QOS)
+    return None
+
+
 def trajectory_arrays(msg, joint_names: list[str], dt: float):
     """(start tick, q, qd, qdd) of a JointTrajectory sampled one point per tick from
     time_from_start 0 (ValueError naming what is wrong); None for an empty one (a stop)."""

@@ -38,19 +38,17 @@ from irb1200_control.nodes.common import (
     PAYLOAD_INERTIA,
     PAYLOAD_MASS,
     PAYLOAD_STATUS,
-    STATE_QOS,
     TASK_STATUS,
     TRAJECTORY,
-    Inbox,
     declare,
     default_to_sim_time,
     run_node,
     stamp_tick,
+    stream_inputs,
     tick_stamp,
     trajectory_arrays,
-    wall_timer,
 )
-from irb1200_control.nodes.intra import DDS, IntraProcess
+from irb1200_control.nodes.intra import IntraProcess
 from irb1200_control.payload import EstimationError, LoadIdentifier, PayloadEstimator
 
 # identification segment -> what it identifies
@@ -70,7 +68,6 @@ def efforts(sample: tuple | bytes) -> tuple:
 class PayloadEstimatorNode(Node):
     def __init__(self, intra_process: IntraProcess | None = None, **node_options):
         super().__init__("payload_estimator", **node_options)
-        bus = intra_process or DDS
         default_to_sim_time(self)
         p = params_mod.load()
         rate = float(p.tasks["rate"])
@@ -101,14 +98,9 @@ class PayloadEstimatorNode(Node):
         self.create_subscription(JointTrajectory, TRAJECTORY, self.on_trajectory, EVENT_QOS)
         self.references: deque = deque(maxlen=4)  # (start tick, q, qd, qdd) of the latest segments
         self.kind = "mass"
-        self.inboxes = None  # of /encoder/joint_states and /joint_commands when run alone in batches
-        if intra_process is None and self.batch_period > 0.0:
-            self.inboxes = (Inbox(self, JointState, ENCODER_STATES, STATE_QOS),
-                            Inbox(self, JointState, JOINT_COMMANDS, STATE_QOS))
-            wall_timer(self, self.batch_period, self.poll)
-        else:
-            bus.create_subscription(self, JointState, ENCODER_STATES, self.on_state, STATE_QOS)
-            bus.create_subscription(self, JointState, JOINT_COMMANDS, self.on_command, STATE_QOS)
+        self.inboxes = stream_inputs(self, intra_process, self.batch_period, self.poll,
+                                     [(JointState, ENCODER_STATES, self.on_state),
+                                      (JointState, JOINT_COMMANDS, self.on_command)])
         self.create_subscription(String, TASK_STATUS, self.on_task_status, EVENT_QOS)
         self.window: tuple[int, int] | None = None  # ticks [first, last] to collect
         # the segment's first state arrives before its announcement (the plant paused on

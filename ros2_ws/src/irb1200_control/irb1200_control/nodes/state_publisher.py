@@ -32,19 +32,17 @@ from irb1200_control.nodes.common import (
     LATCHED_QOS,
     PLANT_STATUS,
     ROBOT_DESCRIPTION,
-    STATE_QOS,
     TF,
     TF_QOS,
     TF_STATIC,
-    Inbox,
     declare,
     default_to_sim_time,
     run_node,
     stamp_tick,
+    stream_inputs,
     tick_stamp,
-    wall_timer,
 )
-from irb1200_control.nodes.intra import DDS, IntraProcess
+from irb1200_control.nodes.intra import IntraProcess
 
 UNSENT_TF = 50  # /tf messages kept while no reader is matched (1 s of the 50 Hz grid)
 
@@ -69,7 +67,6 @@ def fill(msgs: list[TransformStamped], transforms, stamp) -> None:
 class StatePublisher(Node):
     def __init__(self, intra_process: IntraProcess | None = None, **node_options):
         super().__init__("state_publisher", **node_options)
-        bus = intra_process or DDS
         default_to_sim_time(self)
         p = params_mod.load()
         rate = float(p.tasks["rate"])
@@ -94,12 +91,8 @@ class StatePublisher(Node):
         self.moving = transform_msgs(self.tree.moving_transforms(dict.fromkeys(self.tree.joint_names, 0.0)))
         self.tf = TFMessage(transforms=self.moving)
         self.unsent: deque[TFMessage] = deque(maxlen=UNSENT_TF)
-        self.states = None  # the inbox of /joint_states when run alone in batches
-        if intra_process is None and self.batch_period > 0.0:
-            self.states = Inbox(self, JointState, JOINT_STATES, STATE_QOS)
-            wall_timer(self, self.batch_period, self.poll)
-        else:
-            bus.create_subscription(self, JointState, JOINT_STATES, self.on_state, STATE_QOS)
+        self.inboxes = stream_inputs(self, intra_process, self.batch_period, self.poll,
+                                     [(JointState, JOINT_STATES, self.on_state)])
         self.create_subscription(DiagnosticStatus, PLANT_STATUS, self.on_plant_status, LATCHED_QOS)
         # the latest state off the grid: (tick, names, positions), copies (a bus message is
         # not ours past the callback)
@@ -108,16 +101,16 @@ class StatePublisher(Node):
         self.stopped = -1  # the last tick where the plant paused or braked
 
     def destroy_node(self) -> None:
-        if self.states is not None:
-            self.states.destroy()
+        for inbox in self.inboxes or ():
+            inbox.destroy()
         super().destroy_node()
 
     def poll(self) -> None:
         """A batch from the inbox: each state's stamp is read from its bytes, and only the states
         that go out are decoded (one in `period`, and the last one, should the plant stop there)."""
-        if self.states is None:
+        if self.inboxes is None:
             return
-        taken = self.states.take()
+        taken = self.inboxes[0].take()
         for data in taken:
             tick = round(leading_stamp_ns(data) / self.dt_ns)
             if tick % self.period == 0 or tick == self.stopped:

@@ -33,19 +33,18 @@ from irb1200_control.nodes.common import (
     LATCHED_QOS,
     PAYLOAD_STATUS,
     PLANT_STATUS,
-    STATE_QOS,
     TASK_GOAL,
     TASK_STATUS,
     TRAJECTORY,
-    Inbox,
     declare,
     default_to_sim_time,
     run_node,
     stamp_tick,
+    stream_inputs,
     tick_stamp,
     wall_timer,
 )
-from irb1200_control.nodes.intra import DDS, IntraProcess
+from irb1200_control.nodes.intra import IntraProcess
 from irb1200_description import params as params_mod
 from irb1200_description.load import LOAD_KEYS, Load
 from irb1200_description.model import Robot
@@ -120,7 +119,6 @@ def trajectory_msg(joint_names, start_tick: int, dt_ns: int, traj) -> JointTraje
 class TaskSequencer(Node):
     def __init__(self, intra_process: IntraProcess | None = None, **node_options):
         super().__init__("task_sequencer", **node_options)
-        bus = intra_process or DDS
         default_to_sim_time(self)
         p = params_mod.load()
         self.controller_name = declare(
@@ -141,12 +139,8 @@ class TaskSequencer(Node):
         self.grip_pub = self.create_publisher(Bool, GRIPPER_COMMAND, EVENT_QOS)
         self.status_pub = self.create_publisher(String, TASK_STATUS, EVENT_QOS)
         self.create_subscription(String, TASK_GOAL, self.on_goal, EVENT_QOS)
-        self.states = None  # the inbox of /joint_states when run alone in batches
-        if intra_process is None and self.batch_period > 0.0:
-            self.states = Inbox(self, JointState, JOINT_STATES, STATE_QOS)
-            wall_timer(self, self.batch_period, self.poll)
-        else:
-            bus.create_subscription(self, JointState, JOINT_STATES, self.on_state, STATE_QOS)
+        self.inboxes = stream_inputs(self, intra_process, self.batch_period, self.poll,
+                                     [(JointState, JOINT_STATES, self.on_state)])
         self.create_subscription(DiagnosticStatus, PLANT_STATUS, self.on_plant_status, LATCHED_QOS)
         self.create_subscription(DiagnosticStatus, PAYLOAD_STATUS, self.on_payload_status, LATCHED_QOS)
         self.params = AsyncParameterClient(self, self.controller_name)
@@ -171,14 +165,14 @@ class TaskSequencer(Node):
         self.progress_wall = time.monotonic()
 
     def destroy_node(self) -> None:
-        if self.states is not None:
-            self.states.destroy()
+        for inbox in self.inboxes or ():
+            inbox.destroy()
         super().destroy_node()
 
     # -- inputs --------------------------------------------------------------------
     def poll(self) -> None:
         """A batch of /joint_states: what the sequencer does with a state depends on the latest one only."""
-        if self.states is not None and (taken := self.states.take()):
+        if self.inboxes and (taken := self.inboxes[0].take()):
             self.on_state(deserialize_message(taken[-1], JointState))
 
     @guarded
