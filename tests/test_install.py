@@ -80,7 +80,13 @@ def test_nodes_start_and_stop_cleanly(ros_env, ros_context):
         assert proc.poll() is None, f"{exe} exited early: {proc.communicate()[1]}"
         proc.send_signal(signal.SIGINT)
     for exe, proc in procs.items():
-        out, err = proc.communicate(timeout=20)
+        try:
+            out, err = proc.communicate(timeout=20)
+        except subprocess.TimeoutExpired:
+            proc.send_signal(signal.SIGUSR1)  # the node prints where every thread is (nodes.common.init_ros)
+            time.sleep(1.0)
+            proc.kill()
+            pytest.fail(f"{exe} still running 20 s after SIGINT; its threads:\n{proc.communicate()[1][-6000:]}")
         assert proc.returncode == 0, f"{exe} exited {proc.returncode}: {err}"
         assert "Traceback" not in err, f"{exe}: {err}"
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import faulthandler
 import os
 import signal
 import sys
@@ -182,6 +183,9 @@ def init_ros(args=None) -> threading.Event:
     SIGINT and SIGTERM set the returned event, and the node finishes cleanly."""
     use_discovery_profile()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    # SIGUSR1 prints every thread's Python stack to stderr, even while the main thread is in
+    # C++ (a node that does not stop: `kill -USR1 <pid>` says where it is)
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
