@@ -1,9 +1,11 @@
-"""irb1200_control/cdr.py: stamps and F/T numbers read from CDR bytes, and the writers that
-give the bytes a DDS writer sends (what the in-process recorder stores)."""
+"""irb1200_control/cdr.py: the lockstep streams' CDR bytes written and read without rclpy
+messages: the bytes a DDS writer sends, readable by rmw, and rmw's bytes (and big-endian
+ones) readable here."""
 
 from __future__ import annotations
 
 import math
+import struct
 import time
 
 import pytest
@@ -38,6 +40,21 @@ def stamped(msg, sec: int, nanosec: int, frame_id: str = ""):
     return msg
 
 
+def stamp_ns(msg) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+def written(msg: JointState) -> bytes:
+    return cdr.write_joint_state(stamp_ns(msg), cdr.joint_state_head(msg.name, msg.header.frame_id),
+                                 msg.position, msg.velocity, msg.effort)
+
+
+def wrench_written(msg: WrenchStamped) -> bytes:
+    f, t = msg.wrench.force, msg.wrench.torque
+    return cdr.write_wrench_stamped(stamp_ns(msg), cdr.wrench_stamped_head(msg.header.frame_id),
+                                    [f.x, f.y, f.z, t.x, t.y, t.z])
+
+
 def same(a, b) -> bool:
     """Field by field, NaN equal to NaN."""
     if hasattr(a, "get_fields_and_field_types"):
@@ -47,24 +64,75 @@ def same(a, b) -> bool:
     return len(a) == len(b) and all(same(x, y) for x, y in zip(a, b, strict=True))
 
 
-@pytest.mark.parametrize("frame_id", ["", "tool0", "abc", "a_longer_frame"])
-def test_writers_round_trip_through_rmw(frame_id):
-    messages = [stamped(m, 12, 345_000_000, frame_id) for m in joint_states()]
-    wrench = stamped(WrenchStamped(), 3, 7, frame_id)
+def a_wrench(frame_id: str) -> WrenchStamped:
+    wrench = stamped(WrenchStamped(), 3, 7_000_000, frame_id)
     f, t = wrench.wrench.force, wrench.wrench.torque
     f.x, f.y, f.z, t.x, t.y, t.z = 1.5, -2.25, 3.0, 0.1, 0.2, -0.3
-    for msg in messages:
-        assert same(deserialize_message(cdr.joint_state(msg), JointState), msg)
-    assert same(deserialize_message(cdr.wrench_stamped(wrench), WrenchStamped), wrench)
+    return wrench
+
+
+def big_endian(msg: JointState) -> bytes:
+    """The message as a big-endian CDR writer would send it."""
+    out = bytearray(b"\x00\x00\x00\x00")
+
+    def align(size):
+        out.extend(bytes(-(len(out) - 4) % size))
+
+    def string(text):
+        align(4)
+        data = text.encode()
+        out.extend(struct.pack(">I", len(data) + 1) + data + b"\x00")
+
+    out += struct.pack(">iI", msg.header.stamp.sec, msg.header.stamp.nanosec)
+    string(msg.header.frame_id)
+    align(4)
+    out += struct.pack(">I", len(msg.name))
+    for name in msg.name:
+        string(name)
+    for values in (msg.position, msg.velocity, msg.effort):
+        align(4)
+        out += struct.pack(">I", len(values))
+        if len(values):
+            align(8)
+            out += struct.pack(f">{len(values)}d", *values)
+    return bytes(out)
+
+
+@pytest.mark.parametrize("frame_id", ["", "tool0", "abc", "a_longer_frame"])
+def test_writers_round_trip_through_rmw(frame_id):
+    for msg in (stamped(m, 12, 345_000_000, frame_id) for m in joint_states()):
+        assert same(deserialize_message(written(msg), JointState), msg)
+    wrench = a_wrench(frame_id)
+    assert same(deserialize_message(wrench_written(wrench), WrenchStamped), wrench)
     clock = Clock(clock=Time(sec=5, nanosec=999_999_999))
-    assert same(deserialize_message(cdr.clock(clock), Clock), clock)
+    assert same(deserialize_message(cdr.write_clock(5_999_999_999), Clock), clock)
+
+
+@pytest.mark.parametrize("frame_id", ["", "tool0", "abc"])
+def test_joint_states_are_read_from_any_writers_bytes(frame_id):
+    """rmw's serializer, the writer here and a big-endian writer: the same fields, and the head
+    as the writer here writes it, with the expected head given or not (or a wrong one)."""
+    other_head = cdr.joint_state_head(["x"], frame_id)
+    for msg in (stamped(m, 7, 5_000_000, frame_id) for m in joint_states()):
+        head = cdr.joint_state_head(msg.name, frame_id)
+        for data in (serialize_message(msg), written(msg), big_endian(msg)):
+            for hint in (None, head, other_head):
+                ns, got_head, position, velocity, effort = cdr.read_joint_state(data, hint)
+                assert ns == 7_005_000_000 and got_head == head
+                assert same(position, msg.position) and same(velocity, msg.velocity) and same(effort, msg.effort)
+        assert cdr.head_names(head) == (frame_id, list(msg.name))
+
+
+def test_bytes_that_are_no_joint_state_are_refused_by_name():
+    data = written(stamped(joint_states()[0], 1, 2))
+    for broken in (data[:40], data[:-8], data[:12] + b"\xff\xff\xff\x7f" + data[16:]):
+        with pytest.raises(cdr.CDRError, match="JointState|string|names"):
+            cdr.read_joint_state(broken)
 
 
 def test_stamp_and_wrench_read_from_the_bytes():
-    wrench = stamped(WrenchStamped(), 3, 7_000_000, "tool0")
-    f, t = wrench.wrench.force, wrench.wrench.torque
-    f.x, f.y, f.z, t.x, t.y, t.z = 1.5, -2.25, 3.0, 0.1, 0.2, -0.3
-    for data in (serialize_message(wrench), cdr.wrench_stamped(wrench)):
+    wrench = a_wrench("tool0")
+    for data in (serialize_message(wrench), wrench_written(wrench)):
         assert cdr.leading_stamp_ns(data) == 3_007_000_000
         assert cdr.wrench_stamped_values(data) == [1.5, -2.25, 3.0, 0.1, 0.2, -0.3]
     assert cdr.leading_stamp_ns(serialize_message(Clock(clock=Time(sec=-1, nanosec=5)))) == -1_000_000_000 + 5
@@ -73,7 +141,19 @@ def test_stamp_and_wrench_read_from_the_bytes():
 def test_the_same_message_gives_the_same_bytes():
     """rmw's serializer leaves alignment padding as it found it; the writers zero it."""
     for msg in joint_states():
-        assert cdr.joint_state(msg) == cdr.joint_state(deserialize_message(cdr.joint_state(msg), JointState))
+        assert written(msg) == written(deserialize_message(written(msg), JointState))
+
+
+def test_numpy_and_array_values_are_written_as_lists_are():
+    import array
+
+    import numpy as np
+
+    head = cdr.joint_state_head(["a", "b", "c"])
+    values = [0.5, -1.25, 3.0]
+    expected = cdr.write_joint_state(42, head, values, values, values)
+    for kind in (np.array, lambda v: array.array("d", v), tuple):
+        assert cdr.write_joint_state(42, head, kind(values), kind(values), kind(values)) == expected
 
 
 @pytest.mark.ros
@@ -84,9 +164,10 @@ def test_writers_give_the_bytes_a_dds_writer_sends(ros_context):
 
     context = ros_context
     node = rclpy.create_node("cdr_probe", context=context)
-    cases = {"/cdr/joint_states": (JointState, cdr.joint_state, [stamped(m, 1, 2, "x") for m in joint_states()]),
-             "/cdr/wrench": (WrenchStamped, cdr.wrench_stamped, [stamped(WrenchStamped(), 4, 5, "tool0")]),
-             "/cdr/clock": (Clock, cdr.clock, [Clock(clock=Time(sec=6, nanosec=7))])}
+    clock = Clock(clock=Time(sec=6, nanosec=7))
+    cases = {"/cdr/joint_states": (JointState, written, [stamped(m, 1, 2, "x") for m in joint_states()]),
+             "/cdr/wrench": (WrenchStamped, wrench_written, [a_wrench("tool0")]),
+             "/cdr/clock": (Clock, lambda _: cdr.write_clock(6_000_000_007), [clock])}
     received: dict[str, list[bytes]] = {topic: [] for topic in cases}
     pubs = {}
     for topic, (msg_type, _, _) in cases.items():
@@ -106,3 +187,5 @@ def test_writers_give_the_bytes_a_dds_writer_sends(ros_context):
         executor.spin_once(timeout_sec=0.05)
     for topic, (_, write, messages) in cases.items():
         assert received[topic] == [write(m) for m in messages], topic
+    executor.shutdown(timeout_sec=0)
+    node.destroy_node()

@@ -7,6 +7,7 @@ import time
 
 import pytest
 import rclpy
+from irb1200_control.cdr import joint_state_head, leading_stamp_ns, write_joint_state
 from irb1200_control.nodes.common import JOINT_COMMANDS, JOINT_STATES, STATE_QOS, TASK_STATUS
 from irb1200_control.nodes.intra import DELIVERIES_PER_TURN, IntraProcess
 from rclpy.clock import Clock, ClockType
@@ -45,10 +46,16 @@ def spin_until(executor, done, timeout=10.0):
     return done()
 
 
-def state(tick: int) -> JointState:
-    msg = JointState()
-    msg.header.stamp.nanosec = tick
-    return msg
+HEAD = joint_state_head(["joint_1"])
+
+
+def state(tick: int) -> bytes:
+    """A state as the bus carries it: its CDR bytes (the tick as the stamp, in ns)."""
+    return write_joint_state(tick, HEAD, [0.001 * tick])
+
+
+def tick_of(data: bytes) -> int:
+    return leading_stamp_ns(data)
 
 
 def test_a_ping_pong_chain_keeps_publication_order_and_lets_timers_run(graph):
@@ -61,18 +68,18 @@ def test_a_ping_pong_chain_keeps_publication_order_and_lets_timers_run(graph):
     seen_b, seen_a, watcher, timer_ticks = [], [], [], []
     n = 3000
 
-    def on_b(msg):
-        seen_b.append(msg.header.stamp.nanosec)
-        to_a.publish(state(msg.header.stamp.nanosec))
+    def on_b(data):
+        seen_b.append(tick_of(data))
+        to_a.publish(state(tick_of(data)))
 
-    def on_a(msg):
-        seen_a.append(msg.header.stamp.nanosec)
-        if msg.header.stamp.nanosec + 1 < n:
-            to_b.publish(state(msg.header.stamp.nanosec + 1))
+    def on_a(data):
+        seen_a.append(tick_of(data))
+        if tick_of(data) + 1 < n:
+            to_b.publish(state(tick_of(data) + 1))
 
     bus.create_subscription(b, JointState, JOINT_STATES, on_b, STATE_QOS)
     bus.create_subscription(a, JointState, JOINT_COMMANDS, on_a, STATE_QOS)
-    bus.create_subscription(b, JointState, JOINT_STATES, lambda m: watcher.append(m.header.stamp.nanosec), STATE_QOS)
+    bus.create_subscription(b, JointState, JOINT_STATES, lambda data: watcher.append(tick_of(data)), STATE_QOS)
     steady = Clock(clock_type=ClockType.STEADY_TIME)
     a.create_timer(0.001, lambda: timer_ticks.append(len(seen_a)), clock=steady)
     assert DELIVERIES_PER_TURN < 3 * n  # the chain takes many executor turns
@@ -88,14 +95,24 @@ def test_a_reader_outside_the_bus_gets_the_stream_through_dds(graph):
     plant, outside = node("plant"), node("outside")
     pub = bus.create_publisher(plant, JointState, JOINT_STATES, STATE_QOS)
     local, remote = [], []
-    bus.create_subscription(plant, JointState, JOINT_STATES, lambda m: local.append(m.header.stamp.nanosec), STATE_QOS)
-    outside.create_subscription(JointState, JOINT_STATES, lambda m: remote.append(m.header.stamp.nanosec), STATE_QOS)
+    bus.create_subscription(plant, JointState, JOINT_STATES, lambda data: local.append(tick_of(data)), STATE_QOS)
+    outside_msgs = []
+    outside.create_subscription(JointState, JOINT_STATES, lambda m: (outside_msgs.append(m), remote.append(
+        m.header.stamp.nanosec)), STATE_QOS)
     assert spin_until(executor, lambda: pub.get_subscription_count() == 2)
     assert bus.count_subscribers(plant, JOINT_STATES) == 2
     for k in range(50):
         pub.publish(state(k))
     assert spin_until(executor, lambda: len(remote) == 50 and len(local) == 50)
     assert local == remote == list(range(50))
+    assert remote[-1] == 49 and outside_msgs[-1].position.tolist() == [0.049]  # the bytes decode as the message
+
+
+def test_the_bus_refuses_anything_but_bytes(graph):
+    bus, node, _ = graph
+    pub = bus.create_publisher(node("plant"), JointState, JOINT_STATES, STATE_QOS)
+    with pytest.raises(TypeError, match="CDR bytes"):
+        pub.publish(JointState())
 
 
 def test_topics_outside_the_streams_stay_on_dds(graph):
@@ -122,7 +139,6 @@ def test_an_inbox_keeps_every_message_in_order_as_cdr_until_taken(graph):
     message (its hidden reader is spun by no executor), and a take hands over everything
     received since the last one, oldest first, as the bytes DDS carried (the stamp readable
     from them without decoding the rest)."""
-    from irb1200_control.cdr import leading_stamp_ns
     from irb1200_control.nodes.common import Inbox
     from rclpy.serialization import deserialize_message
 

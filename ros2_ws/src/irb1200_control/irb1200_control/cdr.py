@@ -1,20 +1,36 @@
-"""Serialized (CDR) messages without rclpy: a message's opening stamp and a WrenchStamped's
-six numbers read straight from the bytes, and the lockstep streams' types written to the
-bytes a Fast DDS writer sends. No ROS here.
+"""The lockstep streams as serialized (CDR) messages, written and read without rclpy: the
+chain's nodes and the bus between them pass these bytes, never message objects (building and
+converting a sensor_msgs/JointState costs a node more than its whole tick's other work).
+No ROS here.
 
 CDR: a 4-byte encapsulation header (its second byte's low bit: little-endian), then the
-fields, each aligned to its size counted from the end of that header. rmw's own serializer
-(rclpy.serialization.serialize_message) differs from what DDS writers send: it aligns the
-data of an empty float64 sequence too, and leaves alignment padding as it found it in a fresh
-buffer (so the same message need not give the same bytes twice). The writers below give the
-wire bytes, so a recorder that serializes messages itself stores what DDS would have carried.
+fields, each aligned to its size counted from the end of that header. The writers give the
+bytes a Fast DDS writer sends for the same message (rmw's own serializer,
+rclpy.serialization.serialize_message, differs: it aligns the data of an empty float64
+sequence too, and leaves alignment padding as it found it in a fresh buffer); the readers
+take either, in either byte order.
+
+A JointState here is (stamp in ns, head, position, velocity, effort): the head is the bytes
+between the stamp and the arrays (frame_id, then the names), the same for every message of a
+publisher, so it is written once (`joint_state_head`) and compared, not decoded, on reading.
 """
 
 from __future__ import annotations
 
 import struct
 import sys
-from array import array
+
+LITTLE = b"\x00\x01\x00\x00"  # CDR, little-endian, no options
+HEAD_OFFSET = 12  # the encapsulation header and the stamp (int32 sec, uint32 nanosec) come first
+_U32 = struct.Struct("<I")
+_STAMP = struct.Struct("<iI")
+_WRENCH = struct.Struct("<6d")
+_NATIVE_DOUBLES = sys.byteorder == "little"
+_DOUBLES = tuple(struct.Struct(f"<{n}d") for n in range(13))  # the common lengths, compiled once
+
+
+class CDRError(ValueError):
+    """Bytes that are not the serialized message they should be."""
 
 
 def _endian(data: bytes) -> str:
@@ -28,21 +44,8 @@ def leading_stamp_ns(data: bytes) -> int:
     return sec * 1_000_000_000 + nanosec
 
 
-def wrench_stamped_values(data: bytes) -> list[float]:
-    """force x, y, z, torque x, y, z of a serialized geometry_msgs/WrenchStamped: after the
-    stamp comes frame_id (uint32 length counting its NUL, then the characters), then the six
-    float64, aligned to 8."""
-    endian = _endian(data)
-    (length,) = struct.unpack_from(endian + "I", data, 12)
-    offset = 16 + length
-    offset += -(offset - 4) % 8
-    return list(struct.unpack_from(endian + "6d", data, offset))
-
-
-LITTLE = b"\x00\x01\x00\x00"  # CDR, little-endian, no options
-_U32 = struct.Struct("<I")
-_STAMP = struct.Struct("<iI")
-_NATIVE_DOUBLES = sys.byteorder == "little"
+def _stamp(stamp_ns: int) -> bytes:
+    return _STAMP.pack(*divmod(stamp_ns, 1_000_000_000))
 
 
 def _align(out: bytearray, size: int) -> None:
@@ -57,67 +60,125 @@ def _string(out: bytearray, text: str) -> None:
     out += b"\x00"
 
 
-def _header(out: bytearray, header) -> None:
-    out += _STAMP.pack(header.stamp.sec, header.stamp.nanosec)
-    _string(out, header.frame_id)
-
-
 def _float64s(out: bytearray, values) -> None:
+    n = len(values)
     _align(out, 4)
-    out += _U32.pack(len(values))
-    if len(values):
+    out += _U32.pack(n)
+    if n:
         _align(out, 8)
-        # an array.array of doubles is the wire form already on a little-endian machine
-        out += values.tobytes() if _NATIVE_DOUBLES and isinstance(values, array) else struct.pack(
-            f"<{len(values)}d", *values)
+        # an array of doubles (array.array "d", a float64 ndarray) is the wire form already
+        # on a little-endian machine
+        if _NATIVE_DOUBLES and (getattr(values, "typecode", None) == "d" or getattr(values, "dtype", None) == "<f8"):
+            out += values.tobytes()
+        else:
+            out += (_DOUBLES[n] if n < len(_DOUBLES) else struct.Struct(f"<{n}d")).pack(*values)
 
 
-def _names(names: tuple[str, ...]) -> bytes:
-    """A string sequence that starts 4-aligned: its bytes do not depend on where it starts."""
-    out = bytearray(LITTLE)
+def joint_state_head(names, frame_id: str = "") -> bytes:
+    """A JointState's bytes between its stamp and its arrays: frame_id, then the names."""
+    out = bytearray(LITTLE) + bytes(8)
+    _string(out, frame_id)
+    _align(out, 4)
     out += _U32.pack(len(names))
     for name in names:
         _string(out, name)
-    return bytes(out[4:])
+    return bytes(out[HEAD_OFFSET:])
 
 
-_NAMES_CACHE: dict[tuple[str, ...], bytes] = {}
-
-
-def joint_state(msg) -> bytes:
-    """sensor_msgs/msg/JointState"""
+def write_joint_state(stamp_ns: int, head: bytes, position=(), velocity=(), effort=()) -> bytes:
+    """sensor_msgs/msg/JointState; each array empty or one value per name."""
     out = bytearray(LITTLE)
-    _header(out, msg.header)
-    _align(out, 4)
-    names = tuple(msg.name)
-    block = _NAMES_CACHE.get(names)
-    if block is None:
-        block = _names(names)
-        if len(_NAMES_CACHE) < 64:  # a graph has a few name lists; anything else is built each time
-            _NAMES_CACHE[names] = block
-    out += block
-    for values in (msg.position, msg.velocity, msg.effort):
-        _float64s(out, values)
+    out += _stamp(stamp_ns)
+    out += head
+    _float64s(out, position)
+    _float64s(out, velocity)
+    _float64s(out, effort)
     return bytes(out)
 
 
-def wrench_stamped(msg) -> bytes:
-    """geometry_msgs/msg/WrenchStamped"""
-    out = bytearray(LITTLE)
-    _header(out, msg.header)
+def read_joint_state(data: bytes, head: bytes | None = None) -> tuple[int, bytes, tuple, tuple, tuple]:
+    """(stamp ns, head, position, velocity, effort) of a serialized sensor_msgs/JointState, the
+    head as `joint_state_head` writes it whatever the bytes' order and padding. `head`: the one
+    expected (only compared, not decoded, when the bytes carry it). CDRError if the bytes are
+    no JointState."""
+    try:
+        endian = _endian(data)
+        sec, nanosec = struct.unpack_from(endian + "iI", data, 4)
+        if head is not None and endian == "<" and data.startswith(head, HEAD_OFFSET):
+            offset = HEAD_OFFSET + len(head)  # a head is prefix-free: every part carries its length
+        else:
+            frame_id, names, offset = _read_head(data, endian)
+            head = joint_state_head(names, frame_id)  # written anew: the padding as this module writes it
+        arrays = []
+        for _ in range(3):
+            offset += -(offset - 4) % 4
+            (n,) = struct.unpack_from(endian + "I", data, offset)
+            offset += 4
+            if n:
+                offset += -(offset - 4) % 8
+                arrays.append(struct.unpack_from(f"{endian}{n}d", data, offset))
+                offset += 8 * n
+            else:
+                arrays.append(())
+    except (struct.error, IndexError, UnicodeDecodeError) as err:
+        raise CDRError(f"not a serialized sensor_msgs/JointState: {err}") from None
+    return sec * 1_000_000_000 + nanosec, head, *arrays
+
+
+def _read_head(data: bytes, endian: str) -> tuple[str, list[str], int]:
+    """frame_id, names, and the offset where the arrays begin."""
+    u32 = struct.Struct(endian + "I")
+
+    def string(offset: int) -> tuple[str, int]:
+        offset += -(offset - 4) % 4
+        (n,) = u32.unpack_from(data, offset)
+        if n < 1 or offset + 4 + n > len(data):
+            raise CDRError("a string runs past the message")
+        return data[offset + 4:offset + 3 + n].decode(), offset + 4 + n
+
+    frame_id, offset = string(HEAD_OFFSET)
+    offset += -(offset - 4) % 4
+    (count,) = u32.unpack_from(data, offset)
+    offset += 4
+    if count > len(data):
+        raise CDRError("more names than bytes")
+    names = []
+    for _ in range(count):
+        name, offset = string(offset)
+        names.append(name)
+    return frame_id, names, offset
+
+
+def head_names(head: bytes) -> tuple[str, list[str]]:
+    """frame_id and names of a JointState head (to say what is wrong with one)."""
+    frame_id, names, _ = _read_head(LITTLE + bytes(8) + head, "<")
+    return frame_id, names
+
+
+def wrench_stamped_head(frame_id: str) -> bytes:
+    """A WrenchStamped's bytes between its stamp and its six numbers: frame_id and padding."""
+    out = bytearray(LITTLE) + bytes(8)
+    _string(out, frame_id)
     _align(out, 8)
-    f, t = msg.wrench.force, msg.wrench.torque
-    out += struct.pack("<6d", f.x, f.y, f.z, t.x, t.y, t.z)
-    return bytes(out)
+    return bytes(out[HEAD_OFFSET:])
 
 
-def clock(msg) -> bytes:
+def write_wrench_stamped(stamp_ns: int, head: bytes, values) -> bytes:
+    """geometry_msgs/msg/WrenchStamped: force x, y, z, torque x, y, z."""
+    return LITTLE + _stamp(stamp_ns) + head + _WRENCH.pack(*values)
+
+
+def wrench_stamped_values(data: bytes) -> list[float]:
+    """force x, y, z, torque x, y, z of a serialized geometry_msgs/WrenchStamped: after the
+    stamp comes frame_id (uint32 length counting its NUL, then the characters), then the six
+    float64, aligned to 8."""
+    endian = _endian(data)
+    (length,) = struct.unpack_from(endian + "I", data, 12)
+    offset = 16 + length
+    offset += -(offset - 4) % 8
+    return list(struct.unpack_from(endian + "6d", data, offset))
+
+
+def write_clock(stamp_ns: int) -> bytes:
     """rosgraph_msgs/msg/Clock"""
-    return LITTLE + _STAMP.pack(msg.clock.sec, msg.clock.nanosec)
-
-
-WRITERS = {
-    "sensor_msgs/msg/JointState": joint_state,
-    "geometry_msgs/msg/WrenchStamped": wrench_stamped,
-    "rosgraph_msgs/msg/Clock": clock,
-}
+    return LITTLE + _stamp(stamp_ns)

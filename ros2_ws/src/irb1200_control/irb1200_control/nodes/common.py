@@ -76,9 +76,14 @@ def tick_stamp(tick: int, dt_ns: int, out: Time | None = None) -> Time:
     return out
 
 
+def stamp_ns_tick(stamp_ns: int, dt_ns: int) -> int:
+    """The tick a stamp in nanoseconds names (stamps are always on the tick grid)."""
+    return round(stamp_ns / dt_ns)
+
+
 def stamp_tick(stamp: Time, dt_ns: int) -> int:
-    """The tick a stamp names (stamps are always on the tick grid)."""
-    return round((stamp.sec * 1_000_000_000 + stamp.nanosec) / dt_ns)
+    """The tick a builtin_interfaces/Time names."""
+    return stamp_ns_tick(stamp.sec * 1_000_000_000 + stamp.nanosec, dt_ns)
 
 
 def wall_timer(node, period: float, callback):

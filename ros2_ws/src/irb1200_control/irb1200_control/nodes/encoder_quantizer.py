@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import array
 import math
 
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
+from irb1200_control.cdr import CDRError, read_joint_state, write_joint_state
 from irb1200_control.encoder import Quantizer
 from irb1200_control.nodes.common import ENCODER_STATES, JOINT_STATES, STATE_QOS, declare, run_node
 from irb1200_control.nodes.intra import DDS, IntraProcess
@@ -19,18 +19,19 @@ class EncoderQuantizer(Node):
         bus = intra_process or DDS
         step = declare(self, "resolution_deg", 0.1, "encoder step in degrees (error within +-step/2)")
         self.quantize = Quantizer(math.radians(step))
-        self.out = JointState()
+        self.head: bytes | None = None  # frame_id and names of the latest state: passed on as they came
         self.pub = bus.create_publisher(self, JointState, ENCODER_STATES, STATE_QOS)
         bus.create_subscription(self, JointState, JOINT_STATES, self.on_state, STATE_QOS)
 
-    def on_state(self, msg: JointState) -> None:
-        # the stamp is the lockstep key; copied, as a message is not ours to keep
-        self.out.header.stamp.sec, self.out.header.stamp.nanosec = msg.header.stamp.sec, msg.header.stamp.nanosec
-        self.out.header.frame_id = msg.header.frame_id
-        if self.out.name != msg.name:
-            self.out.name = list(msg.name)
-        self.out.position = array.array("d", self.quantize.values(msg.position))
-        self.pub.publish(self.out)
+    def on_state(self, data: bytes) -> None:
+        """The state's CDR bytes in, the encoder's out: same stamp (the lockstep key), frame_id
+        and names, the angles quantized, no velocity or effort."""
+        try:
+            stamp_ns, self.head, position, _, _ = read_joint_state(data, self.head)
+        except CDRError as err:
+            self.get_logger().error(f"ignoring {JOINT_STATES} message: {err}", throttle_duration_sec=1.0)
+            return
+        self.pub.publish(write_joint_state(stamp_ns, self.head, self.quantize.values(position)))
 
 
 def main(args=None) -> int:

@@ -2,17 +2,13 @@
 and one executor (`irb1200 mission --inprocess`), in the spirit of rclcpp's intra-process
 communication, which rclpy lacks.
 
-Through DDS, every 1 kHz message costs the receiving node a take, a deserialization and an
-executor dispatch, and in one process there are about fifteen of them a tick. On this bus a
-message goes to the in-process readers by reference, in publication order, dispatched from
-one timer on the shared executor; it is also published through DDS whenever a reader
-outside the bus is matched (`ros2 topic echo`, another process's recorder), so the topics
-look the same from outside. Only topics whose one publisher is in the process belong here
-(STREAMS): an external publisher on them would not be heard by the bus readers.
-
-A reader must not keep a message past its callback, and a publisher may change a message once
-the callback that published it has returned: every delivery of a message is done before any
-message published after it is delivered.
+The streams (STREAMS) travel as CDR bytes (irb1200_control/cdr.py) on both paths: through DDS
+their readers take them raw, and on this bus a publisher's bytes go to the in-process readers
+as they are, in publication order, dispatched from one timer on the shared executor. They are
+also published through DDS whenever a reader outside the bus is matched (`ros2 topic echo`,
+another process's recorder), so the topics look the same from outside. Only topics whose one
+publisher is in the process belong here: an external publisher on them would not be heard by
+the bus readers. Bytes are immutable, so a reader may keep what it was handed.
 """
 
 from __future__ import annotations
@@ -40,7 +36,8 @@ class DDS:
 
     @staticmethod
     def create_subscription(node, msg_type, topic: str, callback: Callable, qos):
-        return node.create_subscription(msg_type, topic, callback, qos)
+        """On a stream the callback gets each message's CDR bytes."""
+        return node.create_subscription(msg_type, topic, callback, qos, raw=topic in STREAMS)
 
     @staticmethod
     def count_subscribers(node, topic: str) -> int:
@@ -64,7 +61,9 @@ class IntraPublisher:
         self.outside_readers = 0
         self.asked = -math.inf
 
-    def publish(self, msg) -> None:
+    def publish(self, msg: bytes) -> None:
+        if not isinstance(msg, bytes):
+            raise TypeError(f"the bus carries CDR bytes, not {type(msg).__name__}")
         if time.monotonic() - self.asked >= OUTSIDE_READERS_PERIOD_S:
             self.ask_outside_readers()
         if self.outside_readers:

@@ -14,7 +14,6 @@ the sequencer, and by the estimator's latched /payload/inertia).
 
 from __future__ import annotations
 
-import array
 import math
 
 import numpy as np
@@ -28,7 +27,15 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from irb1200_control.cdr import leading_stamp_ns, wrench_stamped_values
+from irb1200_control.cdr import (
+    CDRError,
+    head_names,
+    joint_state_head,
+    leading_stamp_ns,
+    read_joint_state,
+    wrench_stamped_values,
+    write_joint_state,
+)
 from irb1200_control.laws import GAIN_NAMES, Gains, JointController, Reference
 from irb1200_control.nodes.common import (
     ENCODER_STATES,
@@ -44,6 +51,7 @@ from irb1200_control.nodes.common import (
     declare,
     default_to_sim_time,
     run_node,
+    stamp_ns_tick,
     stamp_tick,
     tick_stamp,
     trajectory_arrays,
@@ -53,7 +61,6 @@ from irb1200_control.plant import EFFORT, POSITION, VELOCITY
 
 WRENCH_TICKS = 128  # F/T readings kept (the answer waits for its tick's reading: one or two ticks)
 NAN = math.nan
-EMPTY = array.array("d")
 
 GAIN_DESCRIPTIONS = {
     "law": "control law: angle | rate | torque | hybrid",
@@ -111,19 +118,14 @@ class JointControllerNode(Node):
         bus.create_subscription(self, JointState, ENCODER_STATES, self.on_state, STATE_QOS)
         self.create_subscription(JointTrajectory, TRAJECTORY, self.on_trajectory, EVENT_QOS)
         self.create_subscription(InertiaStamped, PAYLOAD_INERTIA, self.on_payload, LATCHED_QOS)
-        # the F/T reading matters to the hybrid law only: through DDS it is taken as CDR bytes
-        # and decoded when the law asks for it (WrenchStamped's five nested messages cost
-        # more to build every tick than the reading is worth outside polishing)
-        if intra_process is not None and intra_process.carries(FT_WRENCH):
-            bus.create_subscription(self, WrenchStamped, FT_WRENCH, self.on_wrench, STATE_QOS)
-        else:
-            self.create_subscription(WrenchStamped, FT_WRENCH, self.on_wrench_cdr, STATE_QOS, raw=True)
+        # the F/T reading matters to the hybrid law only: its bytes are kept, and decoded when
+        # the law asks for them
+        bus.create_subscription(self, WrenchStamped, FT_WRENCH, self.on_wrench, STATE_QOS)
         self.create_subscription(WrenchStamped, FORCE_REFERENCE, self.on_force_reference, EVENT_QOS)
         # F/T readings of the last WRENCH_TICKS ticks, by tick % WRENCH_TICKS: the hybrid law
         # answers a tick only with that tick's reading
-        self.wrenches: list[tuple[int, list[float]] | None] = [None] * WRENCH_TICKS
-        self.cmd = JointState()
-        self.cmd.name = self.joint_names
+        self.wrenches: list[tuple[int, bytes] | None] = [None] * WRENCH_TICKS
+        self.head = joint_state_head(self.joint_names)  # the commands' frame_id and names, as CDR
         self.latest_tick: int | None = None
         self.held_latest = False
         self.waiting_for_wrench = False
@@ -162,24 +164,24 @@ class JointControllerNode(Node):
         return SetParametersResult(successful=True)
 
     # -- inputs --------------------------------------------------------------------
-    def on_state(self, msg: JointState) -> None:
-        if msg.name != self.joint_names or len(msg.position) != len(self.joint_names):
-            self.get_logger().error(f"ignoring encoder state with joints {list(msg.name)[:8]}")
+    def on_state(self, data: bytes) -> None:
+        try:
+            stamp_ns, head, position, _, _ = read_joint_state(data, self.head)
+        except CDRError as err:
+            self.get_logger().error(f"ignoring encoder state: {err}", throttle_duration_sec=1.0)
             return
-        tick = stamp_tick(msg.header.stamp, self.dt_ns)
-        self.core.observe(tick, np.array(msg.position))
+        if (head != self.head and head_names(head)[1] != self.joint_names) or len(position) != len(self.joint_names):
+            self.get_logger().error(f"ignoring encoder state with joints {head_names(head)[1][:8]}",
+                                    throttle_duration_sec=1.0)
+            return
+        tick = stamp_ns_tick(stamp_ns, self.dt_ns)
+        self.core.observe(tick, np.array(position))
         self.latest_tick = tick
         self.answer()
 
-    def on_wrench(self, msg: WrenchStamped) -> None:
-        f, t = msg.wrench.force, msg.wrench.torque
-        self.keep_wrench(stamp_tick(msg.header.stamp, self.dt_ns), [f.x, f.y, f.z, t.x, t.y, t.z])
-
-    def on_wrench_cdr(self, data: bytes) -> None:
-        self.keep_wrench(round(leading_stamp_ns(data) / self.dt_ns), data)
-
-    def keep_wrench(self, tick: int, reading: list[float] | bytes) -> None:
-        self.wrenches[tick % WRENCH_TICKS] = (tick, reading)
+    def on_wrench(self, data: bytes) -> None:
+        tick = stamp_ns_tick(leading_stamp_ns(data), self.dt_ns)
+        self.wrenches[tick % WRENCH_TICKS] = (tick, data)
         if self.waiting_for_wrench and tick == self.latest_tick:
             self.answer()
 
@@ -187,7 +189,7 @@ class JointControllerNode(Node):
         entry = self.wrenches[tick % WRENCH_TICKS]
         if entry is None or entry[0] != tick:
             return None
-        return wrench_stamped_values(entry[1]) if isinstance(entry[1], bytes) else entry[1]
+        return wrench_stamped_values(entry[1])
 
     def on_force_reference(self, msg: WrenchStamped) -> None:
         """A user's force reference: its normal force (force.z, frame "contact") for later segments."""
@@ -238,22 +240,20 @@ class JointControllerNode(Node):
                 return  # answered from on_wrench when this tick's reading arrives
             self.core.wrench[:] = wrench
         cmd = self.core.command(self.latest_tick)
-        tick_stamp(self.latest_tick, self.dt_ns, self.cmd.header.stamp)
+        stamp_ns = self.latest_tick * self.dt_ns
+        self.held_latest = cmd is None
         if cmd is None:
-            self.cmd.position, self.cmd.velocity, self.cmd.effort = EMPTY, EMPTY, EMPTY
-            self.held_latest = True
+            self.cmd_pub.publish(write_joint_state(stamp_ns, self.head))
         else:
             # per joint, its interface's array holds the value and the others NaN
             pairs = list(zip(cmd.interface.tolist(), cmd.value.tolist(), strict=True))
-            self.cmd.position = array.array("d", [x if i == POSITION else NAN for i, x in pairs])
-            self.cmd.velocity = array.array("d", [x if i == VELOCITY else NAN for i, x in pairs])
-            self.cmd.effort = array.array("d", [x if i == EFFORT else NAN for i, x in pairs])
-            self.held_latest = False
-        self.cmd_pub.publish(self.cmd)
+            self.cmd_pub.publish(write_joint_state(
+                stamp_ns, self.head, [x if i == POSITION else NAN for i, x in pairs],
+                [x if i == VELOCITY else NAN for i, x in pairs], [x if i == EFFORT else NAN for i, x in pairs]))
         if cmd is not None and self.reference_period and self.latest_tick % self.reference_period == 0:
             k = self.latest_tick - ref.start
             msg = self.reference_msg
-            msg.header.stamp = self.cmd.header.stamp
+            tick_stamp(self.latest_tick, self.dt_ns, msg.header.stamp)
             msg.position, msg.velocity = ref.q[k].tolist(), ref.qd[k].tolist()
             self.reference_pub.publish(msg)
 

@@ -23,12 +23,11 @@ from irb1200_description import params as params_mod
 from irb1200_description.load import LOAD_KEYS, Load
 from irb1200_description.model import Robot
 from rclpy.node import Node
-from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
 from trajectory_msgs.msg import JointTrajectory
 
-from irb1200_control.cdr import leading_stamp_ns
+from irb1200_control.cdr import CDRError, leading_stamp_ns, read_joint_state
 from irb1200_control.nodes.common import (
     ENCODER_STATES,
     EVENT_QOS,
@@ -43,7 +42,7 @@ from irb1200_control.nodes.common import (
     declare,
     default_to_sim_time,
     run_node,
-    stamp_tick,
+    stamp_ns_tick,
     stream_inputs,
     tick_stamp,
     trajectory_arrays,
@@ -55,14 +54,14 @@ from irb1200_control.payload import EstimationError, LoadIdentifier, PayloadEsti
 SEGMENTS = {"estimate_payload/excitation": "mass", "identify_load/mass": "mass", "identify_load/excitation": "load"}
 
 
-def positions(sample: tuple | bytes) -> tuple:
-    """The angles of a sample: kept as they came, or decoded from an inbox's CDR bytes."""
-    return tuple(deserialize_message(sample, JointState).position) if isinstance(sample, bytes) else sample
+def positions(sample: bytes) -> tuple:
+    """The angles of a state sample (its CDR bytes)."""
+    return read_joint_state(sample)[2]
 
 
-def efforts(sample: tuple | bytes) -> tuple:
+def efforts(sample: bytes) -> tuple:
     """The efforts of a command sample (empty for a hold or a segment without torque-driven joints)."""
-    return tuple(deserialize_message(sample, JointState).effort) if isinstance(sample, bytes) else sample
+    return read_joint_state(sample)[4]
 
 
 class PayloadEstimatorNode(Node):
@@ -104,8 +103,8 @@ class PayloadEstimatorNode(Node):
         self.create_subscription(String, TASK_STATUS, self.on_task_status, EVENT_QOS)
         self.window: tuple[int, int] | None = None  # ticks [first, last] to collect
         # the segment's first state arrives before its announcement (the plant paused on
-        # it), so the last few samples are kept at all times: (tick, angles or efforts), or
-        # (tick, CDR bytes) as an inbox took them, decoded once they fall in a window
+        # it), so the last few samples are kept at all times: (tick, CDR bytes), decoded
+        # once they fall in a window
         self.recent_q: deque = deque(maxlen=16)
         self.recent_cmd: deque = deque(maxlen=16)
         self.q: dict[int, tuple] = {}
@@ -118,15 +117,14 @@ class PayloadEstimatorNode(Node):
         super().destroy_node()
 
     def poll(self) -> None:
-        """A batch from the inboxes: each message's stamp is read from its bytes, and only the
-        ones inside an identification window are decoded."""
+        """A batch from the inboxes."""
         if self.inboxes is None:
             return
         states, commands = (inbox.take() for inbox in self.inboxes)
         for data in states:
-            self.add_state(round(leading_stamp_ns(data) / self.dt_ns), data)
+            self.on_state(data)
         for data in commands:
-            self.add_command(round(leading_stamp_ns(data) / self.dt_ns), data)
+            self.on_command(data)
 
     def on_task_status(self, msg: String) -> None:
         try:
@@ -137,8 +135,8 @@ class PayloadEstimatorNode(Node):
             self.kind = SEGMENTS[status["segment"]]
             start = round(float(status["stamp"]) * 1e9 / self.dt_ns)
             self.window = (start, start + int(status["samples"]) - 1)
-            self.q = {t: positions(v) for t, v in self.recent_q if self.in_window(t)}
-            self.cmd = {t: e for t, v in self.recent_cmd if self.in_window(t) and (e := efforts(v))}
+            self.q = {t: q for t, v in self.recent_q if self.in_window(t) and (q := self.decoded(positions, v))}
+            self.cmd = {t: e for t, v in self.recent_cmd if self.in_window(t) and (e := self.decoded(efforts, v))}
             self.get_logger().info(f"collecting ticks {self.window[0]}..{self.window[1]}")
 
     def on_trajectory(self, msg: JointTrajectory) -> None:
@@ -160,25 +158,28 @@ class PayloadEstimatorNode(Node):
     def in_window(self, tick: int) -> bool:
         return self.window is not None and self.window[0] <= tick <= self.window[1]
 
-    def on_state(self, msg: JointState) -> None:
-        self.add_state(stamp_tick(msg.header.stamp, self.dt_ns), tuple(msg.position))  # a copy: kept past the callback
-
-    def on_command(self, msg: JointState) -> None:
-        if msg.effort:  # else a hold, or a segment without torque-driven joints
-            self.add_command(stamp_tick(msg.header.stamp, self.dt_ns), tuple(msg.effort))
-
-    def add_state(self, tick: int, position: tuple | bytes) -> None:
-        self.recent_q.append((tick, position))
+    def on_state(self, data: bytes) -> None:
+        """An encoder state's bytes: its stamp read from them, the rest only inside a window."""
+        tick = stamp_ns_tick(leading_stamp_ns(data), self.dt_ns)
+        self.recent_q.append((tick, data))
         self.latest_tick = tick
-        if self.in_window(tick):
-            self.q[tick] = positions(position)
+        if self.in_window(tick) and (position := self.decoded(positions, data)):
+            self.q[tick] = position
             self.try_estimate()
 
-    def add_command(self, tick: int, effort: tuple | bytes) -> None:
-        self.recent_cmd.append((tick, effort))
-        if self.in_window(tick) and (effort := efforts(effort)):
+    def on_command(self, data: bytes) -> None:
+        tick = stamp_ns_tick(leading_stamp_ns(data), self.dt_ns)
+        self.recent_cmd.append((tick, data))
+        if self.in_window(tick) and (effort := self.decoded(efforts, data)):  # else a hold, or none torque-driven
             self.cmd[tick] = effort
             self.try_estimate()
+
+    def decoded(self, field, data: bytes) -> tuple:
+        try:
+            return field(data)
+        except CDRError as err:
+            self.get_logger().error(f"ignoring a sample: {err}", throttle_duration_sec=1.0)
+            return ()
 
     def try_estimate(self) -> None:
         first, last = self.window

@@ -15,7 +15,6 @@ brakes: the handshake rides on the stamped states and commands, never on /clock.
 
 from __future__ import annotations
 
-import array
 import time
 
 import numpy as np
@@ -31,6 +30,16 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 
+from irb1200_control.cdr import (
+    CDRError,
+    head_names,
+    joint_state_head,
+    read_joint_state,
+    wrench_stamped_head,
+    write_clock,
+    write_joint_state,
+    write_wrench_stamped,
+)
 from irb1200_control.nodes.common import (
     CLOCK,
     CLOCK_QOS,
@@ -44,8 +53,7 @@ from irb1200_control.nodes.common import (
     STATE_QOS,
     declare,
     run_node,
-    stamp_tick,
-    tick_stamp,
+    stamp_ns_tick,
 )
 from irb1200_control.nodes.intra import DDS, IntraProcess
 from irb1200_control.plant import Command, CommandError, Gripper, Plant, PulleyContact
@@ -121,19 +129,12 @@ class PlantSimulator(Node):
         self.clock_pub = self.bus.create_publisher(self, Clock, CLOCK, CLOCK_QOS)
         self.status_pub = self.create_publisher(DiagnosticStatus, PLANT_STATUS, LATCHED_QOS)
         self.wrench_pub = self.bus.create_publisher(self, WrenchStamped, FT_WRENCH, STATE_QOS)
-        self.wrench = WrenchStamped()
-        self.wrench.header.frame_id = "tool0"
+        # the streams go out as CDR bytes (irb1200_control/cdr.py), their heads written once
+        self.state_head = joint_state_head(self.joint_names)
+        self.wrench_head = wrench_stamped_head("tool0")
         self.bus.create_subscription(self, JointState, JOINT_COMMANDS, self.on_command, STATE_QOS)
         self.create_subscription(Bool, GRIPPER_COMMAND, self.on_gripper, EVENT_QOS)
 
-        self.state = JointState()
-        self.state.name = self.joint_names
-        # the state's arrays are written in place each tick (the setters take an array.array as is)
-        self.state_arrays = []
-        for field in ("position", "velocity", "effort"):
-            setattr(self.state, field, array.array("d", bytes(8 * n)))
-            self.state_arrays.append(np.frombuffer(getattr(self.state, field), dtype=float))
-        self.clock = Clock()
         self.clock_tick: int | None = None  # the tick /clock last said
         self.phase = STARTING
         self.brake_tick = 0  # where the last brake began
@@ -149,25 +150,20 @@ class PlantSimulator(Node):
     # -- lockstep ------------------------------------------------------------------
     def publish_state(self) -> None:
         pl = self.plant
-        tick_stamp(pl.tick, self.dt_ns, self.state.header.stamp)
-        for out, value in zip(self.state_arrays, (pl.q, pl.v, pl.tau), strict=True):
-            out[:] = value
+        stamp_ns = pl.tick * self.dt_ns
         if pl.tick % self.clock_period == 0:
             self.publish_clock()
-        w = pl.sense_contact()
-        self.wrench.header.stamp = self.state.header.stamp
-        f, t = self.wrench.wrench.force, self.wrench.wrench.torque
-        f.x, f.y, f.z, t.x, t.y, t.z = w.tolist()
-        self.wrench_pub.publish(self.wrench)  # before the state: the controller needs both
-        self.state_pub.publish(self.state)
+        wrench = pl.sense_contact().tolist()
+        # the wrench before the state: the controller needs both
+        self.wrench_pub.publish(write_wrench_stamped(stamp_ns, self.wrench_head, wrench))
+        self.state_pub.publish(write_joint_state(stamp_ns, self.state_head, pl.q, pl.v, pl.tau))
         self.last_publish_wall = self.waiting_since = time.monotonic()
 
     def publish_clock(self) -> None:
         """/clock for the current tick, once: every clock_period ticks and where it pauses or brakes."""
         if self.clock_tick != self.plant.tick:
             self.clock_tick = self.plant.tick
-            tick_stamp(self.clock_tick, self.dt_ns, self.clock.clock)
-            self.clock_pub.publish(self.clock)
+            self.clock_pub.publish(write_clock(self.clock_tick * self.dt_ns))
 
     def pace(self) -> None:
         if self.rtf <= 0.0:
@@ -191,22 +187,27 @@ class PlantSimulator(Node):
                 self.publish_clock()  # sim time as it stands while nothing moves
             self.publish_status()
 
-    def on_command(self, msg: JointState) -> None:
-        tick = stamp_tick(msg.header.stamp, self.dt_ns)
+    def on_command(self, data: bytes) -> None:
+        try:
+            stamp_ns, head, position, velocity, effort = read_joint_state(data, self.state_head)
+        except CDRError as err:
+            if self.phase != STARTING:
+                self.set_phase(BRAKING, f"rejected command: {err}")
+            return
+        tick = stamp_ns_tick(stamp_ns, self.dt_ns)
         held = self.phase == BRAKING and self.brake_tick <= tick <= self.plant.tick
         if self.phase == STARTING or (tick != self.plant.tick and not held):
             return  # not an answer to the state we published: never integrate it
-        n = self.plant.n
-        if msg.name != self.joint_names:
-            self.set_phase(BRAKING, f"command names {list(msg.name)[:8]} are not {self.joint_names}")
+        if head != self.state_head and (names := head_names(head)[1]) != self.joint_names:
+            self.set_phase(BRAKING, f"command names {names[:8]} are not {self.joint_names}")
             return
-        if not (msg.position or msg.velocity or msg.effort):
+        if not (position or velocity or effort):
             self.set_phase(PAUSED, "no reference")
             return
         if self.phase == BRAKING:
             return  # out of a brake only through a hold: the controller must drop its old reference first
         try:
-            cmd = Command.from_arrays(n, msg.position, msg.velocity, msg.effort)
+            cmd = Command.from_arrays(self.plant.n, position, velocity, effort)
         except CommandError as err:
             self.set_phase(BRAKING, f"rejected command: {err}")
             return

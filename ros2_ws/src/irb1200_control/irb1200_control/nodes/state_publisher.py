@@ -21,12 +21,11 @@ from irb1200_description import params as params_mod
 from irb1200_description.frames import FrameTree
 from irb1200_description.urdf import urdf_path
 from rclpy.node import Node
-from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from tf2_msgs.msg import TFMessage
 
-from irb1200_control.cdr import leading_stamp_ns
+from irb1200_control.cdr import head_names, leading_stamp_ns, read_joint_state
 from irb1200_control.nodes.common import (
     JOINT_STATES,
     LATCHED_QOS,
@@ -38,7 +37,7 @@ from irb1200_control.nodes.common import (
     declare,
     default_to_sim_time,
     run_node,
-    stamp_tick,
+    stamp_ns_tick,
     stream_inputs,
     tick_stamp,
 )
@@ -94,9 +93,8 @@ class StatePublisher(Node):
         self.inboxes = stream_inputs(self, intra_process, self.batch_period, self.poll,
                                      [(JointState, JOINT_STATES, self.on_state)])
         self.create_subscription(DiagnosticStatus, PLANT_STATUS, self.on_plant_status, LATCHED_QOS)
-        # the latest state off the grid: (tick, names, positions), copies (a bus message is
-        # not ours past the callback)
-        self.latest: tuple[int, list, tuple] | None = None
+        self.latest: bytes | None = None  # the latest state off the grid, should the plant stop there
+        self.names: tuple[bytes, list[str]] = (b"", [])  # a state head and its names, decoded once
         self.published = -1  # tick of the last state sent
         self.stopped = -1  # the last tick where the plant paused or braked
 
@@ -106,40 +104,40 @@ class StatePublisher(Node):
         super().destroy_node()
 
     def poll(self) -> None:
-        """A batch from the inbox: each state's stamp is read from its bytes, and only the states
-        that go out are decoded (one in `period`, and the last one, should the plant stop there)."""
-        if self.inboxes is None:
-            return
-        taken = self.inboxes[0].take()
-        for data in taken:
-            tick = round(leading_stamp_ns(data) / self.dt_ns)
-            if tick % self.period == 0 or tick == self.stopped:
-                msg = deserialize_message(data, JointState)
-                self.publish(tick, msg.name, msg.position)
-        if taken and tick % self.period and tick != self.stopped:  # off the grid: kept for a stop there
-            msg = deserialize_message(taken[-1], JointState)
-            self.latest = (tick, msg.name, tuple(msg.position))
+        """A batch from the inbox."""
+        for data in self.inboxes[0].take() if self.inboxes else ():
+            self.on_state(data)
 
-    def on_state(self, msg: JointState) -> None:
-        tick = stamp_tick(msg.header.stamp, self.dt_ns)
+    def on_state(self, data: bytes) -> None:
+        """A state's bytes: its stamp read from them, the rest only for the states that go out
+        (one in `period`, and the latest, should the plant stop there)."""
+        tick = self.tick_of(data)
         if tick % self.period == 0 or tick == self.stopped:
-            self.publish(tick, msg.name, msg.position)
+            self.publish(data)
         else:
-            self.latest = (tick, msg.name, tuple(msg.position))
+            self.latest = data
+
+    def tick_of(self, data: bytes) -> int:
+        return stamp_ns_tick(leading_stamp_ns(data), self.dt_ns)
 
     def on_plant_status(self, msg: DiagnosticStatus) -> None:
         if not msg.message.startswith(("paused", "braking")):
             return
         self.stopped = int(next((kv.value for kv in msg.values if kv.key == "tick"), -1))
-        if self.latest is not None and self.latest[0] == self.stopped:
-            self.publish(*self.latest)
+        if self.latest is not None and self.tick_of(self.latest) == self.stopped:
+            self.publish(self.latest)
 
-    def publish(self, tick: int, names, positions) -> None:
+    def publish(self, data: bytes) -> None:
+        tick = self.tick_of(data)
         if tick == self.published:
             return
         try:
+            _, head, positions, _, _ = read_joint_state(data, self.names[0])
+            if head != self.names[0]:
+                self.names = (head, head_names(head)[1])
+            names = self.names[1]
             transforms = self.tree.moving_transforms(dict(zip(names, positions, strict=True)))
-        except (KeyError, ValueError) as err:
+        except (KeyError, ValueError) as err:  # CDRError is a ValueError
             self.get_logger().error(f"joint state at tick {tick} does not fit the URDF: {err}", once=True)
             return
         fill(self.moving, transforms, tick_stamp(tick, self.dt_ns))

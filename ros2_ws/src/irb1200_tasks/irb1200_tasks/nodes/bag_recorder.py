@@ -9,9 +9,8 @@ arrived. SIGINT/SIGTERM finalize the bag; after a SIGKILL, `irb1200 bag recover`
 up to the last closed chunk.
 
 In a graph sharing one process and one executor (`irb1200 mission --inprocess`), the 1 kHz
-streams of the intra-process bus (irb1200_control/nodes/intra.py) come by reference and are
-serialized here to the bytes a DDS writer sends (irb1200_control/cdr.py), without a DDS
-delivery per message (across processes each costs the writer as much as a tick's arithmetic).
+streams of the intra-process bus (irb1200_control/nodes/intra.py) come as the CDR bytes their
+publishers wrote, the bytes a DDS writer sends, without a DDS delivery per message.
 """
 
 from __future__ import annotations
@@ -24,7 +23,6 @@ import time
 from dataclasses import dataclass, field
 
 import rclpy
-from irb1200_control import cdr
 from irb1200_control.nodes.common import init_ros, wall_timer
 from irb1200_control.nodes.intra import IntraProcess
 from rcl_interfaces.msg import ParameterDescriptor
@@ -122,8 +120,8 @@ class BagRecorder(Node):
             subscription = self.create_subscription(msg_type, topic, functools.partial(self.on_message, topic), qos,
                                                     raw=True)
         elif self.bus.carries(topic):
-            writer = functools.partial(self.on_bus_message, topic, cdr.WRITERS[msg_type_name(msg_type)])
-            subscription = self.bus.create_subscription(self, msg_type, topic, writer, qos)
+            subscription = self.bus.create_subscription(self, msg_type, topic, functools.partial(self.on_event, topic),
+                                                        qos)
         else:
             subscription = self.create_subscription(msg_type, topic, functools.partial(self.on_event, topic), qos,
                                                     raw=True)
@@ -140,10 +138,6 @@ class BagRecorder(Node):
         """On a shared executor every message comes here (without its MessageInfo), in the
         order of arrival: the order to write them in."""
         self.arrived.append((self.recordings[topic], data, time.time_ns()))
-
-    def on_bus_message(self, topic: str, serialize, msg) -> None:
-        """A bus message, which is not ours to keep: its bytes are."""
-        self.on_event(topic, serialize(msg))
 
     def write_taken(self) -> None:
         """Write everything received so far in reception order: on a shared executor what the
@@ -180,11 +174,6 @@ class BagRecorder(Node):
         self.write_taken()
         info = self.bag.close()
         self.get_logger().info(f"{self.bag.path}: {info.message_count} messages on {len(info.topics)} topics")
-
-
-def msg_type_name(msg_type) -> str:
-    """pkg/msg/Name of a generated message class"""
-    return f"{msg_type.__module__.split('.')[0]}/msg/{msg_type.__name__}"
 
 
 def main(args=None) -> int:

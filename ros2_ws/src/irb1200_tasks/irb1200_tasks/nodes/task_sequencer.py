@@ -25,6 +25,7 @@ import time
 import numpy as np
 from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticStatus
+from irb1200_control.cdr import read_joint_state
 from irb1200_control.laws import GAIN_NAMES
 from irb1200_control.nodes.common import (
     EVENT_QOS,
@@ -39,7 +40,7 @@ from irb1200_control.nodes.common import (
     declare,
     default_to_sim_time,
     run_node,
-    stamp_tick,
+    stamp_ns_tick,
     stream_inputs,
     tick_stamp,
     wall_timer,
@@ -52,7 +53,6 @@ from irb1200_description.scene import pair_name
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
-from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -173,12 +173,14 @@ class TaskSequencer(Node):
     def poll(self) -> None:
         """A batch of /joint_states: what the sequencer does with a state depends on the latest one only."""
         if self.inboxes and (taken := self.inboxes[0].take()):
-            self.on_state(deserialize_message(taken[-1], JointState))
+            self.on_state(taken[-1])
 
     @guarded
-    def on_state(self, msg: JointState) -> None:
-        self.position = np.array(msg.position)  # a copy: the message is not ours to keep
-        self.tick = stamp_tick(msg.header.stamp, self.dt_ns)
+    def on_state(self, data: bytes) -> None:
+        """A state's CDR bytes: the angles and the tick."""
+        stamp_ns, _, position, _, _ = read_joint_state(data)
+        self.position = np.array(position)
+        self.tick = stamp_ns_tick(stamp_ns, self.dt_ns)
         if self.waiting and self.waiting[0] == "move":
             self.progress_wall = time.monotonic()  # ticks towards the segment's end
         if self.pending_goals:
