@@ -116,7 +116,7 @@ def test_joint_states_are_read_from_any_writers_bytes(frame_id):
     for msg in (stamped(m, 7, 5_000_000, frame_id) for m in joint_states()):
         head = cdr.joint_state_head(msg.name, frame_id)
         for data in (serialize_message(msg), written(msg), big_endian(msg)):
-            for hint in (None, head, other_head):
+            for hint in (None, b"", head, other_head):
                 ns, got_head, position, velocity, effort = cdr.read_joint_state(data, hint)
                 assert ns == 7_005_000_000 and got_head == head
                 assert same(position, msg.position) and same(velocity, msg.velocity) and same(effort, msg.effort)

@@ -104,7 +104,7 @@ def read_joint_state(data: bytes, head: bytes | None = None) -> tuple[int, bytes
     try:
         endian = _endian(data)
         sec, nanosec = struct.unpack_from(endian + "iI", data, 4)
-        if head is not None and endian == "<" and data.startswith(head, HEAD_OFFSET):
+        if head and endian == "<" and data.startswith(head, HEAD_OFFSET):
             offset = HEAD_OFFSET + len(head)  # a head is prefix-free: every part carries its length
         else:
             frame_id, names, offset = _read_head(data, endian)

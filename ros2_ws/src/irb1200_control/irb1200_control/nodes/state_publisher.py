@@ -94,7 +94,7 @@ class StatePublisher(Node):
                                      [(JointState, JOINT_STATES, self.on_state)])
         self.create_subscription(DiagnosticStatus, PLANT_STATUS, self.on_plant_status, LATCHED_QOS)
         self.latest: bytes | None = None  # the latest state off the grid, should the plant stop there
-        self.names: tuple[bytes, list[str]] = (b"", [])  # a state head and its names, decoded once
+        self.names: tuple[bytes | None, list[str]] = (None, [])  # a state head and its names, decoded once
         self.published = -1  # tick of the last state sent
         self.stopped = -1  # the last tick where the plant paused or braked
 
