@@ -48,6 +48,7 @@ from irb1200_control.nodes.common import (
     REFERENCE,
     STATE_QOS,
     TRAJECTORY,
+    Inbox,
     declare,
     default_to_sim_time,
     run_node,
@@ -55,6 +56,7 @@ from irb1200_control.nodes.common import (
     stamp_tick,
     tick_stamp,
     trajectory_arrays,
+    wall_timer,
 )
 from irb1200_control.nodes.intra import DDS, IntraProcess
 from irb1200_control.plant import EFFORT, POSITION, VELOCITY
@@ -119,8 +121,16 @@ class JointControllerNode(Node):
         self.create_subscription(JointTrajectory, TRAJECTORY, self.on_trajectory, EVENT_QOS)
         self.create_subscription(InertiaStamped, PAYLOAD_INERTIA, self.on_payload, LATCHED_QOS)
         # the F/T reading matters to the hybrid law only: its bytes are kept, and decoded when
-        # the law asks for them
-        bus.create_subscription(self, WrenchStamped, FT_WRENCH, self.on_wrench, STATE_QOS)
+        # the law asks for them. Through DDS they wait in an inbox, taken when the law needs
+        # one (the plant sends it before the state, so it is there by then; else a 1 ms wall
+        # timer looks again): no executor wake per reading
+        self.wrench_inbox = None
+        if bus.carries(FT_WRENCH):
+            bus.create_subscription(self, WrenchStamped, FT_WRENCH, self.on_wrench, STATE_QOS)
+        else:
+            self.wrench_inbox = Inbox(self, WrenchStamped, FT_WRENCH, STATE_QOS)
+            self.wrench_retry = wall_timer(self, 0.001, self.take_wrenches)
+            self.wrench_retry.cancel()
         self.create_subscription(WrenchStamped, FORCE_REFERENCE, self.on_force_reference, EVENT_QOS)
         # F/T readings of the last WRENCH_TICKS ticks, by tick % WRENCH_TICKS: the hybrid law
         # answers a tick only with that tick's reading
@@ -179,11 +189,24 @@ class JointControllerNode(Node):
         self.latest_tick = tick
         self.answer()
 
+    def destroy_node(self) -> None:
+        if self.wrench_inbox is not None:
+            self.wrench_inbox.destroy()
+        super().destroy_node()
+
     def on_wrench(self, data: bytes) -> None:
         tick = stamp_ns_tick(leading_stamp_ns(data), self.dt_ns)
         self.wrenches[tick % WRENCH_TICKS] = (tick, data)
         if self.waiting_for_wrench and tick == self.latest_tick:
             self.answer()
+
+    def take_wrenches(self) -> None:
+        """Everything the inbox holds (the tick awaited answered as it comes)."""
+        self.wrench_retry.cancel()
+        for data in self.wrench_inbox.take():
+            self.on_wrench(data)
+        if self.waiting_for_wrench:
+            self.wrench_retry.reset()
 
     def wrench_of(self, tick: int) -> list[float] | None:
         entry = self.wrenches[tick % WRENCH_TICKS]
@@ -235,6 +258,10 @@ class JointControllerNode(Node):
         ref = self.core.reference
         if ref is not None and ref.gains.law == "hybrid" and ref.covers(self.latest_tick):
             wrench = self.wrench_of(self.latest_tick)
+            if wrench is None and self.wrench_inbox is not None and not self.waiting_for_wrench:
+                self.waiting_for_wrench = True
+                self.take_wrenches()  # answers, if the reading is there
+                return
             self.waiting_for_wrench = wrench is None
             if wrench is None:
                 return  # answered from on_wrench when this tick's reading arrives
