@@ -307,7 +307,8 @@ def test_polishing_first_contact_stays_within_the_force_band(missions, name):
 
 def test_controller_feedback_is_encoder_and_ft_only(ros_context):
     """The joint controller's inputs: references and parameters aside, only the quantized
-    angles and the F/T wrench; never the plant's true /joint_states."""
+    angles and the F/T wrench; never the plant's true /joint_states. Its inboxes (hidden
+    nodes `_joint_controller_inbox_<topic>`) are its subscriptions too."""
     import time
 
     import rclpy
@@ -321,7 +322,9 @@ def test_controller_feedback_is_encoder_and_ft_only(ros_context):
     topics = set()
     while not {"/encoder/joint_states", "/ft_sensor/wrench"} <= topics:
         assert time.monotonic() < deadline, f"joint_controller's subscriptions seen: {topics}"
-        topics = {t for t, _ in probe.get_subscriber_names_and_types_by_node("joint_controller", "/")}
+        names = ["joint_controller"] + [n for n, _ in probe.get_node_names_and_namespaces()
+                                        if n.startswith("_joint_controller_inbox_")]
+        topics = {t for name in names for t, _ in probe.get_subscriber_names_and_types_by_node(name, "/")}
         time.sleep(0.05)
     feedback = topics - {"/joint_controller/joint_trajectory", "/joint_controller/force_reference",
                          "/payload/inertia", "/parameter_events", "/clock"}
