@@ -126,7 +126,7 @@ def test_joint_states_are_read_from_any_writers_bytes(frame_id):
 def test_bytes_that_are_no_joint_state_are_refused_by_name():
     data = written(stamped(joint_states()[0], 1, 2))
     for broken in (data[:40], data[:-8], data[:12] + b"\xff\xff\xff\x7f" + data[16:]):
-        with pytest.raises(cdr.CDRError, match="JointState|string|names"):
+        with pytest.raises(cdr.CDRError, match="not a serialized sensor_msgs/JointState: "):
             cdr.read_joint_state(broken)
 
 
@@ -189,3 +189,12 @@ def test_writers_give_the_bytes_a_dds_writer_sends(ros_context):
         assert received[topic] == [write(m) for m in messages], topic
     executor.shutdown(timeout_sec=0)
     node.destroy_node()
+
+
+def test_a_head_with_other_joints_is_told_from_one_with_another_frame_id():
+    names = [f"joint_{i}" for i in range(1, 7)]
+    expected = cdr.joint_state_head(names)
+    assert cdr.other_names(expected, expected) is None
+    assert cdr.other_names(cdr.joint_state_head(names, "base_link"), expected) is None
+    assert cdr.other_names(cdr.joint_state_head(names[::-1]), expected) == names[::-1]
+    assert cdr.other_names(cdr.joint_state_head(names[:5]), expected) == names[:5]

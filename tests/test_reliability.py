@@ -459,3 +459,57 @@ def test_a_braking_plant_resumes_on_a_hold_stamped_with_any_held_tick(ros_contex
         executor.remove_node(driver)
         plant.destroy_node()
         driver.destroy_node()
+
+
+@pytest.mark.parametrize("bad", ["names", "bytes"])
+def test_the_plant_brakes_on_a_command_naming_other_joints_or_no_joint_state(ros_context, bad):
+    """The plant reads commands as CDR bytes: another frame_id is fine, other joint names or
+    bytes that are no JointState brake it, with the reason on /plant/status."""
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticStatus
+    from irb1200_control.nodes.common import JOINT_COMMANDS, JOINT_STATES, LATCHED_QOS, PLANT_STATUS, STATE_QOS
+    from irb1200_control.nodes.plant_simulator import PlantSimulator
+    from rclpy.experimental import EventsExecutor
+    from rclpy.parameter import Parameter
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+
+    executor = EventsExecutor(context=ros_context)
+    plant = PlantSimulator(context=ros_context, parameter_overrides=[Parameter("start_grace", value=0.0)])
+    driver = rclpy.create_node("driver", context=ros_context)
+    names = list(plant.joint_names)
+    statuses: list[str] = []
+    ticks: list[int] = []
+    pub = driver.create_publisher(JointState, JOINT_COMMANDS, STATE_QOS)
+
+    def on_state(msg):
+        tick = msg.header.stamp.sec * 1000 + msg.header.stamp.nanosec // 1_000_000
+        ticks.append(tick)
+        cmd = JointState(name=names, position=list(msg.position))
+        cmd.header.stamp = msg.header.stamp
+        cmd.header.frame_id = "base_link" if tick % 2 else ""
+        if tick == 10 and bad == "names":
+            cmd.name = names[::-1]
+        if tick == 10 and bad == "bytes":
+            pub.publish(serialize_message(cmd)[:30])  # cut short
+            return
+        pub.publish(cmd)
+
+    driver.create_subscription(JointState, JOINT_STATES, on_state, STATE_QOS)
+    driver.create_subscription(DiagnosticStatus, PLANT_STATUS, lambda m: statuses.append(m.message), LATCHED_QOS)
+    executor.add_node(plant)
+    executor.add_node(driver)
+    try:
+        deadline = time.monotonic() + 30
+        while not (statuses and statuses[-1].startswith("braking")):
+            assert time.monotonic() < deadline, f"no brake: {statuses[-3:]}, ticks up to {max(ticks, default=None)}"
+            executor.spin_once(timeout_sec=0.01)
+        assert ticks[:11] == list(range(11)), "lockstep up to the bad command, whatever the frame_id"
+        expected = (f"braking: command names {names[::-1]} are not {names}" if bad == "names"
+                    else "braking: rejected command: not a serialized sensor_msgs/JointState")
+        assert statuses[-1].startswith(expected), statuses[-1]
+    finally:
+        executor.remove_node(plant)
+        executor.remove_node(driver)
+        plant.destroy_node()
+        driver.destroy_node()

@@ -120,7 +120,7 @@ def read_joint_state(data: bytes, head: bytes | None = None) -> tuple[int, bytes
                 offset += 8 * n
             else:
                 arrays.append(())
-    except (struct.error, IndexError, UnicodeDecodeError) as err:
+    except (struct.error, IndexError, UnicodeDecodeError, CDRError) as err:
         raise CDRError(f"not a serialized sensor_msgs/JointState: {err}") from None
     return sec * 1_000_000_000 + nanosec, head, *arrays
 
@@ -153,6 +153,15 @@ def head_names(head: bytes) -> tuple[str, list[str]]:
     """frame_id and names of a JointState head (to say what is wrong with one)."""
     frame_id, names, _ = _read_head(LITTLE + bytes(8) + head, "<")
     return frame_id, names
+
+
+def other_names(head: bytes, expected: bytes) -> list[str] | None:
+    """None when a JointState head names the joints the expected one does (whatever its
+    frame_id), else the names it has."""
+    if head == expected:
+        return None
+    names = head_names(head)[1]
+    return None if names == head_names(expected)[1] else names
 
 
 def wrench_stamped_head(frame_id: str) -> bytes:

@@ -32,6 +32,7 @@ from irb1200_control.cdr import (
     head_names,
     joint_state_head,
     leading_stamp_ns,
+    other_names,
     read_joint_state,
     wrench_stamped_values,
     write_joint_state,
@@ -180,8 +181,8 @@ class JointControllerNode(Node):
         except CDRError as err:
             self.get_logger().error(f"ignoring encoder state: {err}", throttle_duration_sec=1.0)
             return
-        if (head != self.head and head_names(head)[1] != self.joint_names) or len(position) != len(self.joint_names):
-            self.get_logger().error(f"ignoring encoder state with joints {head_names(head)[1][:8]}",
+        if (names := other_names(head, self.head)) is not None or len(position) != len(self.joint_names):
+            self.get_logger().error(f"ignoring encoder state with joints {(names or head_names(head)[1])[:8]}",
                                     throttle_duration_sec=1.0)
             return
         tick = stamp_ns_tick(stamp_ns, self.dt_ns)

@@ -32,8 +32,8 @@ from std_msgs.msg import Bool
 
 from irb1200_control.cdr import (
     CDRError,
-    head_names,
     joint_state_head,
+    other_names,
     read_joint_state,
     wrench_stamped_head,
     write_clock,
@@ -198,7 +198,7 @@ class PlantSimulator(Node):
         held = self.phase == BRAKING and self.brake_tick <= tick <= self.plant.tick
         if self.phase == STARTING or (tick != self.plant.tick and not held):
             return  # not an answer to the state we published: never integrate it
-        if head != self.state_head and (names := head_names(head)[1]) != self.joint_names:
+        if (names := other_names(head, self.state_head)) is not None:
             self.set_phase(BRAKING, f"command names {names[:8]} are not {self.joint_names}")
             return
         if not (position or velocity or effort):
