@@ -104,6 +104,79 @@ def ros_context(ros_env, monkeypatch):
         rclpy.shutdown(context=context)
 
 
+class DrivenPlant:
+    """A plant_simulator node and a `driver` node on one EventsExecutor in this process: the
+    driver answers each /joint_states message with `answer(tick, msg)`, publishing on `pub`
+    (/joint_commands), and keeps /plant/status's messages in `statuses`."""
+
+    def __init__(self, context, answer, **parameters):
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticStatus
+        from irb1200_control.nodes.common import (
+            JOINT_COMMANDS,
+            JOINT_STATES,
+            LATCHED_QOS,
+            PLANT_STATUS,
+            STATE_QOS,
+            stamp_tick,
+        )
+        from irb1200_control.nodes.plant_simulator import PlantSimulator
+        from rclpy.experimental import EventsExecutor
+        from rclpy.parameter import Parameter
+        from sensor_msgs.msg import JointState
+
+        self.executor = EventsExecutor(context=context)
+        overrides = {"start_grace": 0.0, **parameters}
+        self.plant = PlantSimulator(context=context,
+                                    parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
+        self.driver = rclpy.create_node("driver", context=context)
+        self.statuses: list[str] = []
+        self.pub = self.driver.create_publisher(JointState, JOINT_COMMANDS, STATE_QOS)
+        dt_ns = self.plant.dt_ns
+        self.driver.create_subscription(
+            JointState, JOINT_STATES, lambda m: answer(stamp_tick(m.header.stamp, dt_ns), m), STATE_QOS)
+        self.driver.create_subscription(DiagnosticStatus, PLANT_STATUS, lambda m: self.statuses.append(m.message),
+                                        LATCHED_QOS)
+        self.executor.add_node(self.plant)
+        self.executor.add_node(self.driver)
+
+    def spin_until(self, condition, what: str, timeout: float = 30.0) -> None:
+        """Spin until `condition()`; fail naming `what` after `timeout` (it only bounds a hang)."""
+        import time
+
+        deadline = time.monotonic() + timeout
+        while not condition():
+            assert time.monotonic() < deadline, f"timed out waiting for {what}; plant status {self.statuses[-3:]}"
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def spin_for(self, seconds: float) -> None:
+        import time
+
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def close(self) -> None:
+        for node in (self.plant, self.driver):
+            self.executor.remove_node(node)
+            node.destroy_node()
+        self.executor.shutdown(timeout_sec=0)
+
+
+@pytest.fixture
+def driven_plant(ros_context):
+    """driven_plant(answer, **plant parameters) -> a DrivenPlant, closed after the test."""
+    made: list[DrivenPlant] = []
+
+    def make(answer, **parameters) -> DrivenPlant:
+        made.append(DrivenPlant(ros_context, answer, **parameters))
+        return made[-1]
+
+    yield make
+    for driven in made:
+        driven.close()
+
+
 def start_node(path, env: dict, params: dict | None = None, log: Path | None = None) -> subprocess.Popen:
     """A node executable as its own process, its parameters as --ros-args (as `irb1200 mission`
     passes them), its output piped (text) or written to a log file."""

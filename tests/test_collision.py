@@ -251,18 +251,10 @@ def test_the_guard_allows_what_the_cell_simulates(robot, planner):
 
 # -- the plant node ----------------------------------------------------------------------
 @pytest.mark.ros
-def test_the_plant_node_brakes_on_a_collision_naming_the_pair(robot, ros_context):
+def test_the_plant_node_brakes_on_a_collision_naming_the_pair(robot, driven_plant):
     """A driver in lockstep with the real plant_simulator node commands the gripper down
     into the desk: the plant brakes at the first tick that touches, says which pair on
     /plant/status, and integrates nothing more (its held states stay where it stopped)."""
-    import time
-
-    import rclpy
-    from diagnostic_msgs.msg import DiagnosticStatus
-    from irb1200_control.nodes.common import JOINT_COMMANDS, JOINT_STATES, LATCHED_QOS, PLANT_STATUS, STATE_QOS
-    from irb1200_control.nodes.plant_simulator import PlantSimulator
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.parameter import Parameter
     from sensor_msgs.msg import JointState
 
     planner = Planner(robot)
@@ -274,42 +266,23 @@ def test_the_plant_node_brakes_on_a_collision_naming_the_pair(robot, ros_context
     view = scene.view(False, Guard.ALLOWED[False])
     first = next(k for k, q in enumerate(path) if scene.closest(q, view)[0] <= 0.0)
 
-    context = ros_context
-    executor = SingleThreadedExecutor(context=context)
-    plant = PlantSimulator(context=context, parameter_overrides=[
-        Parameter("initial_positions", value=start.tolist()), Parameter("start_grace", value=0.0)])
-    driver = rclpy.create_node("driver", context=context)
     states: dict[int, np.ndarray] = {}
-    statuses: list[str] = []
     command = JointState(name=list(robot.params.robot.joint_names))
-    pub = driver.create_publisher(JointState, JOINT_COMMANDS, STATE_QOS)
 
-    def on_state(msg):
-        tick = msg.header.stamp.sec * 1000 + msg.header.stamp.nanosec // 1_000_000
+    def answer(tick, msg):
         states[tick] = np.array(msg.position)
         command.header.stamp = msg.header.stamp
         command.position = path[min(tick + 1, len(path) - 1)].tolist()
-        pub.publish(command)
+        driven.pub.publish(command)
 
-    driver.create_subscription(JointState, JOINT_STATES, on_state, STATE_QOS)
-    driver.create_subscription(DiagnosticStatus, PLANT_STATUS, lambda m: statuses.append(m.message), LATCHED_QOS)
-    executor.add_node(plant)
-    executor.add_node(driver)
-    try:
-        deadline = time.monotonic() + 30
-        while not any(s.startswith("braking") for s in statuses) and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.01)
-        braking = [s for s in statuses if s.startswith("braking")]
-        assert braking == ["braking: collision: gripper\u2013desk"], statuses
-        touched = max(states)
-        assert touched == first, (touched, first)
-        assert np.allclose(states[touched], path[first], atol=1e-12)
-        end = time.monotonic() + 0.3
-        while time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.01)
-        assert all(np.array_equal(states[k], states[touched]) for k in states if k > touched)
-    finally:
-        executor.remove_node(plant)
-        executor.remove_node(driver)
-        plant.destroy_node()
-        driver.destroy_node()
+    driven = driven_plant(answer, initial_positions=start.tolist())
+    driven.spin_until(lambda: any(s.startswith("braking") for s in driven.statuses), "the brake")
+    braking = [s for s in driven.statuses if s.startswith("braking")]
+    assert braking == ["braking: collision: gripper\u2013desk"], driven.statuses
+    driven.spin_for(0.3)  # the state that touched (sent after the status) and the held ones after it
+    ticks = sorted(states)
+    moving = [t for t in ticks if not np.array_equal(states[t], states[ticks[-1]])]
+    touched = moving[-1] + 1  # the first of the states the plant holds
+    assert touched == first, (touched, first)
+    assert np.allclose(states[touched], path[first], atol=1e-12)
+    assert ticks[-1] > touched + 10, "no held states after the touch"

@@ -391,99 +391,54 @@ def test_killed_node_brakes_the_arm_and_a_restart_resumes(graph, victim):
     assert nodes.procs["plant_simulator"].pid == plant_pid and not nodes.dead()
 
 
-def test_a_braking_plant_resumes_on_a_hold_stamped_with_any_held_tick(ros_context):
+def test_a_braking_plant_resumes_on_a_hold_stamped_with_any_held_tick(driven_plant):
     """The plant brakes when its controller goes silent and publishes held ticks at wall-clock
     pace; a restarted controller answers them from the first it got, behind the plant. Any
     hold stamped since the brake resumes lockstep (paused where the plant stands); a hold
     stamped before the brake, or a motion command, does not."""
-    import rclpy
-    from diagnostic_msgs.msg import DiagnosticStatus
-    from irb1200_control.nodes.common import JOINT_COMMANDS, JOINT_STATES, LATCHED_QOS, PLANT_STATUS, STATE_QOS
-    from irb1200_control.nodes.plant_simulator import PlantSimulator
-    from rclpy.experimental import EventsExecutor
-    from rclpy.parameter import Parameter
     from sensor_msgs.msg import JointState
 
-    executor = EventsExecutor(context=ros_context)
-    plant = PlantSimulator(context=ros_context, parameter_overrides=[
-        Parameter("start_grace", value=0.0), Parameter("command_timeout", value=0.1)])
-    driver = rclpy.create_node("driver", context=ros_context)
-    names = list(plant.joint_names)
     states: dict[int, list] = {}
-    statuses: list[str] = []
-    pub = driver.create_publisher(JointState, JOINT_COMMANDS, STATE_QOS)
 
     def command(tick: int, positions=()) -> None:
         msg = JointState(name=names, position=list(positions))
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(tick * 1_000_000, 1_000_000_000)
-        pub.publish(msg)
+        driven.pub.publish(msg)
 
-    def on_state(msg):
-        tick = msg.header.stamp.sec * 1000 + msg.header.stamp.nanosec // 1_000_000
+    def answer(tick, msg):
         states[tick] = list(msg.position)
         if tick < 20:
             command(tick, msg.position)  # lockstep for 20 ticks, then silence
 
-    def spin_until(condition, what: str, timeout: float = 30.0) -> None:
-        deadline = time.monotonic() + timeout
-        while not condition():
-            assert time.monotonic() < deadline, f"timed out waiting for {what}"
-            executor.spin_once(timeout_sec=0.01)
-
-    driver.create_subscription(JointState, JOINT_STATES, on_state, STATE_QOS)
-    driver.create_subscription(DiagnosticStatus, PLANT_STATUS, lambda m: statuses.append(m.message), LATCHED_QOS)
-    executor.add_node(plant)
-    executor.add_node(driver)
-    try:
-        spin_until(lambda: statuses and statuses[-1].startswith("braking"), "the brake")
-        assert statuses[-1] == "braking: no command for 0.10 s"
-        brake = max(states)
-        assert brake == 20  # the last state answered: the plant stands at the tick after it
-        spin_until(lambda: max(states) >= brake + 50, "50 held ticks")
-        for stale in (lambda: command(brake - 1), lambda: command(brake + 10, states[brake])):
-            stale()  # a hold from before the brake, a motion command: still braking
-            end = time.monotonic() + 0.1
-            while time.monotonic() < end:
-                executor.spin_once(timeout_sec=0.01)
-            assert statuses[-1].startswith("braking"), statuses[-3:]
-        command(brake + 10)  # a hold for a held tick, 40 ticks or more behind the plant
-        spin_until(lambda: statuses[-1] == "paused: no reference", "the hold to resume lockstep")
-        stood = max(states)
-        end = time.monotonic() + 0.2
-        while time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.01)
-        assert max(states) == stood, "time ran on after the hold"
-        assert all(states[t] == states[brake] for t in states if t >= brake), "moved while braking"
-    finally:
-        executor.remove_node(plant)
-        executor.remove_node(driver)
-        plant.destroy_node()
-        driver.destroy_node()
+    driven = driven_plant(answer, command_timeout=0.1)
+    names, statuses = list(driven.plant.joint_names), driven.statuses
+    driven.spin_until(lambda: statuses and statuses[-1].startswith("braking"), "the brake")
+    assert statuses[-1] == "braking: no command for 0.10 s"
+    brake = max(states)
+    assert brake == 20  # the last state answered: the plant stands at the tick after it
+    driven.spin_until(lambda: max(states) >= brake + 50, "50 held ticks")
+    for stale in (lambda: command(brake - 1), lambda: command(brake + 10, states[brake])):
+        stale()  # a hold from before the brake, a motion command: still braking
+        driven.spin_for(0.1)
+        assert statuses[-1].startswith("braking"), statuses[-3:]
+    command(brake + 10)  # a hold for a held tick, 40 ticks or more behind the plant
+    driven.spin_until(lambda: statuses[-1] == "paused: no reference", "the hold to resume lockstep")
+    stood = max(states)
+    driven.spin_for(0.2)
+    assert max(states) == stood, "time ran on after the hold"
+    assert all(states[t] == states[brake] for t in states if t >= brake), "moved while braking"
 
 
 @pytest.mark.parametrize("bad", ["names", "bytes"])
-def test_the_plant_brakes_on_a_command_naming_other_joints_or_no_joint_state(ros_context, bad):
+def test_the_plant_brakes_on_a_command_naming_other_joints_or_no_joint_state(driven_plant, bad):
     """The plant reads commands as CDR bytes: another frame_id is fine, other joint names or
     bytes that are no JointState brake it, with the reason on /plant/status."""
-    import rclpy
-    from diagnostic_msgs.msg import DiagnosticStatus
-    from irb1200_control.nodes.common import JOINT_COMMANDS, JOINT_STATES, LATCHED_QOS, PLANT_STATUS, STATE_QOS
-    from irb1200_control.nodes.plant_simulator import PlantSimulator
-    from rclpy.experimental import EventsExecutor
-    from rclpy.parameter import Parameter
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
 
-    executor = EventsExecutor(context=ros_context)
-    plant = PlantSimulator(context=ros_context, parameter_overrides=[Parameter("start_grace", value=0.0)])
-    driver = rclpy.create_node("driver", context=ros_context)
-    names = list(plant.joint_names)
-    statuses: list[str] = []
     ticks: list[int] = []
-    pub = driver.create_publisher(JointState, JOINT_COMMANDS, STATE_QOS)
 
-    def on_state(msg):
-        tick = msg.header.stamp.sec * 1000 + msg.header.stamp.nanosec // 1_000_000
+    def answer(tick, msg):
         ticks.append(tick)
         cmd = JointState(name=names, position=list(msg.position))
         cmd.header.stamp = msg.header.stamp
@@ -491,25 +446,14 @@ def test_the_plant_brakes_on_a_command_naming_other_joints_or_no_joint_state(ros
         if tick == 10 and bad == "names":
             cmd.name = names[::-1]
         if tick == 10 and bad == "bytes":
-            pub.publish(serialize_message(cmd)[:30])  # cut short
+            driven.pub.publish(serialize_message(cmd)[:30])  # cut short
             return
-        pub.publish(cmd)
+        driven.pub.publish(cmd)
 
-    driver.create_subscription(JointState, JOINT_STATES, on_state, STATE_QOS)
-    driver.create_subscription(DiagnosticStatus, PLANT_STATUS, lambda m: statuses.append(m.message), LATCHED_QOS)
-    executor.add_node(plant)
-    executor.add_node(driver)
-    try:
-        deadline = time.monotonic() + 30
-        while not (statuses and statuses[-1].startswith("braking")):
-            assert time.monotonic() < deadline, f"no brake: {statuses[-3:]}, ticks up to {max(ticks, default=None)}"
-            executor.spin_once(timeout_sec=0.01)
-        assert ticks[:11] == list(range(11)), "lockstep up to the bad command, whatever the frame_id"
-        expected = (f"braking: command names {names[::-1]} are not {names}" if bad == "names"
-                    else "braking: rejected command: not a serialized sensor_msgs/JointState")
-        assert statuses[-1].startswith(expected), statuses[-1]
-    finally:
-        executor.remove_node(plant)
-        executor.remove_node(driver)
-        plant.destroy_node()
-        driver.destroy_node()
+    driven = driven_plant(answer)
+    names = list(driven.plant.joint_names)
+    driven.spin_until(lambda: driven.statuses and driven.statuses[-1].startswith("braking"), "the brake")
+    assert ticks[:11] == list(range(11)), "lockstep up to the bad command, whatever the frame_id"
+    expected = (f"braking: command names {names[::-1]} are not {names}" if bad == "names"
+                else "braking: rejected command: not a serialized sensor_msgs/JointState")
+    assert driven.statuses[-1].startswith(expected), driven.statuses[-1]
