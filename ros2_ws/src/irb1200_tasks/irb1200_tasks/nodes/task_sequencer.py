@@ -25,7 +25,7 @@ import time
 import numpy as np
 from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticStatus
-from irb1200_control.cdr import read_joint_state
+from irb1200_control.cdr import joint_state_head, read_joint_state
 from irb1200_control.laws import GAIN_NAMES
 from irb1200_control.nodes.common import (
     EVENT_QOS,
@@ -133,6 +133,7 @@ class TaskSequencer(Node):
         self.robot = Robot(p)
         self.planner = Planner(self.robot)
         self.joint_names = list(p.robot.joint_names)
+        self.state_head = joint_state_head(self.joint_names)  # the states' frame_id and names, as the plant writes them
         self.dt_ns = round(1e9 / float(p.tasks["rate"]))
 
         self.traj_pub = self.create_publisher(JointTrajectory, TRAJECTORY, EVENT_QOS)
@@ -178,7 +179,7 @@ class TaskSequencer(Node):
     @guarded
     def on_state(self, data: bytes) -> None:
         """A state's CDR bytes: the angles and the tick."""
-        stamp_ns, _, position, _, _ = read_joint_state(data)
+        stamp_ns, _, position, _, _ = read_joint_state(data, self.state_head)
         self.position = np.array(position)
         self.tick = stamp_ns_tick(stamp_ns, self.dt_ns)
         if self.waiting and self.waiting[0] == "move":
