@@ -104,7 +104,28 @@ def ros_context(ros_env, monkeypatch):
         rclpy.shutdown(context=context)
 
 
-class DrivenPlant:
+class Spinning:
+    """Spin `self.executor` until a condition holds (the time-out only bounds a hang) or for a while."""
+
+    executor = None
+
+    def spin_until(self, condition, timeout: float, what: str = "") -> None:
+        import time
+
+        deadline = time.monotonic() + timeout
+        while not condition():
+            assert time.monotonic() < deadline, f"timed out after {timeout} s waiting for {what}"
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def spin_for(self, seconds: float) -> None:
+        import time
+
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.01)
+
+
+class DrivenPlant(Spinning):
     """A plant_simulator node and a `driver` node on one EventsExecutor in this process: the
     driver answers each /joint_states message with `answer(tick, msg)`, publishing on `pub`
     (/joint_commands), and keeps /plant/status's messages in `statuses`."""
@@ -139,22 +160,6 @@ class DrivenPlant:
                                         LATCHED_QOS)
         self.executor.add_node(self.plant)
         self.executor.add_node(self.driver)
-
-    def spin_until(self, condition, what: str, timeout: float = 30.0) -> None:
-        """Spin until `condition()`; fail naming `what` after `timeout` (it only bounds a hang)."""
-        import time
-
-        deadline = time.monotonic() + timeout
-        while not condition():
-            assert time.monotonic() < deadline, f"timed out waiting for {what}; plant status {self.statuses[-3:]}"
-            self.executor.spin_once(timeout_sec=0.01)
-
-    def spin_for(self, seconds: float) -> None:
-        import time
-
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.01)
 
     def close(self) -> None:
         for node in (self.plant, self.driver):

@@ -276,7 +276,7 @@ def test_the_plant_node_brakes_on_a_collision_naming_the_pair(robot, driven_plan
         driven.pub.publish(command)
 
     driven = driven_plant(answer, initial_positions=start.tolist())
-    driven.spin_until(lambda: any(s.startswith("braking") for s in driven.statuses), "the brake")
+    driven.spin_until(lambda: any(s.startswith("braking") for s in driven.statuses), 30, "the brake")
     braking = [s for s in driven.statuses if s.startswith("braking")]
     assert braking == ["braking: collision: gripper\u2013desk"], driven.statuses
     driven.spin_for(0.3)  # the state that touched (sent after the status) and the held ones after it

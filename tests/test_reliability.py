@@ -12,12 +12,11 @@ import json
 import math
 import signal
 import subprocess
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import start_node
+from conftest import Spinning, start_node
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from irb1200_tasks.goal import goal_label
@@ -64,7 +63,7 @@ class Graph:
                 proc.kill()
 
 
-class Probe:
+class Probe(Spinning):
     """A node in this process that sends goals and keeps what the graph says."""
 
     def __init__(self, context):
@@ -112,17 +111,6 @@ class Probe:
         self.node.create_subscription(JointTrajectory, TRAJECTORY, on_trajectory, EVENT_QOS)
         self.executor = EventsExecutor(context=context)
         self.executor.add_node(self.node)
-
-    def spin_until(self, condition, timeout: float, what: str = "") -> None:
-        deadline = time.monotonic() + timeout
-        while not condition():
-            assert time.monotonic() < deadline, f"timed out after {timeout} s waiting for {what}"
-            self.executor.spin_once(timeout_sec=0.01)
-
-    def spin_for(self, seconds: float) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.01)
 
     def send(self, text: str) -> None:
         self.goal_pub.publish(self.String(data=text))
@@ -412,17 +400,17 @@ def test_a_braking_plant_resumes_on_a_hold_stamped_with_any_held_tick(driven_pla
 
     driven = driven_plant(answer, command_timeout=0.1)
     names, statuses = list(driven.plant.joint_names), driven.statuses
-    driven.spin_until(lambda: statuses and statuses[-1].startswith("braking"), "the brake")
+    driven.spin_until(lambda: statuses and statuses[-1].startswith("braking"), 30, "the brake")
     assert statuses[-1] == "braking: no command for 0.10 s"
     brake = max(states)
     assert brake == 20  # the last state answered: the plant stands at the tick after it
-    driven.spin_until(lambda: max(states) >= brake + 50, "50 held ticks")
+    driven.spin_until(lambda: max(states) >= brake + 50, 30, "50 held ticks")
     for stale in (lambda: command(brake - 1), lambda: command(brake + 10, states[brake])):
         stale()  # a hold from before the brake, a motion command: still braking
         driven.spin_for(0.1)
         assert statuses[-1].startswith("braking"), statuses[-3:]
     command(brake + 10)  # a hold for a held tick, 40 ticks or more behind the plant
-    driven.spin_until(lambda: statuses[-1] == "paused: no reference", "the hold to resume lockstep")
+    driven.spin_until(lambda: statuses[-1] == "paused: no reference", 30, "the hold to resume lockstep")
     stood = max(states)
     driven.spin_for(0.2)
     assert max(states) == stood, "time ran on after the hold"
@@ -452,7 +440,7 @@ def test_the_plant_brakes_on_a_command_naming_other_joints_or_no_joint_state(dri
 
     driven = driven_plant(answer)
     names = list(driven.plant.joint_names)
-    driven.spin_until(lambda: driven.statuses and driven.statuses[-1].startswith("braking"), "the brake")
+    driven.spin_until(lambda: driven.statuses and driven.statuses[-1].startswith("braking"), 30, "the brake")
     assert ticks[:11] == list(range(11)), "lockstep up to the bad command, whatever the frame_id"
     expected = (f"braking: command names {names[::-1]} are not {names}" if bad == "names"
                 else "braking: rejected command: not a serialized sensor_msgs/JointState")
