@@ -19,6 +19,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
+from irb1200_control.cdr import leading_stamp_ns
+
 # Topics (DESIGN.md §5)
 CLOCK = "/clock"
 JOINT_STATES = "/joint_states"
@@ -84,6 +86,11 @@ def stamp_ns_tick(stamp_ns: int, dt_ns: int) -> int:
 def stamp_tick(stamp: Time, dt_ns: int) -> int:
     """The tick a builtin_interfaces/Time names."""
     return stamp_ns_tick(stamp.sec * 1_000_000_000 + stamp.nanosec, dt_ns)
+
+
+def cdr_tick(data: bytes, dt_ns: int) -> int:
+    """The tick a serialized message's opening stamp names (its bytes not decoded further)."""
+    return stamp_ns_tick(leading_stamp_ns(data), dt_ns)
 
 
 def wall_timer(node, period: float, callback):

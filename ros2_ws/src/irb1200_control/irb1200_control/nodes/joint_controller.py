@@ -31,7 +31,6 @@ from irb1200_control.cdr import (
     CDRError,
     head_names,
     joint_state_head,
-    leading_stamp_ns,
     other_names,
     read_joint_state,
     wrench_stamped_values,
@@ -50,6 +49,7 @@ from irb1200_control.nodes.common import (
     STATE_QOS,
     TRAJECTORY,
     Inbox,
+    cdr_tick,
     declare,
     default_to_sim_time,
     run_node,
@@ -130,7 +130,7 @@ class JointControllerNode(Node):
             bus.create_subscription(self, WrenchStamped, FT_WRENCH, self.on_wrench, STATE_QOS)
         else:
             self.wrench_inbox = Inbox(self, WrenchStamped, FT_WRENCH, STATE_QOS)
-            self.wrench_retry = wall_timer(self, 0.001, self.take_wrenches)
+            self.wrench_retry = wall_timer(self, 0.001, self.retry_wrench)
             self.wrench_retry.cancel()
         self.create_subscription(WrenchStamped, FORCE_REFERENCE, self.on_force_reference, EVENT_QOS)
         # F/T readings of the last WRENCH_TICKS ticks, by tick % WRENCH_TICKS: the hybrid law
@@ -195,19 +195,22 @@ class JointControllerNode(Node):
             self.wrench_inbox.destroy()
         super().destroy_node()
 
-    def on_wrench(self, data: bytes) -> None:
-        tick = stamp_ns_tick(leading_stamp_ns(data), self.dt_ns)
+    def keep_wrench(self, data: bytes) -> int:
+        """Keep an F/T reading's bytes by its tick; the tick."""
+        tick = cdr_tick(data, self.dt_ns)
         self.wrenches[tick % WRENCH_TICKS] = (tick, data)
-        if self.waiting_for_wrench and tick == self.latest_tick:
+        return tick
+
+    def on_wrench(self, data: bytes) -> None:
+        """A reading from the bus: the tick awaited is answered as it comes."""
+        if self.keep_wrench(data) == self.latest_tick and self.waiting_for_wrench:
             self.answer()
 
-    def take_wrenches(self) -> None:
-        """Everything the inbox holds (the tick awaited answered as it comes)."""
+    def retry_wrench(self) -> None:
+        """The wall timer while a reading is awaited from the inbox: answer() looks again."""
         self.wrench_retry.cancel()
-        for data in self.wrench_inbox.take():
-            self.on_wrench(data)
         if self.waiting_for_wrench:
-            self.wrench_retry.reset()
+            self.answer()
 
     def wrench_of(self, tick: int) -> list[float] | None:
         entry = self.wrenches[tick % WRENCH_TICKS]
@@ -258,14 +261,15 @@ class JointControllerNode(Node):
     def answer(self) -> None:
         ref = self.core.reference
         if ref is not None and ref.gains.law == "hybrid" and ref.covers(self.latest_tick):
+            if self.wrench_inbox is not None:
+                for data in self.wrench_inbox.take():
+                    self.keep_wrench(data)
             wrench = self.wrench_of(self.latest_tick)
-            if wrench is None and self.wrench_inbox is not None and not self.waiting_for_wrench:
-                self.waiting_for_wrench = True
-                self.take_wrenches()  # answers, if the reading is there
-                return
             self.waiting_for_wrench = wrench is None
             if wrench is None:
-                return  # answered from on_wrench when this tick's reading arrives
+                if self.wrench_inbox is not None:
+                    self.wrench_retry.reset()
+                return  # answered when this tick's reading arrives
             self.core.wrench[:] = wrench
         cmd = self.core.command(self.latest_tick)
         stamp_ns = self.latest_tick * self.dt_ns

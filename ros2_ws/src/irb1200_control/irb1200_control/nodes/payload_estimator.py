@@ -27,7 +27,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
 from trajectory_msgs.msg import JointTrajectory
 
-from irb1200_control.cdr import CDRError, leading_stamp_ns, read_joint_state
+from irb1200_control.cdr import CDRError, read_joint_state
 from irb1200_control.nodes.common import (
     ENCODER_STATES,
     EVENT_QOS,
@@ -39,10 +39,10 @@ from irb1200_control.nodes.common import (
     PAYLOAD_STATUS,
     TASK_STATUS,
     TRAJECTORY,
+    cdr_tick,
     declare,
     default_to_sim_time,
     run_node,
-    stamp_ns_tick,
     stream_inputs,
     tick_stamp,
     trajectory_arrays,
@@ -160,7 +160,7 @@ class PayloadEstimatorNode(Node):
 
     def on_state(self, data: bytes) -> None:
         """An encoder state's bytes: its stamp read from them, the rest only inside a window."""
-        tick = stamp_ns_tick(leading_stamp_ns(data), self.dt_ns)
+        tick = cdr_tick(data, self.dt_ns)
         self.recent_q.append((tick, data))
         self.latest_tick = tick
         if self.in_window(tick) and (position := self.decoded(positions, data)):
@@ -168,7 +168,7 @@ class PayloadEstimatorNode(Node):
             self.try_estimate()
 
     def on_command(self, data: bytes) -> None:
-        tick = stamp_ns_tick(leading_stamp_ns(data), self.dt_ns)
+        tick = cdr_tick(data, self.dt_ns)
         self.recent_cmd.append((tick, data))
         if self.in_window(tick) and (effort := self.decoded(efforts, data)):  # else a hold, or none torque-driven
             self.cmd[tick] = effort

@@ -25,7 +25,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from tf2_msgs.msg import TFMessage
 
-from irb1200_control.cdr import head_names, leading_stamp_ns, read_joint_state
+from irb1200_control.cdr import head_names, read_joint_state
 from irb1200_control.nodes.common import (
     JOINT_STATES,
     LATCHED_QOS,
@@ -34,10 +34,10 @@ from irb1200_control.nodes.common import (
     TF,
     TF_QOS,
     TF_STATIC,
+    cdr_tick,
     declare,
     default_to_sim_time,
     run_node,
-    stamp_ns_tick,
     stream_inputs,
     tick_stamp,
 )
@@ -111,24 +111,21 @@ class StatePublisher(Node):
     def on_state(self, data: bytes) -> None:
         """A state's bytes: its stamp read from them, the rest only for the states that go out
         (one in `period`, and the latest, should the plant stop there)."""
-        tick = self.tick_of(data)
+        tick = cdr_tick(data, self.dt_ns)
         if tick % self.period == 0 or tick == self.stopped:
             self.publish(data)
         else:
             self.latest = data
 
-    def tick_of(self, data: bytes) -> int:
-        return stamp_ns_tick(leading_stamp_ns(data), self.dt_ns)
-
     def on_plant_status(self, msg: DiagnosticStatus) -> None:
         if not msg.message.startswith(("paused", "braking")):
             return
         self.stopped = int(next((kv.value for kv in msg.values if kv.key == "tick"), -1))
-        if self.latest is not None and self.tick_of(self.latest) == self.stopped:
+        if self.latest is not None and cdr_tick(self.latest, self.dt_ns) == self.stopped:
             self.publish(self.latest)
 
     def publish(self, data: bytes) -> None:
-        tick = self.tick_of(data)
+        tick = cdr_tick(data, self.dt_ns)
         if tick == self.published:
             return
         try:
