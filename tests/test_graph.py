@@ -289,16 +289,14 @@ def test_polishing_force_and_arc(missions, name):
     assert polish["radius_error_max_mm"] <= 1000 * band / k
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "known: the first contact overshoots the 5 N target by up to ~0.7 N. The approach reaches the belt at a "
-    "speed the encoders' last bits decide (the distance to the pulley is quantized in ~0.8 mm steps): the "
-    "pure-core sweep from the laser pose gives a peak of 5.30-5.68 N over start offsets of 0.05 deg, whatever "
-    "load the controller carries (truth, identified, mass only); the missions give 5.62 N (torque) and "
-    "5.62 N (no_friction). A lower approach speed, softer approach gains, more normal damping, a longer force "
-    "ramp (0.3 s: up to 5.46 N) or the ramp's acceleration fed forward did not bring it within 0.5 N reliably."))
 @pytest.mark.parametrize("name", ["torque", "no_friction"])
 def test_polishing_first_contact_stays_within_the_force_band(missions, name):
-    """The same band as the sweep's (0.5 N around the 5 N target) at the first contact too."""
+    """The same band as the sweep's (0.5 N around the 5 N target) at the first contact too.
+    Known to be close: the approach reaches the belt at a speed the encoders' last bits decide
+    (the distance to the pulley is quantized in ~0.8 mm steps), so a change that only changes
+    floating-point rounding moves the peak: the missions gave 5.62 N before the cores were
+    rewritten for speed and 5.28-5.29 N after; pure-core sweeps over start offsets of 0.05 deg
+    gave 5.30-5.68 N then."""
     polish = metrics(load_run(missions[name]))["polish"]
     target = float(P.tasks["polish"]["force"])
     print(f"\n{name}: first-contact peak {polish['force_peak_n']} N")

@@ -70,6 +70,11 @@ def test_the_triangle_inequality_holds_at_equality_for_a_flat_plate():
     # a thin square plate of side a: Ix = Iy = m a^2 / 12, Iz = m a^2 / 6 = Ix + Iy (the bound)
     assert consistency_error(1.0, np.zeros(3), np.diag([1.0, 1.0, 2.0]) / 12) is None
     assert consistency_error(1.0, np.zeros(3), np.diag([1.0, 1.0, 2.0 + 1e-9]) / 12) is not None
+    # on the bound to the rounding of a parallel-axis shift (a point 6 cm off the frame: the
+    # identified point mass's case), and clearly past it
+    point = (1e-9, 3.6e-5 - 1e-9 / 2, 3.6e-5 + 1e-9 / 2 + 1e-15)
+    assert consistency_error(2.0, np.array([0.0, 0.0, 0.06]), np.diag(point)) is None
+    assert consistency_error(2.0, np.array([0.0, 0.0, 0.06]), np.diag([*point[:2], point[2] + 1e-12])) is not None
 
 
 def test_pseudo_inertia_is_positive_definite_exactly_for_consistent_bodies(robot):

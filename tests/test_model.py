@@ -11,6 +11,7 @@ from irb1200_description import kinematics
 from irb1200_description import params as params_mod
 from irb1200_description import trajectory as tr
 from irb1200_description.kinematics import IKError, rotation_error, wrap
+from irb1200_description.model import solve_spd
 from irb1200_description.urdf import generate, urdf_path
 
 REPORT_PICK_Q = np.array([0.0, -0.2191, -0.5523, 0.0, -0.7994, 0.0])
@@ -366,20 +367,36 @@ def test_free_motion_conserves_energy(robot):
     assert drift[1e-4] < drift[1e-3] / 5
 
 
-def test_prescribed_motion_dynamics(robot):
+@pytest.mark.parametrize("driven", [(0, 1, 2), (1, 3, 4), (5,), ()])
+def test_prescribed_motion_dynamics(robot, driven):
     rng = np.random.default_rng(6)
     q = random_q(rng, robot.params.robot)
     qd = rng.uniform(-1, 1, 6)
     tau = rng.uniform(-20, 20, 6)
     qdd_presc = rng.uniform(-1, 1, 6)
-    effort = np.array([True, True, True, False, False, False])
-    qdd, tau_actual = robot.accel_prescribed(q, qd, tau, qdd_presc, effort)
-    np.testing.assert_array_equal(qdd[3:], qdd_presc[3:])
-    np.testing.assert_allclose(tau_actual[:3], tau[:3], atol=1e-9)  # effort joints exert what was asked
-    np.testing.assert_allclose(robot.rne(q, qd, qdd), tau_actual, atol=1e-9)
+    effort = np.isin(np.arange(6), driven)
+    fext = pin.StdVec_Force()
+    for _ in range(robot.model.njoints):
+        fext.append(pin.Force.Zero())
+    fext[6] = pin.Force(rng.uniform(-5, 5, 3), rng.uniform(-1, 1, 3))  # a contact on body 6
+    for f in (None, fext):
+        qdd, tau_actual = robot.accel_prescribed(q, qd, tau, qdd_presc, effort, f)
+        np.testing.assert_array_equal(qdd[~effort], qdd_presc[~effort])
+        np.testing.assert_allclose(tau_actual[effort], tau[effort], atol=1e-9)  # effort joints exert what was asked
+        np.testing.assert_allclose(robot.rne(q, qd, qdd, f), tau_actual, atol=1e-9)
     # all joints in effort mode: plain forward dynamics
     qdd_all, _ = robot.accel_prescribed(q, qd, tau, qdd_presc, np.ones(6, bool))
     np.testing.assert_allclose(qdd_all, robot.accel(q, qd, tau), atol=1e-9)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 6])
+def test_solve_spd_agrees_with_numpy_from_the_upper_triangle(n):
+    rng = np.random.default_rng(n)
+    B = rng.normal(size=(n, n))
+    A = B @ B.T + n * np.eye(n)
+    b = rng.normal(size=n)
+    upper = np.triu(A) + np.tril(np.full((n, n), np.nan), -1)  # what crba fills: the lower part is not read
+    np.testing.assert_allclose(solve_spd(upper.tolist(), b.tolist()), np.linalg.solve(A, b), rtol=1e-12, atol=1e-12)
 
 
 def test_payload_regressor_is_linear_in_payload(robot):

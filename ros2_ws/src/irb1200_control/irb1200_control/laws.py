@@ -25,12 +25,12 @@ Feedback is the quantized angle only (and the F/T wrench for hybrid); velocity c
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, fields, replace
 
 import numpy as np
 import pinocchio as pin
 from irb1200_description import trajectory as tr
-from irb1200_description.kinematics import cross
 from irb1200_description.model import Robot
 
 from .plant import EFFORT, POSITION, VELOCITY, Command
@@ -111,7 +111,7 @@ class JointController:
         self.last_tick: int | None = None
         self.q_hat = np.zeros(self.n)
         self.v_hat = np.zeros(self.n)
-        self._zero = np.zeros(self.n)
+        self._interface_arrays: dict[int, np.ndarray] = {}
 
     def stop(self, stop_time: float, hold_time: float, issued: int | None = None) -> bool:
         """Bring the running reference to rest from the last observed tick on, under the same
@@ -176,51 +176,62 @@ class JointController:
             return Command(np.full(self.n, VELOCITY), v_cmd)
         if g.law == "hybrid":
             qdd = self.hybrid.acceleration(q, v, ref, k, self.wrench, g)
-            tau = self.hybrid.torque(q, v, qdd)
-            interface = np.array([EFFORT] * 3 + [POSITION] * (self.n - 3))
-            value = tau.copy()
-            value[3:] = q_next[3:]
-            self.q_pred[:3] = q[:3] + v[:3] * dt + 0.5 * dt * dt * qdd[:3]
-            self.v_pred[:3] = v[:3] + qdd[:3] * dt
-            self.q_pred[3:] = q_next[3:]
-            self.v_pred[3:] = (q_next[3:] - self.q_prior[3:]) / dt
-            return Command(interface, value)
+            return self._effort_command(3, self.hybrid.torque(q, v, qdd).tolist(), qdd.tolist(), q_next.tolist())
         # computed torque on the first m joints, the others position-driven at q_d
         m = g.torque_joints
-        a = qdd_d.copy()
-        a[:m] = qdd_d[:m] - g.kd * (v[:m] - qd_d[:m]) - g.kp * (q[:m] - q_d[:m])
-        q_eval = q.copy()
-        v_eval = v.copy()
-        if m < self.n:
-            # the wrist follows its reference exactly: use it rather than the noisy estimate
-            q_eval[m:] = q_d[m:]
-            v_eval[m:] = qd_d[m:]
-        tau = pin.rnea(self.robot.model, self.robot.data, q_eval, v_eval, a)
-        interface = np.full(self.n, EFFORT)
-        value = tau.copy()
-        interface[m:] = POSITION
-        value[m:] = q_next[m:]
-        self.q_pred[:m] = q[:m] + v[:m] * dt + 0.5 * dt * dt * a[:m]
-        self.v_pred[:m] = v[:m] + a[:m] * dt
-        self.q_pred[m:] = q_next[m:]
-        self.v_pred[m:] = (q_next[m:] - self.q_prior[m:]) / dt
-        return Command(interface, value)
+        kp, kd = g.kp, g.kd
+        q_l, v_l = q.tolist(), v.tolist()
+        q_d, qd_d, qdd_d = q_d.tolist(), qd_d.tolist(), qdd_d.tolist()
+        a = [qdd_d[j] - kd * (v_l[j] - qd_d[j]) - kp * (q_l[j] - q_d[j]) for j in range(m)] + qdd_d[m:]
+        # the wrist follows its reference exactly: use it rather than the noisy estimate
+        tau = pin.rnea(self.robot.model, self.robot.data, np.array(q_l[:m] + q_d[m:]), np.array(v_l[:m] + qd_d[m:]),
+                       np.array(a))
+        return self._effort_command(m, tau.tolist(), a, q_next.tolist())
+
+    def _effort_command(self, m: int, tau: list[float], a: list[float], q_next: list[float]) -> Command:
+        """Torque tau on the first m joints (accelerating them at a), the others sent to
+        q_next; predicts the next tick from it. On Python floats: numpy's per-call cost on
+        slices of a 6-vector is more than the arithmetic."""
+        dt = self.dt
+        q, v, q_prior = self.q_hat.tolist(), self.v_hat.tolist(), self.q_prior.tolist()
+        half_dt2 = 0.5 * dt * dt
+        self.q_pred[:] = [q[j] + v[j] * dt + half_dt2 * a[j] for j in range(m)] + q_next[m:]
+        self.v_pred[:] = [v[j] + a[j] * dt for j in range(m)] + [
+            (q_next[j] - q_prior[j]) / dt for j in range(m, self.n)]
+        return Command(self._interfaces(m), np.array(tau[:m] + q_next[m:]))
+
+    def _interfaces(self, m: int) -> np.ndarray:
+        """EFFORT on the first m joints, POSITION on the others (cached, read-only)."""
+        interface = self._interface_arrays.get(m)
+        if interface is None:
+            interface = self._interface_arrays[m] = np.array([EFFORT] * m + [POSITION] * (self.n - m))
+            interface.flags.writeable = False
+        return interface
 
 
 class HybridForceLaw:
-    """The hybrid position/force law (see the module doc); state: contact flag, force integral."""
+    """The hybrid position/force law (see the module doc); state: contact flag, force integral.
+
+    The workpiece centre is a frame of its own on a kinematic copy of the arm's model (the
+    payload's inertia does not matter to kinematics): Pinocchio gives its position, velocity,
+    Jacobian and classical acceleration directly; the 3-vector arithmetic runs on Python floats."""
 
     def __init__(self, robot: Robot, dt: float):
         self.robot = robot
         self.dt = dt
         p = robot.params
-        self.pulley_centre = p.cell_vector("pulley", "centre")
+        self.pulley_centre = p.cell_vector("pulley", "centre").tolist()
         axis = p.cell_vector("pulley", "axis")
-        self.pulley_axis = axis / np.linalg.norm(axis)
-        self.com_in_tool = p.payload.com_in_tool
+        self.pulley_axis = (axis / np.linalg.norm(axis)).tolist()
         # in contact, the normal speed is -dF/dt / contact_stiffness
         self.contact_stiffness = float(p.cell["pulley"]["contact_stiffness"])
-        self.frame = robot.tool_id
+        self.model = pin.Model(robot.model)
+        tool = self.model.frames[robot.tool_id]
+        centre = tool.placement * pin.SE3(np.eye(3), np.asarray(p.payload.com_in_tool, dtype=float))
+        self.frame = self.model.addFrame(
+            pin.Frame("workpiece_centre", tool.parentJoint, robot.tool_id, centre, pin.FrameType.OP_FRAME))
+        self.data = self.model.createData()
+        self._zero = np.zeros(robot.n)
         self.reset()
 
     def reset(self) -> None:
@@ -235,20 +246,20 @@ class HybridForceLaw:
         self.J = np.zeros((3, 6))
         self.last_force: float | None = None
 
-    def point_kinematics(self, q, v):
-        """Workpiece centre: position, velocity, Jacobian (3 x 6), drift acceleration (qdd = 0)."""
-        model, data = self.robot.model, self.robot.data
-        J6 = pin.computeFrameJacobian(model, data, q, self.frame, pin.LOCAL_WORLD_ALIGNED)
-        pin.forwardKinematics(model, data, q, v, np.zeros_like(q))
-        pin.updateFramePlacement(model, data, self.frame)
-        tool = data.oMf[self.frame]
-        c = tool.rotation @ self.com_in_tool
-        J = J6[:3] - _skew(c) @ J6[3:]
-        twist = pin.getFrameVelocity(model, data, self.frame, pin.LOCAL_WORLD_ALIGNED)
-        acc = pin.getFrameClassicalAcceleration(model, data, self.frame, pin.LOCAL_WORLD_ALIGNED)
-        w = twist.angular
-        drift = acc.linear + cross(acc.angular, c) + cross(w, cross(w, c))
-        return tool.translation + c, twist.linear + cross(w, c), J, drift, tool.rotation
+    def centre_motion(self, q, v, qdd):
+        """Workpiece centre at (q, v, qdd): its placement (pin.SE3), velocity and classical
+        acceleration (world axes, 3-vectors); qdd = 0 gives the drift acceleration."""
+        model, data, frame = self.model, self.data, self.frame
+        pin.forwardKinematics(model, data, q, v, qdd)
+        placement = pin.updateFramePlacement(model, data, frame)
+        velocity = pin.getFrameVelocity(model, data, frame, pin.LOCAL_WORLD_ALIGNED).linear
+        acceleration = pin.getFrameClassicalAcceleration(model, data, frame, pin.LOCAL_WORLD_ALIGNED).linear
+        return placement, velocity, acceleration
+
+    def centre_jacobian(self) -> np.ndarray:
+        """The centre's Jacobian (3 x 6, world axes) at the q of the last centre_motion."""
+        pin.computeJointJacobians(self.model, self.data)
+        return pin.getFrameJacobian(self.model, self.data, self.frame, pin.LOCAL_WORLD_ALIGNED)[:3]
 
     def force_reference(self, k: int, ref: Reference, g: Gains) -> tuple[float, float]:
         """F_d and dF_d/dt: smoothstep ramps up from the contact force and down to zero."""
@@ -264,26 +275,31 @@ class HybridForceLaw:
         return fall, -g.force_reference * down_rate / ramp
 
     def acceleration(self, q, v, ref: Reference, k: int, wrench_tool: np.ndarray, g: Gains) -> np.ndarray:
-        x, xd, J, drift, R = self.point_kinematics(q, v)
-        x_d, xd_d, J_d, drift_d, _ = self.point_kinematics(ref.q[k], ref.qd[k])
-        xdd_d = J_d @ ref.qdd[k] + drift_d
-        rel = x - self.pulley_centre
-        radial = rel - (rel @ self.pulley_axis) * self.pulley_axis
-        distance = float(np.linalg.norm(radial))
-        n = radial / distance
-        P = np.eye(3) - np.outer(n, n)
-        f = R @ wrench_tool[:3]  # measured contact force on the workpiece, world axes
-        f_n = float(f @ n)
+        placement_d, xd_d, xdd_d = self.centre_motion(ref.q[k], ref.qd[k], ref.qdd[k])
+        x_d, xd_d, xdd_d = placement_d.translation.tolist(), xd_d.tolist(), xdd_d.tolist()
+        placement, xd, drift = self.centre_motion(q, v, self._zero)
+        x, xd, R = placement.translation.tolist(), xd.tolist(), placement.rotation.copy()
+        J = self.centre_jacobian()
+        (px, py, pz), (ax, ay, az) = self.pulley_centre, self.pulley_axis
+        rx, ry, rz = x[0] - px, x[1] - py, x[2] - pz
+        along = rx * ax + ry * ay + rz * az
+        rx, ry, rz = rx - along * ax, ry - along * ay, rz - along * az
+        distance = math.sqrt(rx * rx + ry * ry + rz * rz)
+        n = [rx / distance, ry / distance, rz / distance]
+        f = (R @ wrench_tool[:3]).tolist()  # measured contact force on the workpiece, world axes
+        f_n = f[0] * n[0] + f[1] * n[1] + f[2] * n[2]
         # feed back position errors in the tangent plane only
-        a = P @ (xdd_d + g.kd * (xd_d - xd) + g.kp * (x_d - x))
-        v_n = float(xd @ n)
+        a = [xdd_d[i] + g.kd * (xd_d[i] - xd[i]) + g.kp * (x_d[i] - x[i]) for i in range(3)]
+        a_n = a[0] * n[0] + a[1] * n[1] + a[2] * n[2]
+        a = [a[i] - a_n * n[i] for i in range(3)]
+        v_n = xd[0] * n[0] + xd[1] * n[1] + xd[2] * n[2]
         if self.contact_tick is None and f_n > g.contact_threshold:
             self.contact_tick, self.contact_force = k, f_n
         # along the normal only the sliding: on the circle of this distance at the path's speed
         # (the reference's own normal motion, e.g. leaving the belt at the end, is not fed forward:
         # the force decides the normal while touching, and pushing it out would press it back in)
-        v_t = P @ xd_d
-        centripetal = -(v_t @ v_t) / distance
+        vd_n = xd_d[0] * n[0] + xd_d[1] * n[1] + xd_d[2] * n[2]
+        centripetal = -sum((xd_d[i] - vd_n * n[i]) ** 2 for i in range(3)) / distance
         if self.contact_tick is None:
             # towards the pulley on a distance ramp, not a speed: a load the model lacks
             # (the workpiece unmodelled) then costs a lag of load / kp, not a drift away
@@ -293,10 +309,9 @@ class HybridForceLaw:
             # what holding the ramp takes (averaged over the damping's time constant) carries
             # on once in contact: the force loop then starts from the load it was balancing
             self.approach_effort += g.normal_damping * self.dt * (feedback - self.approach_effort)
-            a += n * (feedback + centripetal)
+            normal = feedback + centripetal
             self.push = 0.0
         else:
-            a += n * (centripetal + self.approach_effort)
             f_d, f_d_rate = self.force_reference(k, ref, g)
             err = f_d - f_n
             self.integral += err * self.dt
@@ -306,15 +321,16 @@ class HybridForceLaw:
             touching = f_n > 0.0 and self.last_force is not None and self.last_force > 0.0
             rate = (f_n - self.last_force) / self.dt if touching else -self.contact_stiffness * v_n
             # damp the normal speed relative to the one the force ramp asks for
-            a += n * (g.normal_damping * (rate - f_d_rate) / self.contact_stiffness)
+            normal = centripetal + self.approach_effort + (
+                g.normal_damping * (rate - f_d_rate) / self.contact_stiffness)
         self.last_force = f_n
-        self.normal = n
-        self.tangential = f - f_n * n
+        self.normal = np.array(n)
+        self.tangential = np.array([f[i] - f_n * n[i] for i in range(3)])
         self.J = J
         # joints 1-3 make the point's acceleration; the wrist follows its reference
-        J13 = J[:, :3]
         qdd = ref.qdd[k].copy()
-        qdd[:3] = np.linalg.solve(J13, a - drift - J[:, 3:] @ ref.qdd[k][3:])
+        rhs = np.array([a[i] + normal * n[i] for i in range(3)]) - drift - J[:, 3:] @ qdd[3:]
+        qdd[:3] = np.linalg.solve(J[:, :3], rhs)
         return qdd
 
     def torque(self, q, v, qdd) -> np.ndarray:
@@ -331,7 +347,3 @@ def _smoothstep(x: float) -> tuple[float, float]:
     if x >= 1.0:
         return 1.0, 0.0
     return x * x * (3.0 - 2.0 * x), 6.0 * x * (1.0 - x)
-
-
-def _skew(c: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -c[2], c[1]], [c[2], 0.0, -c[0]], [-c[1], c[0], 0.0]])

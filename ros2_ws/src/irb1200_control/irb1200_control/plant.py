@@ -19,7 +19,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
-from irb1200_description.kinematics import cross
 from irb1200_description.load import Load
 from irb1200_description.model import Robot
 from irb1200_description.scene import Guard, Scene
@@ -91,6 +90,7 @@ class Plant:
         self.guard: Guard | None = None  # set to watch for collisions
         self.holding = False  # the contact acts on the workpiece only while it is gripped
         self.sensed = None  # (tick, holding, contact force) of the last F/T reading
+        self._patterns: dict[tuple[int, ...], tuple[list[bool], list[int]]] = {}
 
     def reset(self, q: np.ndarray) -> None:
         self.q = np.array(q, dtype=float)
@@ -139,15 +139,14 @@ class Plant:
         interface, value = cmd.interface.tolist(), cmd.value.tolist()
         if len(interface) != n or len(value) != n or not all(map(math.isfinite, value)):
             raise CommandError("command must hold one finite value per joint")
-        if not all(kind in _KINDS for kind in interface):
-            raise CommandError(f"command interfaces must be {POSITION}, {VELOCITY} or {EFFORT}, got {interface}")
+        effort, kin = self._pattern(interface)
         report = StepReport()
         q0, v0 = self.q.tolist(), self.v.tolist()
         v_max, tau_max = self._v_max, self._tau_max
-        effort = [kind == EFFORT for kind in interface]
         # kinematic joints: the velocity they will have over this tick
         v_kin, tau_cmd, over, sat = [0.0] * n, [0.0] * n, [], []
-        for j, (kind, x) in enumerate(zip(interface, value, strict=True)):
+        for j, kind in enumerate(interface):
+            x = value[j]
             if kind == EFFORT:
                 if abs(x) > tau_max[j]:
                     x = math.copysign(tau_max[j], x)
@@ -167,39 +166,55 @@ class Plant:
         # kinematic joints move at v_kin through the tick (so a position command is met
         # exactly); the dynamic joints feel the tick-average acceleration of that change
         qdd_kin = [0.0 if e else (vk - v) / dt for e, vk, v in zip(effort, v_kin, v0, strict=True)]
-        kin = [j for j in range(n) if not effort[j]]
         v_kin_kin = [v_kin[j] for j in kin]
         q, v = self.q.copy(), self.v.copy()
-        tau_sum = np.zeros(n)
+        tau_sum = None
         for substep in range(self.substeps):
             fresh = substep > 0 or self.sensed is None or self.sensed[:2] != (self.tick, self.holding)
             fext = self.contact_force(q, v) if fresh else self.sensed[2]
             qdd, tau_act = self.robot.accel_prescribed(q, v, tau_cmd, qdd_kin, effort, fext)
-            tau_sum += tau_act
+            tau_sum = tau_act if tau_sum is None else tau_sum + tau_act
             v += qdd * h
-            v[kin] = v_kin_kin
+            if kin:
+                v[kin] = v_kin_kin
             q += v * h
-        self.tau = tau_sum / self.substeps
+        self.tau = tau_sum / self.substeps if self.substeps > 1 else tau_sum
         # speed and joint limits on the dynamic joints
         qs, vs = q.tolist(), v.tolist()
         fast, out = [], []
+        q_min, q_max = self._q_min, self._q_max
         for j in range(n):
             if effort[j] and abs(vs[j]) > v_max[j]:
                 vs[j] = math.copysign(v_max[j], vs[j])
                 fast.append(j)
-            if not self._q_min[j] <= qs[j] <= self._q_max[j]:
-                qs[j] = min(max(qs[j], self._q_min[j]), self._q_max[j])
+            if not q_min[j] <= qs[j] <= q_max[j]:
+                qs[j] = min(max(qs[j], q_min[j]), q_max[j])
                 vs[j] = 0.0
                 out.append(j)
         if fast:
             report.limited.append(_limit("speed", fast))
         if out:
             report.limited.append(_limit("position", out))
+            q[:] = qs
+        if fast or out:
+            v[:] = vs
         if self.guard is not None:
             report.collision = self.guard.step(q0, qs)
-        self.q, self.v = np.array(qs), np.array(vs)
+        self.q, self.v = q, v
         self.tick += 1
         return report
+
+    def _pattern(self, interface: list[int]) -> tuple[list[bool], list[int]]:
+        """Per joint whether it is torque-driven, and the kinematic joints, of an interface
+        list (cached: a law drives the same joints tick after tick)."""
+        key = tuple(interface)
+        pattern = self._patterns.get(key)
+        if pattern is None:
+            if not all(kind in _KINDS for kind in interface):
+                raise CommandError(f"command interfaces must be {POSITION}, {VELOCITY} or {EFFORT}, got {interface}")
+            effort = [kind == EFFORT for kind in interface]
+            pattern = self._patterns[key] = (effort, [j for j, e in enumerate(effort) if not e])
+        return pattern
 
 
 _KINDS = (POSITION, VELOCITY, EFFORT)
@@ -288,15 +303,14 @@ class PulleyContact:
 
     def update(self, q: np.ndarray, v: np.ndarray) -> object | None:
         """Contact force on body 6 at the state (q, v); None when not touching. Also sets
-        normal_force and wrench_tool. Whether it touches is judged on Python floats from the
-        placement alone (the velocities only matter in contact)."""
+        normal_force and wrench_tool. The geometry runs on Python floats (numpy's per-call
+        cost on 3-vectors is more than the arithmetic); the frames on Pinocchio."""
         self.clear()
         model, data, frame = self.robot.model, self.robot.data, self.robot.tool_id
-        pin.framesForwardKinematics(model, data, q)
-        tool = data.oMf[frame]
+        pin.forwardKinematics(model, data, q, v)
+        tool = pin.updateFramePlacement(model, data, frame)
         cx, cy, cz = tool.act(self.com_in_tool).tolist()
-        px, py, pz = self._centre
-        ax, ay, az = self._axis
+        (px, py, pz), (ax, ay, az) = self._centre, self._axis
         rx, ry, rz = cx - px, cy - py, cz - pz
         along = rx * ax + ry * ay + rz * az
         rx, ry, rz = rx - along * ax, ry - along * ay, rz - along * az
@@ -305,28 +319,27 @@ class PulleyContact:
         delta = self.reach - dist
         if delta <= 0.0 or overlap <= 0.0 or dist < 1e-9:
             return None
-        pin.forwardKinematics(model, data, q, v)
-        pin.updateFramePlacement(model, data, frame)
-        tool = data.oMf[frame]
-        centre = np.array([cx, cy, cz])
-        n = np.array([rx, ry, rz]) / dist  # from the pulley axis out to the workpiece
+        nx, ny, nz = rx / dist, ry / dist, rz / dist  # from the pulley axis out to the workpiece
         twist = pin.getFrameVelocity(model, data, frame, pin.LOCAL_WORLD_ALIGNED)
-        v_centre = twist.linear + cross(twist.angular, centre - tool.translation)
-        f_n = max(0.0, self.k * delta - self.c * (v_centre @ n))
-        point = self.centre + along * self.axis + self.radius * n  # on the pulley surface
-        v_point = twist.linear + cross(twist.angular, point - tool.translation)
-        v_slip = v_point - (v_point @ n) * n
-        speed = float(np.linalg.norm(v_slip))
-        friction = -self.mu * f_n * v_slip / max(speed, self.SLIP_VELOCITY)
-        force = f_n * n + friction
-        torque_tool = cross(point - tool.translation, force)
-        R = tool.rotation
+        (vx, vy, vz), (wx, wy, wz) = twist.linear.tolist(), twist.angular.tolist()
+        tx, ty, tz = tool.translation.tolist()
+        # the workpiece centre's velocity: v + w x (c - t)
+        dx, dy, dz = cx - tx, cy - ty, cz - tz
+        v_normal = (vx + wy * dz - wz * dy) * nx + (vy + wz * dx - wx * dz) * ny + (vz + wx * dy - wy * dx) * nz
+        f_n = max(0.0, self.k * delta - self.c * v_normal)
+        # the contact point on the pulley surface, and its velocity as a point of the workpiece
+        sx, sy, sz = px + along * ax + self.radius * nx, py + along * ay + self.radius * ny, pz + along * az + (
+            self.radius * nz)
+        dx, dy, dz = sx - tx, sy - ty, sz - tz
+        ux, uy, uz = vx + wy * dz - wz * dy, vy + wz * dx - wx * dz, vz + wx * dy - wy * dx
+        u_n = ux * nx + uy * ny + uz * nz
+        ux, uy, uz = ux - u_n * nx, uy - u_n * ny, uz - u_n * nz  # slip
+        friction = -self.mu * f_n / max(math.sqrt(ux * ux + uy * uy + uz * uz), self.SLIP_VELOCITY)
+        fx, fy, fz = f_n * nx + friction * ux, f_n * ny + friction * uy, f_n * nz + friction * uz
+        # the force at the contact point as a wrench about the world origin, then in the tool's
+        # and joint 6's frames (Pinocchio wants the latter, about the joint's origin)
+        world = pin.Force(np.array([fx, fy, fz]), np.array([sy * fz - sz * fy, sz * fx - sx * fz, sx * fy - sy * fx]))
         self.normal_force = f_n
-        self.wrench_tool[:3] = R.T @ force
-        self.wrench_tool[3:] = R.T @ torque_tool
-        # Pinocchio wants the force on joint 6 in its local frame, about its origin
-        oMi = data.oMi[6]
-        f_local = oMi.rotation.T @ force
-        t_local = oMi.rotation.T @ cross(point - oMi.translation, force)
-        self.fext[6] = pin.Force(f_local, t_local)
+        self.wrench_tool[:] = tool.actInv(world).vector
+        self.fext[6] = data.oMi[6].actInv(world)
         return self.fext

@@ -14,14 +14,6 @@ import numpy as np
 from .params import RobotParams
 
 
-def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a x b for two 3-vectors: np.cross's axis handling costs ~30x more for one pair, and
-    the contact and hybrid-force code needs several per tick."""
-    a0, a1, a2 = a.tolist()
-    b0, b1, b2 = b.tolist()
-    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
-
-
 class IKError(ValueError):
     """A pose that has no joint solution (out of reach, or only outside the joint limits)."""
 

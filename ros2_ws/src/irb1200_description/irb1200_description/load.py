@@ -83,7 +83,9 @@ def consistency_error(mass: float, com, inertia) -> str | None:
     if moments[0] <= 0.0:
         return f"the inertia must be positive definite (principal moments {np.round(moments, 9).tolist()} kg m^2)"
     a, b, c = moments
-    if c > a + b:
+    # a body on the bound (a plate, a rod, a point) meets it only to the rounding of how its
+    # moments about the COM were found: a parallel-axis shift subtracts m |c|^2-sized terms
+    if c - (a + b) > 1e-12 * (c + mass * float(com @ com)):
         return (f"the principal moments {np.round(moments, 9).tolist()} kg m^2 break the triangle inequality "
                 f"({c:.6g} > {a:.6g} + {b:.6g}): no rigid body has them")
     return None

@@ -21,6 +21,30 @@ TOOL_FRAME = "tool0"
 PAYLOAD_JOINT = 6  # the payload rides on body 6 (Pinocchio joint index 6; 0 is the universe)
 
 
+def solve_spd(A: list[list[float]], b: list[float]) -> list[float]:
+    """x with A x = b for a small symmetric positive definite A given by its upper triangle
+    (LDL^T elimination, no pivoting needed; Python floats: cheaper than numpy below ~5x5)."""
+    n = len(b)
+    a = [row[:] for row in A]
+    x = list(b)
+    for k in range(n):
+        ak = a[k]
+        for i in range(k + 1, n):
+            f = ak[i] / ak[k]  # a[i][k] by symmetry
+            if f:
+                ai = a[i]
+                for j in range(i, n):
+                    ai[j] -= f * ak[j]
+                x[i] -= f * x[k]
+    for k in reversed(range(n)):
+        ak = a[k]
+        s = x[k]
+        for j in range(k + 1, n):
+            s -= ak[j] * x[j]
+        x[k] = s / ak[k]
+    return x
+
+
 class Robot:
     def __init__(self, p: params_mod.Params | None = None):
         self.params = p or params_mod.load()
@@ -36,7 +60,7 @@ class Robot:
         self._body6 = self.model.inertias[PAYLOAD_JOINT].copy()
         self.payload_mass = 0.0
         self._lower = np.tri(self.n, dtype=bool, k=-1)
-        self._zeros = np.zeros(self.n)
+        self._blocks: dict[tuple[int, ...], tuple] = {}
 
     # -- payload -------------------------------------------------------------------
     def payload_inertia(self, mass: float, com_in_tool=None, inertia_per_kg=None) -> pin.Inertia:
@@ -132,20 +156,34 @@ class Robot:
     ) -> tuple[np.ndarray, np.ndarray]:
         """Mixed forward dynamics: joints with `effort` True take `tau`, the others follow
         `qdd_prescribed`. Solves M_ee qdd_e = tau_e - h_e - M_ek qdd_k; returns (qdd, tau_actual),
-        where tau_actual holds, for the prescribed joints, the torque their servos supply."""
+        where tau_actual holds, for the prescribed joints, the torque their servos supply.
+        All on Pinocchio: RNEA with qdd_e = 0 gives h + M_ek qdd_k, CRBA the block M_ee,
+        solved (Cholesky) on Python floats: numpy's per-call cost is more than a 3x3 solve."""
+        model, data = self.model, self.data
         q = np.asarray(q, float)
         qd = np.asarray(qd, float)
-        args = (self.model, self.data, q, qd, self._zeros)
-        h = pin.rnea(*args, fext) if fext is not None else pin.rnea(*args)
+        e = [j for j, driven in enumerate(effort) if driven]
+        if len(e) == self.n:  # every joint torque-driven: plain forward dynamics
+            tau = np.array(tau, dtype=float)
+            qdd = pin.aba(model, data, q, qd, tau, fext) if fext is not None else pin.aba(model, data, q, qd, tau)
+            return qdd.copy(), tau
         qdd = np.array(qdd_prescribed, dtype=float)
-        e = np.flatnonzero(effort)
-        if e.size:
-            rhs = np.asarray(tau, float)[e] - h[e]  # h is Pinocchio's buffer: taken before the next call
-            M = self.inertia(q)
-            qdd[e] = 0.0  # so that (M qdd)_e = M_ek qdd_k
-            qdd[e] = np.linalg.solve(M[e[:, None], e], rhs - (M @ qdd)[e])
-        tau_actual = self.rne(q, qd, qdd, fext)
-        return qdd, tau_actual
+        if e:
+            qdd[e] = 0.0
+            args = (model, data, q, qd, qdd)
+            h = (pin.rnea(*args, fext) if fext is not None else pin.rnea(*args)).tolist()
+            block = pin.crba(model, data, q)[self._block(e)].tolist()  # crba fills the upper triangle
+            qdd[e] = solve_spd(block, [tau[j] - h[j] for j in e])
+        args = (model, data, q, qd, qdd)
+        tau_actual = pin.rnea(*args, fext) if fext is not None else pin.rnea(*args)
+        return qdd, tau_actual.copy()
+
+    def _block(self, e: list[int]):
+        """The index of M's block on the joints e (cached: a law drives the same joints every tick)."""
+        key = tuple(e)
+        if key not in self._blocks:
+            self._blocks[key] = np.ix_(e, e)
+        return self._blocks[key]
 
     def energy(self, q: np.ndarray, qd: np.ndarray) -> float:
         """Total mechanical energy: 1/2 qd^T M qd (rotors included) + potential."""
