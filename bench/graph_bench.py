@@ -48,7 +48,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import JointTrajectory
 from irb1200_control.nodes.common import CLOCK, CLOCK_QOS, EVENT_QOS, LATCHED_QOS, PLANT_STATUS, TRAJECTORY
-from irb1200_tasks.nodes.task_sequencer import trajectory_msg
+from irb1200_control.cdr import write_joint_trajectory
 from irb1200_description.model import Robot
 from irb1200_tasks.planning import Planner
 ticks, pin, BENCH = int(sys.argv[1]), sys.argv[2] == "pin", sys.argv[3]
@@ -74,7 +74,7 @@ try:
         ex.spin_once(timeout_sec=0.05)
     robot = Robot()
     hold = Planner(robot).hold(np.zeros(6), ticks / 1000)
-    pub.publish(trajectory_msg(robot.params.robot.joint_names, 0, 1_000_000, hold))
+    pub.publish(write_joint_trajectory(0, robot.params.robot.joint_names, 1_000_000, hold.q, hold.qd, hold.qdd))
     end = time.monotonic() + 300
     while (not clock or clock[-1][1] < ticks * 1_000_000) and time.monotonic() < end:
         ex.spin_once(timeout_sec=0.05)

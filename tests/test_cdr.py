@@ -8,6 +8,7 @@ import math
 import struct
 import time
 
+import numpy as np
 import pytest
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import WrenchStamped
@@ -15,6 +16,7 @@ from irb1200_control import cdr
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 NAN = float("nan")
 
@@ -69,6 +71,73 @@ def a_wrench(frame_id: str) -> WrenchStamped:
     f, t = wrench.wrench.force, wrench.wrench.torque
     f.x, f.y, f.z, t.x, t.y, t.z = 1.5, -2.25, 3.0, 0.1, 0.2, -0.3
     return wrench
+
+
+NAMES = [f"joint_{i}" for i in range(1, 7)]
+
+
+def trajectory(count: int, frame_id: str = "", efforts: bool = False) -> JointTrajectory:
+    """`count` points one tick (1 ms) apart, as the sequencer sends them (or with efforts)."""
+    msg = stamped(JointTrajectory(joint_names=NAMES), 2, 5_000_000, frame_id)
+    for k in range(count):
+        point = JointTrajectoryPoint(positions=[0.1 * k + j for j in range(6)], velocities=[-0.5 * k] * 6,
+                                     accelerations=[1e-3 * j - k for j in range(6)])
+        point.effort = [1.0] * 6 if efforts else []
+        point.time_from_start.sec, point.time_from_start.nanosec = divmod(k * 1_000_000, 1_000_000_000)
+        msg.points.append(point)
+    return msg
+
+
+def trajectory_written(msg: JointTrajectory) -> bytes:
+    arrays = [[getattr(pt, f).tolist() for pt in msg.points] or [[]] for f in ("positions", "velocities",
+                                                                             "accelerations")]
+    q, qd, qdd = (np.array(a, dtype=float).reshape(len(msg.points), len(msg.joint_names)) for a in arrays)
+    return cdr.write_joint_trajectory(stamp_ns(msg), msg.joint_names, 1_000_000, q, qd, qdd, msg.header.frame_id)
+
+
+# frame_id lengths that start the points 0 and 4 bytes past an 8-byte boundary
+@pytest.mark.parametrize("frame_id", ["", "x", "base_link"])
+@pytest.mark.parametrize("count", [0, 1, 2, 1001])
+def test_trajectories_round_trip_through_rmw(frame_id, count):
+    msg = trajectory(count, frame_id)
+    data = trajectory_written(msg)
+    assert same(deserialize_message(data, JointTrajectory), msg)
+    stamp, names, times, q, qd, qdd = cdr.read_joint_trajectory(data)
+    assert (stamp, names, times) == (stamp_ns(msg), NAMES, [k * 1_000_000 for k in range(count)])
+    for rows, field in ((q, "positions"), (qd, "velocities"), (qdd, "accelerations")):
+        assert [list(r) for r in rows] == [getattr(pt, field).tolist() for pt in msg.points]
+
+
+def test_trajectories_in_another_layout_are_refused_for_rclpy_to_read():
+    """rmw's serializer aligns the empty efforts' data (8 more bytes a point); efforts, big-endian
+    bytes and trailing bytes are not the sequencer's layout either: CDRError, never wrong values."""
+    for data in (serialize_message(trajectory(3)), serialize_message(trajectory(2, efforts=True)),
+                 trajectory_written(trajectory(3)) + bytes(8),
+                 b"\x00\x00" + trajectory_written(trajectory(3))[2:], trajectory_written(trajectory(3))[:-5]):
+        with pytest.raises(cdr.CDRError):
+            cdr.read_joint_trajectory(data)
+
+
+def test_a_trajectory_reaches_the_controller_the_same_whoever_wrote_it():
+    """nodes/common.trajectory_arrays: the sequencer's bytes, rmw's and a message with efforts
+    give the same reference; a stop (no points) its stamp's tick; bad ones a ValueError."""
+    from irb1200_control.nodes.common import trajectory_arrays
+
+    msg = trajectory(50)
+    expected = trajectory_arrays(trajectory_written(msg), NAMES, 1e-3)
+    assert expected[0] == 2005 and expected[1][0].shape == (50, 6)
+    for data in (serialize_message(msg), serialize_message(trajectory(50, efforts=True))):
+        start, arrays = trajectory_arrays(data, NAMES, 1e-3)
+        assert start == expected[0] and all(np.array_equal(a, b) for a, b in zip(arrays, expected[1], strict=True))
+    assert trajectory_arrays(serialize_message(trajectory(0)), NAMES, 1e-3) == (2005, None)
+    with pytest.raises(ValueError, match="joint names"):
+        trajectory_arrays(trajectory_written(msg), NAMES[::-1], 1e-3)
+    with pytest.raises(ValueError, match="one per control tick"):
+        trajectory_arrays(trajectory_written(msg), NAMES, 2e-3)
+    short = trajectory(3)
+    short.points[1].velocities = [0.0] * 5
+    with pytest.raises(ValueError, match="for all joints"):
+        trajectory_arrays(serialize_message(short), NAMES, 1e-3)
 
 
 def big_endian(msg: JointState) -> bytes:
@@ -147,8 +216,6 @@ def test_the_same_message_gives_the_same_bytes():
 def test_numpy_and_array_values_are_written_as_lists_are():
     import array
 
-    import numpy as np
-
     head = cdr.joint_state_head(["a", "b", "c"])
     values = [0.5, -1.25, 3.0]
     expected = cdr.write_joint_state(42, head, values, values, values)
@@ -167,7 +234,9 @@ def test_writers_give_the_bytes_a_dds_writer_sends(ros_context):
     clock = Clock(clock=Time(sec=6, nanosec=7))
     cases = {"/cdr/joint_states": (JointState, written, [stamped(m, 1, 2, "x") for m in joint_states()]),
              "/cdr/wrench": (WrenchStamped, wrench_written, [a_wrench("tool0")]),
-             "/cdr/clock": (Clock, lambda _: cdr.write_clock(6_000_000_007), [clock])}
+             "/cdr/clock": (Clock, lambda _: cdr.write_clock(6_000_000_007), [clock]),
+             "/cdr/trajectory": (JointTrajectory, trajectory_written,
+                                 [trajectory(n, f) for n in (0, 3) for f in ("", "x")])}
     received: dict[str, list[bytes]] = {topic: [] for topic in cases}
     pubs = {}
     for topic, (msg_type, _, _) in cases.items():

@@ -13,6 +13,12 @@ take either, in either byte order.
 A JointState here is (stamp in ns, head, position, velocity, effort): the head is the bytes
 between the stamp and the arrays (frame_id, then the names), the same for every message of a
 publisher, so it is written once (`joint_state_head`) and compared, not decoded, on reading.
+
+A segment's trajectory_msgs/JointTrajectory (one point a tick, thousands of them) is written
+and read point by point with one compiled struct per alignment: rclpy's message objects cost
+~20 us a point to build and as much again to serialize or to convert back (measured here: a
+5001-point segment took 0.3 s from the sequencer's arrays to the controller's, while the
+plant waited for it).
 """
 
 from __future__ import annotations
@@ -186,6 +192,86 @@ def wrench_stamped_values(data: bytes) -> list[float]:
     offset = 16 + length
     offset += -(offset - 4) % 8
     return list(struct.unpack_from(endian + "6d", data, offset))
+
+
+def _point_struct(n: int, phase: int) -> struct.Struct:
+    """A JointTrajectoryPoint of n positions, velocities and accelerations and no efforts,
+    starting `phase` (0 or 4) bytes past an 8-byte boundary: the three arrays' lengths and
+    values, the efforts' length (0, its empty data not aligned), time_from_start (sec, nanosec)."""
+    key = (n, phase)
+    if key not in _POINTS:
+        fmt, offset = "<", phase
+        for _ in range(3):
+            fmt += "I"
+            offset += 4
+            fmt += "x" * (-offset % 8) + f"{n}d"
+            offset += -offset % 8 + 8 * n
+        _POINTS[key] = struct.Struct(fmt + "IiI")
+    return _POINTS[key]
+
+
+_POINTS: dict[tuple[int, int], struct.Struct] = {}
+
+
+def write_joint_trajectory(stamp_ns: int, names, dt_ns: int, q, qd, qdd, frame_id: str = "") -> bytes:
+    """trajectory_msgs/msg/JointTrajectory: one point per row of q, qd, qdd (len(names)
+    columns each), `dt_ns` apart from time_from_start 0, without efforts."""
+    n, count = len(names), len(q)
+    out = bytearray(LITTLE)
+    out += _stamp(stamp_ns)
+    _string(out, frame_id)
+    _align(out, 4)
+    out += _U32.pack(n)
+    for name in names:
+        _string(out, name)
+    _align(out, 4)
+    out += _U32.pack(count)
+    offset = len(out)
+    sizes = {phase: _point_struct(n, phase).size for phase in (0, 4)}
+    phase = (offset - 4) % 8
+    total = offset
+    for _ in range(count):
+        total += sizes[phase]
+        phase = (phase + sizes[phase]) % 8
+    out += bytes(total - offset)
+    for k, (pos, vel, acc) in enumerate(zip(q.tolist(), qd.tolist(), qdd.tolist(), strict=True)):
+        packer = _point_struct(n, (offset - 4) % 8)
+        packer.pack_into(out, offset, n, *pos, n, *vel, n, *acc, 0, *divmod(k * dt_ns, 1_000_000_000))
+        offset += packer.size
+    return bytes(out)
+
+
+def read_joint_trajectory(data: bytes) -> tuple[int, list[str], list[int], list, list, list]:
+    """(stamp ns, joint names, each point's time_from_start in ns, positions, velocities,
+    accelerations) of a serialized JointTrajectory laid out as `write_joint_trajectory` (and
+    Fast DDS) write it: little-endian, every point with one position, velocity and
+    acceleration per joint and no efforts. CDRError for anything else (a reader then falls
+    back on rclpy's deserializer, which takes every valid message)."""
+    try:
+        if _endian(data) != "<":
+            raise CDRError("big-endian")
+        stamp_ns = leading_stamp_ns(data)
+        _, names, offset = _read_head(data, "<")  # a JointTrajectory opens like a JointState
+        offset += -(offset - 4) % 4
+        (count,) = _U32.unpack_from(data, offset)
+        offset += 4
+        n = len(names)
+        times, q, qd, qdd = [], [], [], []
+        for _ in range(count):
+            unpacker = _point_struct(n, (offset - 4) % 8)
+            values = unpacker.unpack_from(data, offset)
+            offset += unpacker.size
+            if values[0] != n or values[n + 1] != n or values[2 * n + 2] != n or values[3 * n + 3] != 0:
+                raise CDRError("a point without one position, velocity and acceleration per joint, or with efforts")
+            q.append(values[1:n + 1])
+            qd.append(values[n + 2:2 * n + 2])
+            qdd.append(values[2 * n + 3:3 * n + 3])
+            times.append(values[-2] * 1_000_000_000 + values[-1])
+        if offset != len(data):
+            raise CDRError(f"{len(data) - offset} bytes after the last point")
+    except (struct.error, IndexError, UnicodeDecodeError) as err:
+        raise CDRError(f"not a serialized trajectory_msgs/JointTrajectory: {err}") from None
+    return stamp_ns, names, times, q, qd, qdd
 
 
 def write_clock(stamp_ns: int) -> bytes:

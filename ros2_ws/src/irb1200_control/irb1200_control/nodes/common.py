@@ -248,25 +248,39 @@ def stream_inputs(node, intra_process, period: float, poll, streams) -> tuple[In
     return None
 
 
-def trajectory_arrays(msg, joint_names: list[str], dt: float):
-    """(start tick, q, qd, qdd) of a JointTrajectory sampled one point per tick from
-    time_from_start 0 (ValueError naming what is wrong); None for an empty one (a stop)."""
+def trajectory_arrays(data: bytes, joint_names: list[str], dt: float):
+    """(start tick, (q, qd, qdd)) of a serialized JointTrajectory sampled one point per tick
+    from time_from_start 0 (ValueError naming what is wrong); (its stamp's tick, None) for an
+    empty one (a stop). The bytes are read by cdr.read_joint_trajectory; any other layout a
+    writer may give (efforts, rmw's padding, big-endian) through rclpy's deserializer."""
     import numpy as np
 
-    if not msg.points:
-        return None
-    if list(msg.joint_names) != joint_names:
-        raise ValueError(f"joint names {list(msg.joint_names)[:8]} are not {joint_names}")
-    n = len(msg.points)
-    t = np.array([pt.time_from_start.sec + 1e-9 * pt.time_from_start.nanosec for pt in msg.points])
-    if not np.allclose(t, np.arange(n) * dt, atol=1e-7):
+    from irb1200_control.cdr import CDRError, read_joint_trajectory
+
+    try:
+        stamp_ns, names, times, q, qd, qdd = read_joint_trajectory(data)
+    except CDRError:
+        from rclpy.serialization import deserialize_message
+        from trajectory_msgs.msg import JointTrajectory
+
+        msg = deserialize_message(data, JointTrajectory)
+        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        names = list(msg.joint_names)
+        times = [pt.time_from_start.sec * 1_000_000_000 + pt.time_from_start.nanosec for pt in msg.points]
+        q, qd, qdd = ([getattr(pt, field) for pt in msg.points] for field in ("positions", "velocities",
+                                                                             "accelerations"))
+    start = stamp_ns_tick(stamp_ns, round(dt * 1e9))
+    if not times:
+        return start, None
+    if names != joint_names:
+        raise ValueError(f"joint names {names[:8]} are not {joint_names}")
+    n = len(times)
+    if not np.allclose(np.array(times) * 1e-9, np.arange(n) * dt, atol=1e-7):
         raise ValueError("points must be one per control tick from time_from_start = 0")
     try:
-        q = np.array([pt.positions for pt in msg.points], dtype=float)
-        qd = np.array([pt.velocities for pt in msg.points], dtype=float)
-        qdd = np.array([pt.accelerations for pt in msg.points], dtype=float)
+        q, qd, qdd = (np.array(values, dtype=float) for values in (q, qd, qdd))
     except ValueError as err:
         raise ValueError("every point needs positions, velocities and accelerations for all joints") from err
     if q.shape != (n, len(joint_names)) or qd.shape != q.shape or qdd.shape != q.shape:
         raise ValueError("every point needs positions, velocities and accelerations for all joints")
-    return stamp_tick(msg.header.stamp, round(dt * 1e9)), q, qd, qdd
+    return start, (q, qd, qdd)

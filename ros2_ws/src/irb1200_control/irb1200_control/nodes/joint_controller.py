@@ -54,7 +54,6 @@ from irb1200_control.nodes.common import (
     default_to_sim_time,
     run_node,
     stamp_ns_tick,
-    stamp_tick,
     tick_stamp,
     trajectory_arrays,
     wall_timer,
@@ -119,7 +118,7 @@ class JointControllerNode(Node):
         self.reference_pub = self.create_publisher(JointState, REFERENCE, STATE_QOS)
         self.reference_msg = JointState(name=self.joint_names)
         bus.create_subscription(self, JointState, ENCODER_STATES, self.on_state, STATE_QOS)
-        self.create_subscription(JointTrajectory, TRAJECTORY, self.on_trajectory, EVENT_QOS)
+        self.create_subscription(JointTrajectory, TRAJECTORY, self.on_trajectory, EVENT_QOS, raw=True)
         self.create_subscription(InertiaStamped, PAYLOAD_INERTIA, self.on_payload, LATCHED_QOS)
         # the F/T reading matters to the hybrid law only: its bytes are kept, and decoded when
         # the law asks for them. Through DDS they wait in an inbox, taken when the law needs
@@ -225,16 +224,17 @@ class JointControllerNode(Node):
         if not result.successful:
             self.get_logger().error(f"ignoring force reference: {result.reason}")
 
-    def on_trajectory(self, msg: JointTrajectory) -> None:
+    def on_trajectory(self, data: bytes) -> None:
         try:
-            ref = self.to_reference(msg)
+            start, arrays = trajectory_arrays(data, self.joint_names, self.core.dt)
         except ValueError as err:
             self.get_logger().error(f"rejected trajectory: {err}")
             return
-        if ref is None:
-            issued = stamp_tick(msg.header.stamp, self.dt_ns)  # 0: unstamped, stop from now
-            self.core.stop(self.stop_time, self.hold_time, issued if issued > 0 else None)
+        if arrays is None:
+            # a stop: from its stamp's tick (0: unstamped, stop from now)
+            self.core.stop(self.stop_time, self.hold_time, start if start > 0 else None)
             return
+        ref = Reference(start, *arrays, self.gains)
         self.core.set_reference(ref)
         if self.held_latest and ref.covers(self.latest_tick):
             self.answer()  # the plant is paused at the latest tick, waiting for this
@@ -252,10 +252,6 @@ class JointControllerNode(Node):
             self.get_logger().info(f"controller model now carries the identified {i.m:.4f} kg payload")
         else:
             self.get_logger().error(f"ignoring payload estimate: {result.reason}")
-
-    def to_reference(self, msg: JointTrajectory) -> Reference | None:
-        arrays = trajectory_arrays(msg, self.joint_names, self.core.dt)
-        return None if arrays is None else Reference(*arrays, self.gains)
 
     # -- output --------------------------------------------------------------------
     def answer(self) -> None:

@@ -94,7 +94,7 @@ class PayloadEstimatorNode(Node):
         self.wrench_pub = self.create_publisher(WrenchStamped, PAYLOAD_ESTIMATE, LATCHED_QOS)
         self.status_pub = self.create_publisher(DiagnosticStatus, PAYLOAD_STATUS, LATCHED_QOS)
         self.inertia_pub = self.create_publisher(InertiaStamped, PAYLOAD_INERTIA, LATCHED_QOS)
-        self.create_subscription(JointTrajectory, TRAJECTORY, self.on_trajectory, EVENT_QOS)
+        self.create_subscription(JointTrajectory, TRAJECTORY, self.on_trajectory, EVENT_QOS, raw=True)
         self.references: deque = deque(maxlen=4)  # (start tick, q, qd, qdd) of the latest segments
         self.kind = "mass"
         self.inboxes = stream_inputs(self, intra_process, self.batch_period, self.poll,
@@ -139,13 +139,13 @@ class PayloadEstimatorNode(Node):
             self.cmd = {t: e for t, v in self.recent_cmd if self.in_window(t) and (e := self.decoded(efforts, v))}
             self.get_logger().info(f"collecting ticks {self.window[0]}..{self.window[1]}")
 
-    def on_trajectory(self, msg: JointTrajectory) -> None:
+    def on_trajectory(self, data: bytes) -> None:
         try:
-            arrays = trajectory_arrays(msg, self.joint_names, self.estimator.dt)
+            start, arrays = trajectory_arrays(data, self.joint_names, self.estimator.dt)
         except ValueError:
             return  # the controller says why it refused it
         if arrays is not None:
-            self.references.append(arrays)
+            self.references.append((start, *arrays))
 
     def reference(self, first: int, last: int):
         """The tracked reference's (q, qd, qdd) over ticks first..last (EstimationError if none covers them)."""

@@ -23,9 +23,8 @@ import json
 import time
 
 import numpy as np
-from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticStatus
-from irb1200_control.cdr import joint_state_head, read_joint_state
+from irb1200_control.cdr import joint_state_head, read_joint_state, write_joint_trajectory
 from irb1200_control.laws import GAIN_NAMES
 from irb1200_control.nodes.common import (
     EVENT_QOS,
@@ -55,7 +54,7 @@ from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, String
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from trajectory_msgs.msg import JointTrajectory
 
 from irb1200_tasks.goal import goal_label
 from irb1200_tasks.planning import PlanError, Planner
@@ -95,25 +94,6 @@ def guarded(callback):
 
 
 GAINS_RETRY_S = 1.0  # wall seconds before an unanswered parameter request is sent again
-
-
-def trajectory_msg(joint_names, start_tick: int, dt_ns: int, traj) -> JointTrajectory:
-    msg = JointTrajectory()
-    msg.joint_names = list(joint_names)
-    tick_stamp(start_tick, dt_ns, msg.header.stamp)
-    points = []
-    for k in range(len(traj.t)):
-        sec, ns = divmod(k * dt_ns, 1_000_000_000)
-        points.append(
-            JointTrajectoryPoint(
-                positions=traj.q[k].tolist(),
-                velocities=traj.qd[k].tolist(),
-                accelerations=traj.qdd[k].tolist(),
-                time_from_start=Duration(sec=sec, nanosec=ns),
-            )
-        )
-    msg.points = points
-    return msg
 
 
 class TaskSequencer(Node):
@@ -363,7 +343,9 @@ class TaskSequencer(Node):
             samples=len(move.traj.t),
             **clearance,
         )
-        self.traj_pub.publish(trajectory_msg(self.joint_names, start, self.dt_ns, move.traj))
+        traj = move.traj
+        self.traj_pub.publish(write_joint_trajectory(start * self.dt_ns, self.joint_names, self.dt_ns, traj.q, traj.qd,
+                                                     traj.qdd))
         self.waiting = ("move", start + len(move.traj.t) - 1)
         self.progress_wall = time.monotonic()
 
