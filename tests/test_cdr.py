@@ -103,7 +103,7 @@ def test_trajectories_round_trip_through_rmw(frame_id, count):
     data = trajectory_written(msg)
     assert same(deserialize_message(data, JointTrajectory), msg)
     stamp, names, times, q, qd, qdd = cdr.read_joint_trajectory(data)
-    assert (stamp, names, times) == (stamp_ns(msg), NAMES, [k * 1_000_000 for k in range(count)])
+    assert (stamp, names, list(times)) == (stamp_ns(msg), NAMES, [k * 1_000_000 for k in range(count)])
     for rows, field in ((q, "positions"), (qd, "velocities"), (qdd, "accelerations")):
         assert [list(r) for r in rows] == [getattr(pt, field).tolist() for pt in msg.points]
 

@@ -15,16 +15,18 @@ between the stamp and the arrays (frame_id, then the names), the same for every 
 publisher, so it is written once (`joint_state_head`) and compared, not decoded, on reading.
 
 A segment's trajectory_msgs/JointTrajectory (one point a tick, thousands of them) is written
-and read point by point with one compiled struct per alignment: rclpy's message objects cost
-~20 us a point to build and as much again to serialize or to convert back (measured here: a
-5001-point segment took 0.3 s from the sequencer's arrays to the controller's, while the
-plant waited for it).
+and read as a numpy record array: past the first point every point starts 4 bytes past an
+8-byte boundary, so all have one layout. rclpy's message objects cost ~20 us a point to
+build and as much again to serialize or to convert back (measured here: a 5001-point segment
+took 0.3 s from the sequencer's arrays to the controller's, while the plant waited for it).
 """
 
 from __future__ import annotations
 
 import struct
 import sys
+
+import numpy as np
 
 LITTLE = b"\x00\x01\x00\x00"  # CDR, little-endian, no options
 HEAD_OFFSET = 12  # the encapsulation header and the stamp (int32 sec, uint32 nanosec) come first
@@ -194,29 +196,32 @@ def wrench_stamped_values(data: bytes) -> list[float]:
     return list(struct.unpack_from(endian + "6d", data, offset))
 
 
-def _point_struct(n: int, phase: int) -> struct.Struct:
-    """A JointTrajectoryPoint of n positions, velocities and accelerations and no efforts,
-    starting `phase` (0 or 4) bytes past an 8-byte boundary: the three arrays' lengths and
-    values, the efforts' length (0, its empty data not aligned), time_from_start (sec, nanosec)."""
-    key = (n, phase)
-    if key not in _POINTS:
-        fmt, offset = "<", phase
-        for _ in range(3):
-            fmt += "I"
-            offset += 4
-            fmt += "x" * (-offset % 8) + f"{n}d"
-            offset += -offset % 8 + 8 * n
-        _POINTS[key] = struct.Struct(fmt + "IiI")
-    return _POINTS[key]
+def _point_struct(n: int) -> struct.Struct:
+    """A JointTrajectoryPoint of n positions, velocities and accelerations and no efforts that
+    starts on an 8-byte boundary: the three arrays' lengths and values, the efforts' length (0,
+    its empty data not aligned), time_from_start (sec, nanosec). 24 n + 36 bytes: the next
+    point starts 4 bytes past a boundary, as `_point_dtype`'s do."""
+    fmt = "<" + f"I4x{n}d" * 3 + "IiI"
+    return struct.Struct(fmt)
 
 
-_POINTS: dict[tuple[int, int], struct.Struct] = {}
+def _point_dtype(n: int) -> np.dtype:
+    """The same point starting 4 bytes past an 8-byte boundary: 24 n + 32 bytes, so that every
+    further point starts there too (a numpy record; its gaps are the alignment padding)."""
+    return np.dtype({
+        "names": ["positions_n", "positions", "velocities_n", "velocities", "accelerations_n", "accelerations",
+                  "effort_n", "sec", "nanosec"],
+        "formats": ["<u4", ("<f8", n), "<u4", ("<f8", n), "<u4", ("<f8", n), "<u4", "<i4", "<u4"],
+        "offsets": [0, 4, 4 + 8 * n, 8 * n + 12, 16 * n + 12, 16 * n + 20, 24 * n + 20, 24 * n + 24, 24 * n + 28],
+        "itemsize": 24 * n + 32,
+    })
 
 
 def write_joint_trajectory(stamp_ns: int, names, dt_ns: int, q, qd, qdd, frame_id: str = "") -> bytes:
     """trajectory_msgs/msg/JointTrajectory: one point per row of q, qd, qdd (len(names)
     columns each), `dt_ns` apart from time_from_start 0, without efforts."""
     n, count = len(names), len(q)
+    q, qd, qdd = (np.asarray(a, dtype=float).reshape(count, n) for a in (q, qd, qdd))
     out = bytearray(LITTLE)
     out += _stamp(stamp_ns)
     _string(out, frame_id)
@@ -226,27 +231,23 @@ def write_joint_trajectory(stamp_ns: int, names, dt_ns: int, q, qd, qdd, frame_i
         _string(out, name)
     _align(out, 4)
     out += _U32.pack(count)
-    offset = len(out)
-    sizes = {phase: _point_struct(n, phase).size for phase in (0, 4)}
-    phase = (offset - 4) % 8
-    total = offset
-    for _ in range(count):
-        total += sizes[phase]
-        phase = (phase + sizes[phase]) % 8
-    out += bytes(total - offset)
-    for k, (pos, vel, acc) in enumerate(zip(q.tolist(), qd.tolist(), qdd.tolist(), strict=True)):
-        packer = _point_struct(n, (offset - 4) % 8)
-        packer.pack_into(out, offset, n, *pos, n, *vel, n, *acc, 0, *divmod(k * dt_ns, 1_000_000_000))
-        offset += packer.size
-    return bytes(out)
+    first = 1 if count and (len(out) - 4) % 8 == 0 else 0
+    if first:
+        out += _point_struct(n).pack(n, *q[0], n, *qd[0], n, *qdd[0], 0, 0, 0)
+    points = np.zeros(count - first, dtype=_point_dtype(n))
+    for field, values in (("positions", q), ("velocities", qd), ("accelerations", qdd)):
+        points[field + "_n"] = n
+        points[field] = values[first:]
+    points["sec"], points["nanosec"] = np.divmod(np.arange(first, count, dtype=np.int64) * dt_ns, 1_000_000_000)
+    return bytes(out) + points.tobytes()
 
 
-def read_joint_trajectory(data: bytes) -> tuple[int, list[str], list[int], list, list, list]:
+def read_joint_trajectory(data: bytes) -> tuple[int, list[str], np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(stamp ns, joint names, each point's time_from_start in ns, positions, velocities,
-    accelerations) of a serialized JointTrajectory laid out as `write_joint_trajectory` (and
-    Fast DDS) write it: little-endian, every point with one position, velocity and
-    acceleration per joint and no efforts. CDRError for anything else (a reader then falls
-    back on rclpy's deserializer, which takes every valid message)."""
+    accelerations (points x joints)) of a serialized JointTrajectory laid out as
+    `write_joint_trajectory` (and Fast DDS) write it: little-endian, every point with one
+    position, velocity and acceleration per joint and no efforts. CDRError for anything else
+    (a reader then falls back on rclpy's deserializer, which takes every valid message)."""
     try:
         if _endian(data) != "<":
             raise CDRError("big-endian")
@@ -256,22 +257,29 @@ def read_joint_trajectory(data: bytes) -> tuple[int, list[str], list[int], list,
         (count,) = _U32.unpack_from(data, offset)
         offset += 4
         n = len(names)
-        times, q, qd, qdd = [], [], [], []
-        for _ in range(count):
-            unpacker = _point_struct(n, (offset - 4) % 8)
-            values = unpacker.unpack_from(data, offset)
+        head = []  # a first point that starts on an 8-byte boundary
+        if count and (offset - 4) % 8 == 0:
+            unpacker = _point_struct(n)
+            head = [unpacker.unpack_from(data, offset)]
             offset += unpacker.size
-            if values[0] != n or values[n + 1] != n or values[2 * n + 2] != n or values[3 * n + 3] != 0:
-                raise CDRError("a point without one position, velocity and acceleration per joint, or with efforts")
-            q.append(values[1:n + 1])
-            qd.append(values[n + 2:2 * n + 2])
-            qdd.append(values[2 * n + 3:3 * n + 3])
-            times.append(values[-2] * 1_000_000_000 + values[-1])
-        if offset != len(data):
-            raise CDRError(f"{len(data) - offset} bytes after the last point")
-    except (struct.error, IndexError, UnicodeDecodeError) as err:
+        dtype = _point_dtype(n)
+        if len(data) != offset + (count - len(head)) * dtype.itemsize:
+            raise CDRError(f"{len(data) - offset} bytes for {count - len(head)} points of {dtype.itemsize}")
+        points = np.frombuffer(data, dtype=dtype, count=count - len(head), offset=offset)
+    except (struct.error, IndexError, UnicodeDecodeError, ValueError) as err:
         raise CDRError(f"not a serialized trajectory_msgs/JointTrajectory: {err}") from None
-    return stamp_ns, names, times, q, qd, qdd
+    lengths = [row[k * (n + 1)] for row in head for k in range(4)]
+    if any(x != n for x in lengths[:3]) or lengths[3:] != [0] * len(head) or not (
+            (points["positions_n"] == n).all() and (points["velocities_n"] == n).all()
+            and (points["accelerations_n"] == n).all() and (points["effort_n"] == 0).all()):
+        raise CDRError("a point without one position, velocity and acceleration per joint, or with efforts")
+    arrays = [points[field] for field in ("positions", "velocities", "accelerations")]
+    times = points["sec"].astype(np.int64) * 1_000_000_000 + points["nanosec"]
+    if head:
+        row = head[0]
+        arrays = [np.vstack([row[k * (n + 1) + 1:(k + 1) * (n + 1)], a]) for k, a in enumerate(arrays)]
+        times = np.concatenate([[row[-2] * 1_000_000_000 + row[-1]], times])
+    return stamp_ns, names, times, *arrays
 
 
 def write_clock(stamp_ns: int) -> bytes:

@@ -270,7 +270,7 @@ def trajectory_arrays(data: bytes, joint_names: list[str], dt: float):
         q, qd, qdd = ([getattr(pt, field) for pt in msg.points] for field in ("positions", "velocities",
                                                                              "accelerations"))
     start = stamp_ns_tick(stamp_ns, round(dt * 1e9))
-    if not times:
+    if len(times) == 0:
         return start, None
     if names != joint_names:
         raise ValueError(f"joint names {names[:8]} are not {joint_names}")

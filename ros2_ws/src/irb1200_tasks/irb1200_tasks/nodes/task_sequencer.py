@@ -36,10 +36,10 @@ from irb1200_control.nodes.common import (
     TASK_GOAL,
     TASK_STATUS,
     TRAJECTORY,
+    cdr_tick,
     declare,
     default_to_sim_time,
     run_node,
-    stamp_ns_tick,
     stream_inputs,
     tick_stamp,
     wall_timer,
@@ -127,7 +127,7 @@ class TaskSequencer(Node):
         self.params = AsyncParameterClient(self, self.controller_name)
         wall_timer(self, 0.2, self.watchdog)
 
-        self.position: np.ndarray | None = None  # the latest joint state's angles
+        self.state: bytes | None = None  # the latest joint state, as it came
         self.tick = -1
         self.holding = False
         self.gripper_closed = False
@@ -156,12 +156,16 @@ class TaskSequencer(Node):
         if self.inboxes and (taken := self.inboxes[0].take()):
             self.on_state(taken[-1])
 
+    @property
+    def position(self) -> np.ndarray | None:
+        """The latest state's angles: decoded when a task needs them, not for every state."""
+        return None if self.state is None else np.array(read_joint_state(self.state, self.state_head)[2])
+
     @guarded
     def on_state(self, data: bytes) -> None:
-        """A state's CDR bytes: the angles and the tick."""
-        stamp_ns, _, position, _, _ = read_joint_state(data, self.state_head)
-        self.position = np.array(position)
-        self.tick = stamp_ns_tick(stamp_ns, self.dt_ns)
+        """A state's CDR bytes: its tick (the angles only when asked for)."""
+        self.state = data
+        self.tick = cdr_tick(data, self.dt_ns)
         if self.waiting and self.waiting[0] == "move":
             self.progress_wall = time.monotonic()  # ticks towards the segment's end
         if self.pending_goals:
