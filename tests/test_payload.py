@@ -283,3 +283,40 @@ def test_lowpass_refuses_a_too_short_batch(robot, ticks):
     with pytest.raises(EstimationError, match="need at least 5 samples"):
         PayloadEstimator(robot, DT, smoother="lowpass").estimate(q.reshape(-1, 6), tau.reshape(-1, 6),
                                                                  np.array([True] * 3 + [False] * 3))
+
+
+@pytest.mark.ros
+def test_the_estimator_node_estimates_from_a_window_announced_late(ros_context, batches):
+    """A window's announcement may come after its samples (DDS repairs a lost status sample at
+    its next heartbeat, seconds later): the node keeps the last RECENT_S of samples and finds
+    the window in them, also one that is over before it is announced."""
+    import json
+
+    from diagnostic_msgs.msg import DiagnosticStatus
+    from irb1200_control.cdr import joint_state_head, write_joint_state
+    from irb1200_control.nodes.payload_estimator import RECENT_S, PayloadEstimatorNode
+    from std_msgs.msg import String
+
+    batch = batches[2.0]
+    node = PayloadEstimatorNode(context=ros_context)
+    published = []
+    node.publish_status = lambda level, message, values: published.append((level, values))
+    head = joint_state_head(node.joint_names)
+    first = 1000
+    assert len(batch.q) + 100 <= RECENT_S / DT
+    try:
+        for k, (q, tau) in enumerate(zip(batch.q, batch.tau, strict=True)):
+            stamp_ns = (first + k) * node.dt_ns
+            effort = [x if driven else math.nan for x, driven in zip(tau, batch.driven, strict=True)]
+            node.on_state(write_joint_state(stamp_ns, head, q))
+            node.on_command(write_joint_state(stamp_ns, head, [math.nan] * 6, [math.nan] * 6, effort))
+        for k in range(100):  # the arm goes on to the next segment
+            node.on_state(write_joint_state((first + len(batch.q) + k) * node.dt_ns, head, batch.q[-1]))
+        assert not published
+        node.on_task_status(String(data=json.dumps({"segment": "estimate_payload/excitation", "state": "running",
+                                                    "stamp": first * DT, "samples": len(batch.q)})))
+    finally:
+        node.destroy_node()
+    assert len(published) == 1, published
+    level, values = published[0]
+    assert level == DiagnosticStatus.OK and abs(float(values["mass"]) - 2.0) <= 0.02, values

@@ -50,6 +50,7 @@ from irb1200_control.nodes.common import (
 from irb1200_control.nodes.intra import IntraProcess
 from irb1200_control.payload import EstimationError, LoadIdentifier, PayloadEstimator
 
+RECENT_S = 5.0  # s of samples kept before a window's announcement comes
 # identification segment -> what it identifies
 SEGMENTS = {"estimate_payload/excitation": "mass", "identify_load/mass": "mass", "identify_load/excitation": "load"}
 
@@ -103,10 +104,11 @@ class PayloadEstimatorNode(Node):
         self.create_subscription(String, TASK_STATUS, self.on_task_status, EVENT_QOS)
         self.window: tuple[int, int] | None = None  # ticks [first, last] to collect
         # the segment's first state arrives before its announcement (the plant paused on
-        # it), so the last few samples are kept at all times: (tick, CDR bytes), decoded
-        # once they fall in a window
-        self.recent_q: deque = deque(maxlen=16)
-        self.recent_cmd: deque = deque(maxlen=16)
+        # it), and a status can come late (DDS repairs a lost sample at its next heartbeat,
+        # measured up to ~2.5 s behind the states), so the last RECENT_S of samples are kept
+        # at all times: (tick, CDR bytes), decoded once they fall in a window
+        self.recent_q: deque = deque(maxlen=round(RECENT_S * rate))
+        self.recent_cmd: deque = deque(maxlen=round(RECENT_S * rate))
         self.q: dict[int, tuple] = {}
         self.cmd: dict[int, tuple] = {}
         self.latest_tick = 0  # of the latest encoder state: the estimate's stamp
@@ -138,6 +140,7 @@ class PayloadEstimatorNode(Node):
             self.q = {t: q for t, v in self.recent_q if self.in_window(t) and (q := self.decoded(positions, v))}
             self.cmd = {t: e for t, v in self.recent_cmd if self.in_window(t) and (e := self.decoded(efforts, v))}
             self.get_logger().info(f"collecting ticks {self.window[0]}..{self.window[1]}")
+            self.try_estimate()  # a late announcement may find its window complete already
 
     def on_trajectory(self, data: bytes) -> None:
         try:
