@@ -287,9 +287,9 @@ def test_lowpass_refuses_a_too_short_batch(robot, ticks):
 
 @pytest.mark.ros
 def test_the_estimator_node_estimates_from_a_window_announced_late(ros_context, batches):
-    """A window's announcement may come after its samples (DDS repairs a lost status sample at
-    its next heartbeat, seconds later): the node keeps the last RECENT_S of samples and finds
-    the window in them, also one that is over before it is announced."""
+    """A window's announcement may be handled after its samples came (the chain runs on as soon
+    as the controller has the segment's trajectory): the node keeps the last RECENT_S of
+    samples and finds the window in them, also one that is over before it is announced."""
     import json
 
     from diagnostic_msgs.msg import DiagnosticStatus

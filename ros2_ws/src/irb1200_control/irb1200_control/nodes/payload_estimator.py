@@ -104,9 +104,10 @@ class PayloadEstimatorNode(Node):
         self.create_subscription(String, TASK_STATUS, self.on_task_status, EVENT_QOS)
         self.window: tuple[int, int] | None = None  # ticks [first, last] to collect
         # the segment's first state arrives before its announcement (the plant paused on
-        # it), and a status can come late (DDS repairs a lost sample at its next heartbeat,
-        # measured up to ~2.5 s behind the states), so the last RECENT_S of samples are kept
-        # at all times: (tick, CDR bytes), decoded once they fall in a window
+        # it), and the chain runs on as soon as the controller has the segment's trajectory,
+        # which may be before this node has handled the announcement (seen ~0.1 s, once
+        # 2.5 s, behind the states), so the last RECENT_S of samples are kept at all times:
+        # (tick, CDR bytes), decoded once they fall in a window
         self.recent_q: deque = deque(maxlen=round(RECENT_S * rate))
         self.recent_cmd: deque = deque(maxlen=round(RECENT_S * rate))
         self.q: dict[int, tuple] = {}
