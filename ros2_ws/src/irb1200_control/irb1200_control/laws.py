@@ -25,7 +25,6 @@ Feedback is the quantized angle only (and the F/T wrench for hybrid); velocity c
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, fields, replace
 
 import numpy as np
@@ -33,7 +32,7 @@ import pinocchio as pin
 from irb1200_description import trajectory as tr
 from irb1200_description.model import Robot
 
-from .plant import EFFORT, POSITION, VELOCITY, Command
+from .plant import EFFORT, POSITION, VELOCITY, Command, pulley_offset
 from .state_estimation import make_estimator
 
 LAWS = ("angle", "rate", "torque", "hybrid")
@@ -280,12 +279,8 @@ class HybridForceLaw:
         placement, xd, drift = self.centre_motion(q, v, self._zero)
         x, xd, R = placement.translation.tolist(), xd.tolist(), placement.rotation.copy()
         J = self.centre_jacobian()
-        (px, py, pz), (ax, ay, az) = self.pulley_centre, self.pulley_axis
-        rx, ry, rz = x[0] - px, x[1] - py, x[2] - pz
-        along = rx * ax + ry * ay + rz * az
-        rx, ry, rz = rx - along * ax, ry - along * ay, rz - along * az
-        distance = math.sqrt(rx * rx + ry * ry + rz * rz)
-        n = [rx / distance, ry / distance, rz / distance]
+        _, radial, distance = pulley_offset(x, self.pulley_centre, self.pulley_axis)
+        n = [r / distance for r in radial]
         f = (R @ wrench_tool[:3]).tolist()  # measured contact force on the workpiece, world axes
         f_n = f[0] * n[0] + f[1] * n[1] + f[2] * n[2]
         # feed back position errors in the tangent plane only

@@ -265,6 +265,16 @@ class Gripper:
             self.holding = False
 
 
+def pulley_offset(point, centre, axis) -> tuple[float, tuple[float, float, float], float]:
+    """A point against the pulley's axis (centre, unit axis; 3-sequences of floats): how far
+    along the axis from the centre, the radial vector out to it and its length."""
+    (px, py, pz), (ax, ay, az) = centre, axis
+    rx, ry, rz = point[0] - px, point[1] - py, point[2] - pz
+    along = rx * ax + ry * ay + rz * az
+    rx, ry, rz = rx - along * ax, ry - along * ay, rz - along * az
+    return along, (rx, ry, rz), math.sqrt(rx * rx + ry * ry + rz * rz)
+
+
 class PulleyContact:
     """The gripped workpiece (a cylinder on the tool z axis) against the sanding-belt pulley
     (a cylinder along world x): line contact between parallel cylinders, judged at the
@@ -311,10 +321,7 @@ class PulleyContact:
         tool = pin.updateFramePlacement(model, data, frame)
         cx, cy, cz = tool.act(self.com_in_tool).tolist()
         (px, py, pz), (ax, ay, az) = self._centre, self._axis
-        rx, ry, rz = cx - px, cy - py, cz - pz
-        along = rx * ax + ry * ay + rz * az
-        rx, ry, rz = rx - along * ax, ry - along * ay, rz - along * az
-        dist = math.sqrt(rx * rx + ry * ry + rz * rz)
+        along, (rx, ry, rz), dist = pulley_offset((cx, cy, cz), self._centre, self._axis)
         overlap = self.half_width + self.half_height - abs(along)
         delta = self.reach - dist
         if delta <= 0.0 or overlap <= 0.0 or dist < 1e-9:

@@ -158,25 +158,20 @@ class Robot:
         `qdd_prescribed`. Solves M_ee qdd_e = tau_e - h_e - M_ek qdd_k; returns (qdd, tau_actual),
         where tau_actual holds, for the prescribed joints, the torque their servos supply.
         All on Pinocchio: RNEA with qdd_e = 0 gives h + M_ek qdd_k, CRBA the block M_ee,
-        solved (Cholesky) on Python floats: numpy's per-call cost is more than a 3x3 solve."""
-        model, data = self.model, self.data
+        solved (LDL^T) on Python floats: numpy's per-call cost is more than a 3x3 solve."""
         q = np.asarray(q, float)
         qd = np.asarray(qd, float)
         e = [j for j, driven in enumerate(effort) if driven]
         if len(e) == self.n:  # every joint torque-driven: plain forward dynamics
             tau = np.array(tau, dtype=float)
-            qdd = pin.aba(model, data, q, qd, tau, fext) if fext is not None else pin.aba(model, data, q, qd, tau)
-            return qdd.copy(), tau
+            return self.accel(q, qd, tau, fext), tau
         qdd = np.array(qdd_prescribed, dtype=float)
         if e:
             qdd[e] = 0.0
-            args = (model, data, q, qd, qdd)
-            h = (pin.rnea(*args, fext) if fext is not None else pin.rnea(*args)).tolist()
-            block = pin.crba(model, data, q)[self._block(e)].tolist()  # crba fills the upper triangle
+            h = self.rne(q, qd, qdd, fext).tolist()
+            block = pin.crba(self.model, self.data, q)[self._block(e)].tolist()  # crba fills the upper triangle
             qdd[e] = solve_spd(block, [tau[j] - h[j] for j in e])
-        args = (model, data, q, qd, qdd)
-        tau_actual = pin.rnea(*args, fext) if fext is not None else pin.rnea(*args)
-        return qdd, tau_actual.copy()
+        return qdd, self.rne(q, qd, qdd, fext)
 
     def _block(self, e: list[int]):
         """The index of M's block on the joints e (cached: a law drives the same joints every tick)."""
