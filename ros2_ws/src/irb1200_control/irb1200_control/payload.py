@@ -14,6 +14,7 @@ in the residual (and the low-pass's lag, in the torques too, then matches).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,26 +30,42 @@ class EstimationError(ValueError):
     """Not enough (or not usable) data for an estimate."""
 
 
-def savgol_derivatives(y: np.ndarray, dt: float, window: int, order: int = 3):
+@functools.lru_cache(maxsize=8)
+def savgol_coefficients(window: int, order: int, dt: float) -> np.ndarray:
+    """(window, 3, window): for a sample at each offset inside its window, the rows that give
+    its position, velocity and acceleration from the window's samples (computed once per
+    window: a mission's identifications share them)."""
+    coefficients = np.empty((window, 3, window))
+    for off in range(window):
+        t = (np.arange(window) - off) * dt
+        V = np.vander(t, order + 1, increasing=True)
+        coefficients[off] = np.linalg.pinv(V)[:3] * np.array([[1.0], [1.0], [2.0]])
+    coefficients.flags.writeable = False
+    return coefficients
+
+
+def savgol_derivatives(y: np.ndarray, dt: float, window: int, order: int = 3, at: np.ndarray | None = None):
     """Position, velocity and acceleration from a local polynomial fit over `window` samples
-    around each sample (shifted at the ends to stay inside the batch). y: (N, n)."""
+    around each sample (shifted at the ends to stay inside the batch). y: (N, n); at: only
+    these samples (indices), in this order."""
     N = len(y)
     window = min(window, N)
     if window < order + 2:
         raise EstimationError(f"need at least {order + 2} samples for an order-{order} fit, got {N}")
     half = window // 2
-    starts = np.clip(np.arange(N) - half, 0, N - window)
-    offsets = np.arange(N) - starts  # where the sample sits inside its window
-    out = np.empty((3,) + y.shape)
-    cache: dict[int, np.ndarray] = {}
-    for i in range(N):
-        off = int(offsets[i])
-        if off not in cache:
-            t = (np.arange(window) - off) * dt
-            V = np.vander(t, order + 1, increasing=True)
-            cache[off] = np.linalg.pinv(V)[:3] * np.array([[1.0], [1.0], [2.0]])
-        s = starts[i]
-        out[:, i] = cache[off] @ y[s : s + window]
+    samples = np.arange(N) if at is None else np.asarray(at)
+    starts = np.clip(samples - half, 0, N - window)
+    offsets = samples - starts  # where the sample sits inside its window
+    coefficients = savgol_coefficients(window, order, float(dt))
+    windows = np.moveaxis(np.lib.stride_tricks.sliding_window_view(y, window, axis=0), -1, 1)
+    out = np.empty((3, len(samples)) + y.shape[1:])
+    fitted = np.zeros(len(samples), dtype=bool)
+    if at is None:  # the samples with a whole window around them: one stacked product
+        inner = slice(half, N - window + half + 1)
+        out[:, inner] = np.moveaxis(np.matmul(coefficients[half], windows), 1, 0)
+        fitted[inner] = True
+    for i in np.flatnonzero(~fitted):
+        out[:, i] = coefficients[offsets[i]] @ windows[starts[i]]
     return out[0], out[1], out[2]
 
 
@@ -228,10 +245,10 @@ class LoadIdentifier:
         for k in range(N):
             A[k] = pin.computeJointTorqueRegressor(model, data, qs[k], qd[k], qdd[k])[:, -10:]
             b[k] = tau[k] - pin.rnea(model, data, qs[k], qd[k], qdd[k])
-        A = savgol_derivatives(A.reshape(N, 60), self.dt, self.row_window)[0].reshape(N, 6, 10)
-        b = savgol_derivatives(b, self.dt, self.row_window)[0]
         keep = np.arange(self.row_window // 2, N - self.row_window // 2, self.decimate)
-        A, b = A[keep][:, driven], b[keep][:, driven]
+        A = savgol_derivatives(A.reshape(N, 60), self.dt, self.row_window, at=keep)[0].reshape(len(keep), 6, 10)
+        b = savgol_derivatives(b, self.dt, self.row_window, at=keep)[0]
+        A, b = A[:, driven], b[:, driven]
         stacked = A.reshape(-1, 10)
         if np.linalg.cond(stacked / np.maximum(np.linalg.norm(stacked, axis=0), 1e-300)) > 1e6:
             raise EstimationError("the batch does not excite all ten parameters (move every joint, two joint-6 turns)")
