@@ -192,11 +192,35 @@ def test_joint_states_are_read_from_any_writers_bytes(frame_id):
         assert cdr.head_names(head) == (frame_id, list(msg.name))
 
 
+def test_a_reader_that_knows_one_layout_reads_every_other():
+    """The reader keeps the layout a message of its length had last: messages of one length
+    and head but other array lengths (a command with efforts, one without) are each read right."""
+    import itertools
+
+    names = ["a", "b", "c"]
+    head = cdr.joint_state_head(names)
+    messages = [stamped(JointState(name=names, position=[1.0] * p, velocity=[2.0] * v, effort=[3.0] * e), 4, k)
+                for k, (p, v, e) in enumerate(itertools.product((0, 3), (0, 3), (0, 3)))]
+    by_length: dict[int, list] = {}
+    for msg in messages:
+        by_length.setdefault(len(written(msg)), []).append(msg)
+    assert max(len(group) for group in by_length.values()) > 1  # same length, other layouts
+    for msg in [m for group in by_length.values() for m in group] * 2:
+        ns, _, position, velocity, effort = cdr.read_joint_state(written(msg), head)
+        assert ns == 4_000_000_000 + msg.header.stamp.nanosec
+        assert (list(position), list(velocity), list(effort)) == (list(msg.position), list(msg.velocity),
+                                                                 list(msg.effort))
+
+
 def test_bytes_that_are_no_joint_state_are_refused_by_name():
-    data = written(stamped(joint_states()[0], 1, 2))
+    msg = stamped(joint_states()[0], 1, 2)
+    data = written(msg)
+    head = cdr.joint_state_head(msg.name)
+    cdr.read_joint_state(data, head)  # its layout known
     for broken in (data[:40], data[:-8], data[:12] + b"\xff\xff\xff\x7f" + data[16:]):
-        with pytest.raises(cdr.CDRError, match="not a serialized sensor_msgs/JointState: "):
-            cdr.read_joint_state(broken)
+        for hint in (None, head):
+            with pytest.raises(cdr.CDRError, match="not a serialized sensor_msgs/JointState: "):
+                cdr.read_joint_state(broken, hint)
 
 
 def test_stamp_and_wrench_read_from_the_bytes():

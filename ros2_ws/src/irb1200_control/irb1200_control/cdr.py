@@ -23,8 +23,8 @@ took 0.3 s from the sequencer's arrays to the controller's, while the plant wait
 
 from __future__ import annotations
 
+import functools
 import struct
-import sys
 
 import numpy as np
 
@@ -33,8 +33,6 @@ HEAD_OFFSET = 12  # the encapsulation header and the stamp (int32 sec, uint32 na
 _U32 = struct.Struct("<I")
 _STAMP = struct.Struct("<iI")
 _WRENCH = struct.Struct("<6d")
-_NATIVE_DOUBLES = sys.byteorder == "little"
-_DOUBLES = tuple(struct.Struct(f"<{n}d") for n in range(13))  # the common lengths, compiled once
 
 
 class CDRError(ValueError):
@@ -68,20 +66,6 @@ def _string(out: bytearray, text: str) -> None:
     out += b"\x00"
 
 
-def _float64s(out: bytearray, values) -> None:
-    n = len(values)
-    _align(out, 4)
-    out += _U32.pack(n)
-    if n:
-        _align(out, 8)
-        # an array of doubles (array.array "d", a float64 ndarray) is the wire form already
-        # on a little-endian machine
-        if _NATIVE_DOUBLES and (getattr(values, "typecode", None) == "d" or getattr(values, "dtype", None) == "<f8"):
-            out += values.tobytes()
-        else:
-            out += (_DOUBLES[n] if n < len(_DOUBLES) else struct.Struct(f"<{n}d")).pack(*values)
-
-
 def joint_state_head(names, frame_id: str = "") -> bytes:
     """A JointState's bytes between its stamp and its arrays: frame_id, then the names."""
     out = bytearray(LITTLE) + bytes(8)
@@ -93,15 +77,49 @@ def joint_state_head(names, frame_id: str = "") -> bytes:
     return bytes(out[HEAD_OFFSET:])
 
 
+@functools.lru_cache(maxsize=256)
+def _arrays_layout(start: int, counts: tuple[int, int, int]) -> str:
+    """struct format of a JointState's three float64 arrays, each with its length, from byte
+    `start` of the message (CDR aligns from the end of the encapsulation header)."""
+    fmt, offset = "", start
+    for n in counts:
+        pad = -(offset - 4) % 4
+        fmt += f"{pad}xI"
+        offset += pad + 4
+        if n:
+            pad = -(offset - 4) % 8
+            fmt += f"{pad}x{n}d"
+            offset += pad + 8 * n
+    return fmt
+
+
+@functools.lru_cache(maxsize=256)
+def _joint_state_writer(head_size: int, counts: tuple[int, int, int]) -> struct.Struct:
+    """A whole JointState in one struct: encapsulation, stamp, head, arrays."""
+    return struct.Struct(f"<4siI{head_size}s" + _arrays_layout(HEAD_OFFSET + head_size, counts))
+
+
+@functools.lru_cache(maxsize=256)
+def _joint_state_reader(head_size: int, counts: tuple[int, int, int]) -> struct.Struct:
+    """A JointState from its stamp on, the head skipped: sec, nanosec, then each array's length and values."""
+    return struct.Struct(f"<iI{head_size}x" + _arrays_layout(HEAD_OFFSET + head_size, counts))
+
+
+# the layout a JointState of (its length, its head's length) had last: most readers see one or two
+_known_layouts: dict[tuple[int, int], tuple[struct.Struct, int, int, int]] = {}
+
+
+def _float_list(values):
+    # struct packs Python floats fastest; numpy's tolist makes them in one call
+    return values.tolist() if hasattr(values, "tolist") else values
+
+
 def write_joint_state(stamp_ns: int, head: bytes, position=(), velocity=(), effort=()) -> bytes:
     """sensor_msgs/msg/JointState; each array empty or one value per name."""
-    out = bytearray(LITTLE)
-    out += _stamp(stamp_ns)
-    out += head
-    _float64s(out, position)
-    _float64s(out, velocity)
-    _float64s(out, effort)
-    return bytes(out)
+    p, v, e = _float_list(position), _float_list(velocity), _float_list(effort)
+    writer = _joint_state_writer(len(head), (len(p), len(v), len(e)))
+    sec, nanosec = divmod(stamp_ns, 1_000_000_000)
+    return writer.pack(LITTLE, sec, nanosec, head, len(p), *p, len(v), *v, len(e), *e)
 
 
 def read_joint_state(data: bytes, head: bytes | None = None) -> tuple[int, bytes, tuple, tuple, tuple]:
@@ -109,6 +127,24 @@ def read_joint_state(data: bytes, head: bytes | None = None) -> tuple[int, bytes
     head as `joint_state_head` writes it whatever the bytes' order and padding. `head`: the one
     expected (only compared, not decoded, when the bytes carry it). CDRError if the bytes are
     no JointState."""
+    known = head and data[1:2] == b"\x01" and data.startswith(head, HEAD_OFFSET)
+    if known and (layout := _known_layouts.get((len(data), len(head)))):
+        reader, a, b, c = layout
+        values = reader.unpack_from(data, 4)
+        if values[2] == a and values[3 + a] == b and values[4 + a + b] == c:
+            return (values[0] * 1_000_000_000 + values[1], head, values[3:3 + a], values[4 + a:4 + a + b],
+                    values[5 + a + b:5 + a + b + c])
+    stamp_ns, head, *arrays = _read_joint_state(data, head)
+    if known:
+        counts = tuple(len(x) for x in arrays)
+        if len(_known_layouts) >= 256:  # a writer of ever new lengths does not grow it without bound
+            _known_layouts.clear()
+        _known_layouts[len(data), len(head)] = (_joint_state_reader(len(head), counts), *counts)
+    return stamp_ns, head, *arrays
+
+
+def _read_joint_state(data: bytes, head: bytes | None) -> tuple[int, bytes, tuple, tuple, tuple]:
+    """read_joint_state for any layout, field by field."""
     try:
         endian = _endian(data)
         sec, nanosec = struct.unpack_from(endian + "iI", data, 4)

@@ -55,14 +55,9 @@ RECENT_S = 5.0  # s of samples kept before a window's announcement comes
 SEGMENTS = {"estimate_payload/excitation": "mass", "identify_load/mass": "mass", "identify_load/excitation": "load"}
 
 
-def positions(sample: bytes) -> tuple:
-    """The angles of a state sample (its CDR bytes)."""
-    return read_joint_state(sample)[2]
-
-
-def efforts(sample: bytes) -> tuple:
-    """The efforts of a command sample (empty for a hold or a segment without torque-driven joints)."""
-    return read_joint_state(sample)[4]
+# the field of a sample (its CDR bytes) that each stream gives: a state's angles, a command's
+# efforts (empty for a hold or a segment without torque-driven joints)
+POSITIONS, EFFORTS = 2, 4
 
 
 class PayloadEstimatorNode(Node):
@@ -113,6 +108,7 @@ class PayloadEstimatorNode(Node):
         self.q: dict[int, tuple] = {}
         self.cmd: dict[int, tuple] = {}
         self.latest_tick = 0  # of the latest encoder state: the estimate's stamp
+        self.heads: dict[int, bytes] = {}  # each stream's JointState head (cdr.read_joint_state)
 
     def destroy_node(self) -> None:
         for inbox in self.inboxes or ():
@@ -138,8 +134,8 @@ class PayloadEstimatorNode(Node):
             self.kind = SEGMENTS[status["segment"]]
             start = round(float(status["stamp"]) * 1e9 / self.dt_ns)
             self.window = (start, start + int(status["samples"]) - 1)
-            self.q = {t: q for t, v in self.recent_q if self.in_window(t) and (q := self.decoded(positions, v))}
-            self.cmd = {t: e for t, v in self.recent_cmd if self.in_window(t) and (e := self.decoded(efforts, v))}
+            self.q = {t: q for t, v in self.recent_q if self.in_window(t) and (q := self.decoded(POSITIONS, v))}
+            self.cmd = {t: e for t, v in self.recent_cmd if self.in_window(t) and (e := self.decoded(EFFORTS, v))}
             self.get_logger().info(f"collecting ticks {self.window[0]}..{self.window[1]}")
             self.try_estimate()  # a late announcement may find its window complete already
 
@@ -167,23 +163,25 @@ class PayloadEstimatorNode(Node):
         tick = cdr_tick(data, self.dt_ns)
         self.recent_q.append((tick, data))
         self.latest_tick = tick
-        if self.in_window(tick) and (position := self.decoded(positions, data)):
+        if self.in_window(tick) and (position := self.decoded(POSITIONS, data)):
             self.q[tick] = position
             self.try_estimate()
 
     def on_command(self, data: bytes) -> None:
         tick = cdr_tick(data, self.dt_ns)
         self.recent_cmd.append((tick, data))
-        if self.in_window(tick) and (effort := self.decoded(efforts, data)):  # else a hold, or none torque-driven
+        if self.in_window(tick) and (effort := self.decoded(EFFORTS, data)):  # else a hold, or none torque-driven
             self.cmd[tick] = effort
             self.try_estimate()
 
-    def decoded(self, field, data: bytes) -> tuple:
+    def decoded(self, field: int, data: bytes) -> tuple:
         try:
-            return field(data)
+            decoded = read_joint_state(data, self.heads.get(field))
         except CDRError as err:
             self.get_logger().error(f"ignoring a sample: {err}", throttle_duration_sec=1.0)
             return ()
+        self.heads[field] = decoded[1]  # the next sample's head is only compared
+        return decoded[field]
 
     def try_estimate(self) -> None:
         first, last = self.window
