@@ -312,6 +312,51 @@ def test_kill_leaves_closed_chunks_and_recover_rebuilds_the_bag(tmp_path):
     assert readers_agree(tmp_path / "killed", ["/numbers"])["/numbers"] == list(range(on_disk))
 
 
+def test_a_bag_written_by_a_child_process_is_the_bag_a_writer_writes(tmp_path):
+    """bag.BagWriterProcess (the recorder's writer in a one-process graph): from the same calls,
+    byte for byte the same files, also across its batches and an explicit flush."""
+    written = {}
+    for kind, writer_class in (("here", bagcore.BagWriter), ("child", bagcore.BagWriterProcess)):
+        writer = writer_class(tmp_path / kind / "bag")
+        numbers = writer.add_topic("/numbers", "std_msgs/msg/Float64", [])
+        for i in range(3 * bagcore.WRITE_BATCH + 7):
+            writer.write(numbers, 1_000_000_000 + i * MS, serialize_message(Float64(data=float(i))), i, i)
+            if i == 100:
+                writer.maybe_flush()
+        strings = writer.add_topic("/words", "std_msgs/msg/String", [])  # a topic that comes later
+        writer.write(strings, 2_000_000_000, serialize_message(String(data="last")))
+        assert writer.info().message_count == 3 * bagcore.WRITE_BATCH + 8
+        info = writer.close()
+        assert info.message_count == 3 * bagcore.WRITE_BATCH + 8
+        written[kind] = [(tmp_path / kind / "bag" / name).read_bytes() for name in ("bag_0.mcap", "metadata.yaml")]
+    assert written["child"] == written["here"]
+    with pytest.raises(bagcore.BagError, match="already exists"):
+        bagcore.BagWriterProcess(tmp_path / "child" / "bag")
+
+
+@pytest.mark.cli
+def test_a_bag_writer_process_closes_the_bag_when_its_parent_dies(tmp_path):
+    """A SIGKILL of the process that records leaves its child a bag to close: what was sent is
+    in it, readable without recovery."""
+    script = (
+        "import os, signal, struct, sys\n"
+        "from irb1200_tasks import bag\n"
+        "writer = bag.BagWriterProcess(sys.argv[1])\n"
+        "channel = writer.add_topic('/numbers', 'std_msgs/msg/Float64', [])\n"
+        "for i in range(1000):\n"
+        "    writer.write(channel, 1_000_000_000 + i * 1_000_000, b'\\x00\\x01\\x00\\x00' + struct.pack('<d', i))\n"
+        "writer.maybe_flush()\n"
+        "os.kill(os.getpid(), signal.SIGKILL)\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", script, str(tmp_path / "bag")], timeout=60)
+    assert proc.returncode == -signal.SIGKILL
+    deadline = time.monotonic() + 30
+    while not (tmp_path / "bag" / "metadata.yaml").exists() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert bagcore.Bag(tmp_path / "bag").info.message_count == 1000
+    assert readers_agree(tmp_path / "bag", ["/numbers"])["/numbers"] == list(range(1000))
+
+
 def test_uncompressed_bags_read_back_and_unknown_compression_is_refused(tmp_path):
     writer = bagcore.BagWriter(tmp_path / "plain", compression="none")
     write_numbered(writer, 20)

@@ -391,13 +391,15 @@ def test_plant_integrates_only_the_command_for_its_tick(ros_context):
     ctrl.destroy_node()
 
 
-def test_sigint_of_the_mission_cli_finalizes_everything(ros_env, tmp_path):
-    """Ctrl-C mid-mission: every node stops, the bag is finalized, the exit code says so."""
+@pytest.mark.parametrize("mode", [[], ["--inprocess"]])
+def test_sigint_of_the_mission_cli_finalizes_everything(ros_env, tmp_path, mode):
+    """Ctrl-C mid-mission: every node stops (and in one process the bag's writer), the bag is
+    finalized, the exit code says so."""
     import signal
 
     bag = tmp_path / "bag"
     proc = subprocess.Popen(
-        [IRB1200, "mission", "--bag", str(bag), "--log-dir", str(tmp_path / "logs")],
+        [IRB1200, "mission", "--bag", str(bag), "--log-dir", str(tmp_path / "logs"), *mode],
         env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
     )
     for line in proc.stdout:

@@ -25,11 +25,15 @@ import json
 import math
 import os
 import re
+import signal
+import socket
 import struct
+import subprocess
 import sys
 import time
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, replace
+from multiprocessing.connection import Connection
 from pathlib import Path
 
 import yaml
@@ -449,6 +453,142 @@ class BagWriter:
         self._file.close(metadata(info))
         write_metadata(info)
         return info
+
+
+WRITE_BATCH = 256  # messages a BagWriterProcess queues before it sends them to its child
+
+
+class BagWriterProcess:
+    """A BagWriter whose writing runs in a child process, for a recorder that shares its
+    process, and its core, with the graph it records (`irb1200 mission --inprocess`): `write`
+    only queues the message; the queue goes to the child in one message on a socket pair
+    every WRITE_BATCH messages and before any other call, and the child, on the CPUs given,
+    does the MCAP work (records, chunks, compression, the file). The bag is the one a
+    BagWriter writes from the same calls. Should this process die, the child closes the bag
+    with what it was sent."""
+
+    def __init__(self, path: str | os.PathLike, compression: str = "zstd", cpus: set[int] | None = None):
+        self.path = Path(path)
+        ours, theirs = socket.socketpair()
+        # a new interpreter, not a fork: this process runs DDS's threads
+        command = [sys.executable, "-c", _WRITER_MAIN, str(theirs.fileno()), str(path), compression,
+                   ",".join(str(cpu) for cpu in sorted(cpus or ()))]
+        self._process = subprocess.Popen(command, pass_fds=[theirs.fileno()])
+        theirs.close()
+        self._conn = Connection(ours.detach())
+        self._queue: list[tuple] = []
+        try:
+            self._reply()  # the bag exists, or BagError
+        except BagError:
+            self._conn.close()
+            self._process.wait()
+            raise
+
+    def add_topic(self, name: str, type_name: str, offered_qos_profiles: list[dict]) -> int:
+        return self._call("add_topic", name, type_name, offered_qos_profiles)
+
+    def write(self, channel_id: int, log_time: int, data: bytes, publish_time: int = 0, sequence: int = 0) -> None:
+        self._queue.append((channel_id, log_time, data, publish_time, sequence))
+        if len(self._queue) >= WRITE_BATCH:
+            self._send_queue()
+
+    def maybe_flush(self) -> None:
+        self._call("maybe_flush")
+
+    def info(self) -> BagInfo:
+        return self._call("info")
+
+    def close(self) -> BagInfo:
+        try:
+            return self._call("close")
+        finally:
+            self._conn.close()
+            self._process.wait()
+
+    def _send_queue(self) -> None:
+        if self._queue:
+            self._send(("write", self._queue))
+            self._queue = []
+
+    def _call(self, name: str, *args):
+        self._send_queue()
+        self._send((name, args))
+        return self._reply()
+
+    def _send(self, request: tuple) -> None:
+        try:
+            self._conn.send(request)
+        except OSError:  # the child is gone (BrokenPipeError)
+            raise BagError(f"{self.path}: the bag writer process is gone ({self._exit()})") from None
+
+    def _reply(self):
+        try:
+            ok, value = self._conn.recv()
+        except (EOFError, OSError):
+            raise BagError(f"{self.path}: the bag writer process is gone ({self._exit()})") from None
+        if not ok:
+            raise BagError(value)
+        return value
+
+    def _exit(self) -> str:
+        try:
+            return f"exit code {self._process.wait(timeout=1.0)}"
+        except subprocess.TimeoutExpired:
+            return "still running"
+
+
+# the child of a BagWriterProcess: its CPUs first, so every thread it starts inherits them
+_WRITER_MAIN = (
+    "import os, sys\n"
+    "if sys.argv[4]:\n"
+    "    os.sched_setaffinity(0, [int(cpu) for cpu in sys.argv[4].split(',')])\n"
+    "from irb1200_tasks.bag import serve_bag_writer\n"
+    "serve_bag_writer(int(sys.argv[1]), sys.argv[2], sys.argv[3])\n"
+)
+
+
+def serve_bag_writer(fd: int, path: str, compression: str) -> None:
+    """The child of a BagWriterProcess, on the socket `fd`: a BagWriter doing what the parent's
+    calls say; every call but a write answers (True, result) or (False, why); a write that
+    fails fails the next call. The end of the socket without a close (the parent died)
+    closes the bag."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # a Ctrl-C reaches the whole process group: the parent decides
+    conn = Connection(fd)
+    try:
+        writer = BagWriter(path, compression)
+    except BagError as err:
+        conn.send((False, str(err)))
+        return
+    conn.send((True, None))
+    failed = ""
+    try:
+        while True:
+            try:
+                name, args = conn.recv()
+            except EOFError:
+                return
+            if name == "write":
+                try:
+                    for message in args if not failed else ():
+                        writer.write(*message)
+                except (OSError, BagError) as err:
+                    failed = f"{path}: writing failed: {err}"
+                continue
+            try:
+                if failed:
+                    raise BagError(failed)
+                result = getattr(writer, name)(*args)
+            except (OSError, BagError) as err:
+                conn.send((False, str(err)))
+                continue
+            if name == "close":
+                writer = None
+            conn.send((True, result))
+            if writer is None:
+                return
+    finally:
+        if writer is not None:
+            writer.close()
 
 
 # ----------------------------------------------------------------------------------------

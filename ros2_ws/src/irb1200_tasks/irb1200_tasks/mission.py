@@ -291,8 +291,10 @@ def run_inprocess(args, bag: Path, progress: Progress, stop: threading.Event) ->
     try:
         for name in graph_nodes(args):
             overrides = [Parameter(k, value=v) for k, v in params[name].items()]
-            bus_option = {"intra_process": bus} if name in streams else {}
-            nodes.append(classes[name](parameter_overrides=overrides, **bus_option))
+            options = {"intra_process": bus} if name in streams else {}
+            if name == "bag_recorder" and pinning:
+                options["writer_cpus"] = pinning[1]  # the bag's writing off the executor's core
+            nodes.append(classes[name](parameter_overrides=overrides, **options))
         bus.attach(nodes[0])  # before the first spin: nothing is published on the bus until then
         nodes.append(make_client_node(progress, goal_text(args)))
         spin_nodes(nodes, stop, drain=True)  # the recorder gets what the last callbacks published

@@ -10,7 +10,8 @@ up to the last closed chunk.
 
 In a graph sharing one process and one executor (`irb1200 mission --inprocess`), the 1 kHz
 streams of the intra-process bus (irb1200_control/nodes/intra.py) come as the CDR bytes their
-publishers wrote, the bytes a DDS writer sends, without a DDS delivery per message.
+publishers wrote, the bytes a DDS writer sends, without a DDS delivery per message, and a
+child process writes the bag (bag.BagWriterProcess), off the graph's core.
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ from irb1200_tasks.bag import (
     CLOCK_TOPIC,
     BagError,
     BagWriter,
+    BagWriterProcess,
     LogClock,
     message_class,
     opens_with_stamp,
@@ -61,9 +63,11 @@ class Recording:
 
 
 class BagRecorder(Node):
-    def __init__(self, intra_process: IntraProcess | None = None, **node_options):
+    def __init__(self, intra_process: IntraProcess | None = None, writer_cpus: set[int] | None = None,
+                 **node_options):
         """intra_process: the bus of the graph whose executor this node shares; everything
-        then comes to callbacks one message at a time, and a timer writes the batches."""
+        then comes to callbacks one message at a time, a timer writes the batches, and a child
+        process (bag.BagWriterProcess, on `writer_cpus`) does the writing."""
         super().__init__("bag_recorder", **node_options)
         self.bus = intra_process
         output = self.declare_parameter("output", "", ParameterDescriptor(
@@ -73,7 +77,11 @@ class BagRecorder(Node):
         compression = self.declare_parameter("compression", "zstd", ParameterDescriptor(
             description="MCAP chunk compression: zstd or none")).value
         self.wanted = {self.resolve_topic_name(t) for t in topics or []}
-        self.bag = BagWriter(output or datetime.datetime.now().strftime("rosbag2_%Y_%m_%d-%H_%M_%S"), compression)
+        path = output or datetime.datetime.now().strftime("rosbag2_%Y_%m_%d-%H_%M_%S")
+        if self.bus is None:
+            self.bag = BagWriter(path, compression)
+        else:
+            self.bag = BagWriterProcess(path, compression, writer_cpus)
         self.log_clock = LogClock(self.get_parameter("use_sim_time").value,
                                   lambda: self.get_clock().now().nanoseconds)
         self.recordings: dict[str, Recording] = {}
