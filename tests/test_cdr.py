@@ -1,4 +1,4 @@
-"""irb1200_control/cdr.py: the lockstep streams' CDR bytes written and read without rclpy
+"""irb1200_control/cdr.py: the lockstep streams' (and /tf's) CDR bytes written and read without rclpy
 messages: the bytes a DDS writer sends, readable by rmw, and rmw's bytes (and big-endian
 ones) readable here."""
 
@@ -11,11 +11,12 @@ import time
 import numpy as np
 import pytest
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import WrenchStamped
+from geometry_msgs.msg import TransformStamped, WrenchStamped
 from irb1200_control import cdr
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+from tf2_msgs.msg import TFMessage
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 NAN = float("nan")
@@ -93,6 +94,36 @@ def trajectory_written(msg: JointTrajectory) -> bytes:
                                                                              "accelerations")]
     q, qd, qdd = (np.array(a, dtype=float).reshape(len(msg.points), len(msg.joint_names)) for a in arrays)
     return cdr.write_joint_trajectory(stamp_ns(msg), msg.joint_names, 1_000_000, q, qd, qdd, msg.header.frame_id)
+
+
+def tf_message(stamp: tuple[int, int], frames: list[tuple[str, str]]) -> TFMessage:
+    """Transforms between frames of odd name lengths (every padding case), one stamp."""
+    msg = TFMessage()
+    for k, (parent, child) in enumerate(frames):
+        t = TransformStamped(child_frame_id=child)
+        t.header.stamp, t.header.frame_id = Time(sec=stamp[0], nanosec=stamp[1]), parent
+        v, r = t.transform.translation, t.transform.rotation
+        v.x, v.y, v.z, r.x, r.y, r.z, r.w = 0.1 * k, -0.2, 0.3 + k, 0.0, 0.6, 0.0, 0.8
+        msg.transforms.append(t)
+    return msg
+
+
+TF_FRAMES = [("base_link", "link_1"), ("a", "bc"), ("link_1", "link_2"), ("abc", "d"), ("", "tool0")]
+
+
+def tf_written(msg: TFMessage) -> bytes:
+    rows = [(t.header.frame_id, t.child_frame_id, (t.transform.translation.x, t.transform.translation.y,
+                                                   t.transform.translation.z),
+             (t.transform.rotation.x, t.transform.rotation.y, t.transform.rotation.z, t.transform.rotation.w))
+            for t in msg.transforms]
+    return cdr.write_tf_message(stamp_ns(msg.transforms[0]) if msg.transforms else 0, rows)
+
+
+def test_tf_messages_round_trip_through_rmw():
+    for frames in (TF_FRAMES, TF_FRAMES[:1], TF_FRAMES[1:3], []):
+        msg = tf_message((12, 345), frames)
+        assert same(deserialize_message(tf_written(msg), TFMessage), msg)
+        assert tf_written(msg) == tf_written(deserialize_message(tf_written(msg), TFMessage))
 
 
 # frame_id lengths that start the points 0 and 4 bytes past an 8-byte boundary
@@ -260,7 +291,8 @@ def test_writers_give_the_bytes_a_dds_writer_sends(ros_context):
              "/cdr/wrench": (WrenchStamped, wrench_written, [a_wrench("tool0")]),
              "/cdr/clock": (Clock, lambda _: cdr.write_clock(6_000_000_007), [clock]),
              "/cdr/trajectory": (JointTrajectory, trajectory_written,
-                                 [trajectory(n, f) for n in (0, 3) for f in ("", "x")])}
+                                 [trajectory(n, f) for n in (0, 3) for f in ("", "x")]),
+             "/cdr/tf": (TFMessage, tf_written, [tf_message((4, 5), TF_FRAMES), tf_message((4, 5), TF_FRAMES[1:3])])}
     received: dict[str, list[bytes]] = {topic: [] for topic in cases}
     pubs = {}
     for topic, (msg_type, _, _) in cases.items():

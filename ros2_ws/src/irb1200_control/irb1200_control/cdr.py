@@ -14,6 +14,10 @@ A JointState here is (stamp in ns, head, position, velocity, effort): the head i
 between the stamp and the arrays (frame_id, then the names), the same for every message of a
 publisher, so it is written once (`joint_state_head`) and compared, not decoded, on reading.
 
+A tf2_msgs/TFMessage (the state publisher's /tf, 50 Hz) is only written: publishing its
+bytes costs rclpy about a quarter of publishing the message object (measured here, one reader
+in the process: 35 against 143 us).
+
 A segment's trajectory_msgs/JointTrajectory (one point a tick, thousands of them) is written
 and read as a numpy record array: past the first point every point starts 4 bytes past an
 8-byte boundary, so all have one layout. rclpy's message objects cost ~20 us a point to
@@ -33,6 +37,7 @@ HEAD_OFFSET = 12  # the encapsulation header and the stamp (int32 sec, uint32 na
 _U32 = struct.Struct("<I")
 _STAMP = struct.Struct("<iI")
 _WRENCH = struct.Struct("<6d")
+_TRANSFORM = struct.Struct("<7d")
 
 
 class CDRError(ValueError):
@@ -230,6 +235,22 @@ def wrench_stamped_values(data: bytes) -> list[float]:
     offset = 16 + length
     offset += -(offset - 4) % 8
     return list(struct.unpack_from(endian + "6d", data, offset))
+
+
+def write_tf_message(stamp_ns: int, transforms) -> bytes:
+    """tf2_msgs/msg/TFMessage: one TransformStamped, stamped stamp_ns, per (frame_id,
+    child_frame_id, translation x, y, z, rotation x, y, z, w) in `transforms`."""
+    out = bytearray(LITTLE)
+    out += _U32.pack(len(transforms))
+    stamp = _stamp(stamp_ns)
+    for parent, child, xyz, quat in transforms:
+        _align(out, 4)
+        out += stamp
+        _string(out, parent)
+        _string(out, child)
+        _align(out, 8)
+        out += _TRANSFORM.pack(*xyz, *quat)
+    return bytes(out)
 
 
 def _point_struct(n: int) -> struct.Struct:

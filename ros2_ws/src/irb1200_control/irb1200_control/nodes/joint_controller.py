@@ -54,7 +54,6 @@ from irb1200_control.nodes.common import (
     default_to_sim_time,
     run_node,
     stamp_ns_tick,
-    tick_stamp,
     trajectory_arrays,
     wall_timer,
 )
@@ -116,7 +115,6 @@ class JointControllerNode(Node):
         if self.reference_period < 0:
             raise ValueError("reference_period must be >= 0")
         self.reference_pub = self.create_publisher(JointState, REFERENCE, STATE_QOS)
-        self.reference_msg = JointState(name=self.joint_names)
         bus.create_subscription(self, JointState, ENCODER_STATES, self.on_state, STATE_QOS)
         self.create_subscription(JointTrajectory, TRAJECTORY, self.on_trajectory, EVENT_QOS, raw=True)
         self.create_subscription(InertiaStamped, PAYLOAD_INERTIA, self.on_payload, LATCHED_QOS)
@@ -280,10 +278,7 @@ class JointControllerNode(Node):
                 [x if i == VELOCITY else NAN for i, x in pairs], [x if i == EFFORT else NAN for i, x in pairs]))
         if cmd is not None and self.reference_period and self.latest_tick % self.reference_period == 0:
             k = self.latest_tick - ref.start
-            msg = self.reference_msg
-            tick_stamp(self.latest_tick, self.dt_ns, msg.header.stamp)
-            msg.position, msg.velocity = ref.q[k].tolist(), ref.qd[k].tolist()
-            self.reference_pub.publish(msg)
+            self.reference_pub.publish(write_joint_state(stamp_ns, self.head, ref.q[k], ref.qd[k]))
 
 
 def main(args=None) -> int:

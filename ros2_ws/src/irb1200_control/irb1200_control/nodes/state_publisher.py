@@ -12,7 +12,6 @@ depends only on their stamps: a mission's /tf is the same every run.
 
 from __future__ import annotations
 
-import copy
 from collections import deque
 
 from diagnostic_msgs.msg import DiagnosticStatus
@@ -25,7 +24,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from tf2_msgs.msg import TFMessage
 
-from irb1200_control.cdr import head_names, read_joint_state
+from irb1200_control.cdr import head_names, read_joint_state, write_tf_message
 from irb1200_control.nodes.common import (
     JOINT_STATES,
     LATCHED_QOS,
@@ -39,7 +38,6 @@ from irb1200_control.nodes.common import (
     default_to_sim_time,
     run_node,
     stream_inputs,
-    tick_stamp,
 )
 from irb1200_control.nodes.intra import IntraProcess
 
@@ -87,9 +85,7 @@ class StatePublisher(Node):
         static_msgs = transform_msgs(static)
         fill(static_msgs, static, self.get_clock().now().to_msg())
         self.create_publisher(TFMessage, TF_STATIC, LATCHED_QOS).publish(TFMessage(transforms=static_msgs))
-        self.moving = transform_msgs(self.tree.moving_transforms(dict.fromkeys(self.tree.joint_names, 0.0)))
-        self.tf = TFMessage(transforms=self.moving)
-        self.unsent: deque[TFMessage] = deque(maxlen=UNSENT_TF)
+        self.unsent: deque[bytes] = deque(maxlen=UNSENT_TF)
         self.inboxes = stream_inputs(self, intra_process, self.batch_period, self.poll,
                                      [(JointState, JOINT_STATES, self.on_state)])
         self.create_subscription(DiagnosticStatus, PLANT_STATUS, self.on_plant_status, LATCHED_QOS)
@@ -137,15 +133,15 @@ class StatePublisher(Node):
         except (KeyError, ValueError) as err:  # CDRError is a ValueError
             self.get_logger().error(f"joint state at tick {tick} does not fit the URDF: {err}", once=True)
             return
-        fill(self.moving, transforms, tick_stamp(tick, self.dt_ns))
+        tf = write_tf_message(tick * self.dt_ns, transforms)  # CDR: a message object costs ~4x to publish
         if self.tf_pub.get_subscription_count() == 0:
             # no reader matched yet (a recorder's subscription can match moments after the first
             # tick): keep the frames for the first one, so a bag has /tf from its first state
-            self.unsent.append(copy.deepcopy(self.tf))
+            self.unsent.append(tf)
         else:
             while self.unsent:
                 self.tf_pub.publish(self.unsent.popleft())
-            self.tf_pub.publish(self.tf)
+            self.tf_pub.publish(tf)
         self.published = tick
 
 
