@@ -35,11 +35,8 @@ def savgol_coefficients(window: int, order: int, dt: float) -> np.ndarray:
     """(window, 3, window): for a sample at each offset inside its window, the rows that give
     its position, velocity and acceleration from the window's samples (computed once per
     window: a mission's identifications share them)."""
-    coefficients = np.empty((window, 3, window))
-    for off in range(window):
-        t = (np.arange(window) - off) * dt
-        V = np.vander(t, order + 1, increasing=True)
-        coefficients[off] = np.linalg.pinv(V)[:3] * np.array([[1.0], [1.0], [2.0]])
+    V = np.array([np.vander((np.arange(window) - off) * dt, order + 1, increasing=True) for off in range(window)])
+    coefficients = np.linalg.pinv(V)[:, :3] * np.array([[1.0], [1.0], [2.0]])  # one stacked SVD
     coefficients.flags.writeable = False
     return coefficients
 

@@ -13,10 +13,10 @@ the bus readers. Bytes are immutable, so a reader may keep what it was handed.
 
 from __future__ import annotations
 
-import math
-import time
 from collections import deque
 from collections.abc import Callable
+
+from rclpy.event_handler import PublisherEventCallbacks
 
 from irb1200_control.nodes.common import CLOCK, ENCODER_STATES, FT_WRENCH, JOINT_COMMANDS, JOINT_STATES, wall_timer
 
@@ -24,7 +24,6 @@ STREAMS = frozenset({CLOCK, JOINT_STATES, ENCODER_STATES, JOINT_COMMANDS, FT_WRE
 # deliveries per executor turn: the executor serves goals, services and timers between
 DELIVERIES_PER_TURN = 200
 WAKE_PERIOD_S = 1e-6
-OUTSIDE_READERS_PERIOD_S = 0.05
 
 
 class DDS:
@@ -50,34 +49,36 @@ class DDS:
 
 class IntraPublisher:
     """A node's publisher on a bus topic; `publish` as rclpy's. Whether a reader outside the
-    bus is matched is asked of DDS every OUTSIDE_READERS_PERIOD_S (asking costs more than the
-    rest of a publish): a reader that joins later misses at most that much, as it would miss
-    what was published before discovery matched it."""
+    bus is matched comes from the publisher's matched events (asking DDS at every publish
+    would cost more than the rest of it): a reader that joins is served from the executor
+    turn that handles its event, as it would miss what was published before discovery
+    matched it."""
 
-    def __init__(self, bus: IntraProcess, publisher, topic: str):
+    def __init__(self, bus: IntraProcess, node, msg_type, topic: str, qos):
         self.bus = bus
-        self.publisher = publisher
-        self.readers = bus.readers.setdefault(topic, [])
         self.outside_readers = 0
-        self.asked = -math.inf
+        self.publisher = node.create_publisher(msg_type, topic, qos,
+                                               event_callbacks=PublisherEventCallbacks(matched=self.on_matched))
+        self.readers = bus.readers.setdefault(topic, [])
+
+    def on_matched(self, info) -> None:
+        self.outside_readers = info.current_count
 
     def publish(self, msg: bytes) -> None:
         if not isinstance(msg, bytes):
             raise TypeError(f"the bus carries CDR bytes, not {type(msg).__name__}")
-        if time.monotonic() - self.asked >= OUTSIDE_READERS_PERIOD_S:
-            self.ask_outside_readers()
         if self.outside_readers:
             self.publisher.publish(msg)
         if self.readers:
-            self.bus.queue.extend((reader, msg) for reader in self.readers)
+            queue = self.bus.queue
+            for reader in self.readers:
+                queue.append((reader, msg))
             self.bus.wake()
 
-    def ask_outside_readers(self) -> int:
-        self.outside_readers, self.asked = self.publisher.get_subscription_count(), time.monotonic()
-        return self.outside_readers
-
     def get_subscription_count(self) -> int:
-        return self.ask_outside_readers() + len(self.readers)
+        """Readers outside the bus (asked of DDS now) and on it."""
+        self.outside_readers = self.publisher.get_subscription_count()
+        return self.outside_readers + len(self.readers)
 
 
 class IntraProcess:
@@ -95,8 +96,9 @@ class IntraProcess:
         self.timer.cancel()
 
     def create_publisher(self, node, msg_type, topic: str, qos):
-        publisher = node.create_publisher(msg_type, topic, qos)
-        return IntraPublisher(self, publisher, topic) if topic in STREAMS else publisher
+        if topic in STREAMS:
+            return IntraPublisher(self, node, msg_type, topic, qos)
+        return node.create_publisher(msg_type, topic, qos)
 
     def create_subscription(self, node, msg_type, topic: str, callback: Callable, qos):
         if topic not in STREAMS:

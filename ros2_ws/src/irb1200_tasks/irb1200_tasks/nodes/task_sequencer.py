@@ -319,7 +319,9 @@ class TaskSequencer(Node):
         if load is not None:
             values.append(Parameter("payload_com", value=[float(c) for c in load.com]))
             values.append(Parameter("payload_inertia", value=load.inertia_values()))
-        future = self.params.set_parameters(values)
+        # atomically: one request, validated as a whole by the controller (set_parameters
+        # would call its callback once per parameter, ~16 times, and could leave half a change)
+        future = self.params.set_parameters_atomically(values)
         self.gains_request = (future, time.monotonic())
         future.add_done_callback(lambda f: self.on_gains_set(f, move))
 
@@ -328,10 +330,9 @@ class TaskSequencer(Node):
         if self.task is None or self.gains_request is None or future is not self.gains_request[0]:
             return  # a request given up on, or the goal is over
         self.unsent_gains = self.gains_request = None
-        results = future.result().results if future.result() is not None else []
-        failed = [r.reason for r in results if not r.successful]
-        if not results or failed:
-            self.finish(f"controller refused the gains: {failed or 'no answer'}")
+        result = future.result().result if future.result() is not None else None
+        if result is None or not result.successful:
+            self.finish(f"controller refused the gains: {result.reason if result is not None else 'no answer'}")
             return
         start = self.tick
         # announce first: whoever collects the segment (the payload estimator) must know
