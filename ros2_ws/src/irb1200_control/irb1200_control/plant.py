@@ -25,6 +25,7 @@ from irb1200_description.scene import Guard, Scene
 
 POSITION, VELOCITY, EFFORT = 0, 1, 2
 INTERFACES = ("position", "velocity", "effort")
+NONE, SEVERAL = -1, -2  # a joint's interface while a command is decoded: none found yet, more than one
 
 
 class CommandError(ValueError):
@@ -52,14 +53,16 @@ class Command:
                 raise CommandError(f"{name} has {len(arr)} values for {n} joints")
             if any(map(math.isinf, arr)):
                 raise CommandError(f"{name} holds an infinite value")
-        used = [(row, arr) for row, arr in enumerate(arrays) if len(arr)]
-        interface, value = [0] * n, [0.0] * n
-        for j in range(n):
-            found = [(row, arr[j]) for row, arr in used if math.isfinite(arr[j])]
-            if len(found) != 1:
-                what = "no finite value" if not found else "values on several interfaces"
-                raise CommandError(f"joint {j + 1} has {what}")
-            interface[j], value[j] = found[0]
+        interface, value = [NONE] * n, [0.0] * n
+        for row, arr in enumerate(arrays):
+            for j, x in enumerate(arr):
+                if x == x:  # finite (infinities are refused above); NaN: not this interface
+                    interface[j] = row if interface[j] == NONE else SEVERAL
+                    value[j] = x
+        if min(interface, default=0) < 0:
+            j = next(j for j, kind in enumerate(interface) if kind < 0)
+            what = "no finite value" if interface[j] == NONE else "values on several interfaces"
+            raise CommandError(f"joint {j + 1} has {what}")
         return cls(np.array(interface), np.array(value, dtype=float))
 
 
