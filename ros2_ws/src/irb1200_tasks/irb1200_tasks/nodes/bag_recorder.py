@@ -11,7 +11,8 @@ up to the last closed chunk.
 In a graph sharing one process and one executor (`irb1200 mission --inprocess`), the 1 kHz
 streams of the intra-process bus (irb1200_control/nodes/intra.py) come as the CDR bytes their
 publishers wrote, the bytes a DDS writer sends, without a DDS delivery per message, and a
-child process writes the bag (bag.BagWriterProcess), off the graph's core.
+child process writes the bag (bag.BagWriterProcess), off the graph's core; should the graph's
+process be killed, the child closes the bag with what it was sent.
 """
 
 from __future__ import annotations
