@@ -25,8 +25,8 @@ def graph(ros_context):
     bus = IntraProcess()
     nodes = []
 
-    def node(name):
-        n = rclpy.create_node(name, context=context)
+    def node(name, **options):
+        n = rclpy.create_node(name, context=context, **options)
         executor.add_node(n)
         nodes.append(n)
         return n
@@ -165,3 +165,39 @@ def test_an_inbox_keeps_every_message_in_order_as_cdr_until_taken(graph):
     assert deserialize_message(taken[-1], JointState).position.tolist() == [0.3]
     assert inbox.take() == []
     inbox.destroy()
+
+
+def test_the_nodes_clocks_follow_the_bus_clock_without_readers_of_their_own(graph):
+    """share_clock: every sim-time node's clock reads the time of the last /clock published
+    on the bus, none of them takes /clock through DDS, a node on wall time is left alone, and
+    use_sim_time still switches a node between the two."""
+    from irb1200_control.cdr import write_clock
+    from irb1200_control.nodes.common import CLOCK, CLOCK_QOS
+    from rclpy.parameter import Parameter
+    from rosgraph_msgs.msg import Clock as ClockMsg
+
+    bus, node, executor = graph
+    sim = [node(f"sim_{i}", parameter_overrides=[Parameter("use_sim_time", value=True)]) for i in range(3)]
+    wall = node("on_wall_time")
+    year_2001_ns = 1_000_000_000 * 1_000_000_000
+
+    def at(t_ns):
+        return lambda: all(n.get_clock().now().nanoseconds == t_ns for n in sim)
+
+    def readers():
+        return [n for n in sim if any(s.topic_name == CLOCK for s in n.subscriptions)]
+
+    assert readers() == sim  # rclpy's time sources read /clock themselves
+    bus.share_clock(sim + [wall])
+    assert readers() == []
+    pub = bus.create_publisher(sim[0], ClockMsg, CLOCK, CLOCK_QOS)
+    for t_ns in (1_000_000, 10_000_000, 2_500_000_000):
+        pub.publish(write_clock(t_ns))
+        assert spin_until(executor, at(t_ns))
+    assert wall.get_clock().now().nanoseconds > year_2001_ns
+    sim[1].set_parameters([Parameter("use_sim_time", value=False)])
+    assert sim[1].get_clock().now().nanoseconds > year_2001_ns
+    sim[1].set_parameters([Parameter("use_sim_time", value=True)])
+    assert readers() == [sim[1]]  # its own time source reads /clock again
+    pub.publish(write_clock(3_000_000_000))
+    assert spin_until(executor, at(3_000_000_000))

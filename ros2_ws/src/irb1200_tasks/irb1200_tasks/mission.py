@@ -296,6 +296,7 @@ def run_inprocess(args, bag: Path, progress: Progress, stop: threading.Event) ->
                 options["writer_cpus"] = pinning[1]  # the bag's writing off the executor's core
             nodes.append(classes[name](parameter_overrides=overrides, **options))
         bus.attach(nodes[0])  # before the first spin: nothing is published on the bus until then
+        bus.share_clock(nodes)
         nodes.append(make_client_node(progress, goal_text(args)))
         spin_nodes(nodes, stop, drain=True)  # the recorder gets what the last callbacks published
     finally:

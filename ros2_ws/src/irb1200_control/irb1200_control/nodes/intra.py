@@ -9,6 +9,10 @@ also published through DDS whenever a reader outside the bus is matched (`ros2 t
 another process's recorder), so the topics look the same from outside. Only topics whose one
 publisher is in the process belong here: an external publisher on them would not be heard by
 the bus readers. Bytes are immutable, so a reader may keep what it was handed.
+
+The nodes' sim-time clocks follow the bus's /clock too (`share_clock`): every rclpy node on
+sim time has a TimeSource with a /clock reader of its own, and each /clock taken through DDS
+and handed to it cost the executor ~50 µs, for each of eight nodes.
 """
 
 from __future__ import annotations
@@ -17,7 +21,10 @@ from collections import deque
 from collections.abc import Callable
 
 from rclpy.event_handler import PublisherEventCallbacks
+from rclpy.time_source import TimeSource
+from rosgraph_msgs.msg import Clock
 
+from irb1200_control.cdr import leading_stamp_ns
 from irb1200_control.nodes.common import CLOCK, ENCODER_STATES, FT_WRENCH, JOINT_COMMANDS, JOINT_STATES, wall_timer
 
 STREAMS = frozenset({CLOCK, JOINT_STATES, ENCODER_STATES, JOINT_COMMANDS, FT_WRENCH})
@@ -112,6 +119,30 @@ class IntraProcess:
     @staticmethod
     def carries(topic: str) -> bool:
         return topic in STREAMS
+
+    def share_clock(self, nodes) -> TimeSource:
+        """One TimeSource, fed from the bus's /clock, drives the clocks of the `nodes` on sim
+        time (rclpy's TimeSource.attach_clock), and their own time sources' /clock readers go
+        (call before the first spin). use_sim_time keeps its meaning: set to false, a node's
+        own time source makes its clock the system clock again; set back to true, it reads
+        /clock itself (as well: the same times)."""
+        shared = TimeSource()
+        shared.ros_time_is_active = True  # with no node of its own it reads no topic
+        for node in nodes:
+            if not node.get_parameter("use_sim_time").value:
+                continue
+            for sub in list(node.subscriptions):
+                if sub.topic_name == CLOCK and isinstance(getattr(sub.callback, "__self__", None), TimeSource):
+                    node.destroy_subscription(sub)
+            shared.attach_clock(node.get_clock())
+        msg = Clock()
+
+        def on_clock(data: bytes) -> None:
+            msg.clock.sec, msg.clock.nanosec = divmod(leading_stamp_ns(data), 1_000_000_000)
+            shared.clock_callback(msg)
+
+        self.readers.setdefault(CLOCK, []).append(on_clock)
+        return shared
 
     def wake(self) -> None:
         if not self.woken:
