@@ -352,6 +352,48 @@ def test_pulley_contact_never_pulls():
     assert (R @ contact.wrench_tool[:3]) @ n >= 0.0
 
 
+def test_the_workpiece_centre_moves_no_farther_than_its_levers_say():
+    """The bound the contact skips its kinematics by: |c(q1) - c(q0)| <= sum lever_j |dq_j|."""
+    r, contact, q, _ = pressed_contact()
+    rng = np.random.default_rng(7)
+
+    def centre(q):
+        T = r.fkine(q)
+        return T[:3, :3] @ r.params.payload.com_in_tool + T[:3, 3]
+
+    for _ in range(300):
+        q0 = rng.uniform(r.params.robot.q_min, r.params.robot.q_max)
+        q1 = q0 + rng.normal(0.0, 10.0 ** rng.uniform(-4, 0), 6)
+        assert np.linalg.norm(centre(q1) - centre(q0)) <= np.dot(contact.levers, np.abs(q1 - q0))
+
+
+def test_a_contact_that_skips_its_kinematics_far_away_answers_as_a_fresh_one():
+    """Along a path from 50 mm out into the pulley and back, with jitter: every answer (force,
+    wrench, Pinocchio's external force) equals that of a contact evaluated from scratch, and
+    far away most ticks skip the kinematics."""
+    r, contact, q_in, n = pressed_contact(depth_mm=2.0)
+    _, fresh, _, _ = pressed_contact(depth_mm=2.0)
+    rng = np.random.default_rng(3)
+    skipped = touches = 0
+    for s in np.concatenate([np.linspace(0.05, 0.0, 400), np.linspace(0.0, 0.05, 400)]):
+        T = r.fkine(q_in)
+        T[:3, 3] += s * n
+        q = r.ikine(T, q_in) + rng.normal(0.0, 1e-5, 6)
+        v = rng.normal(0.0, 0.05, 6)
+        before = contact.far
+        got = contact.update(q, v)
+        skipped += contact.far is before and before is not None
+        fresh.far = None
+        want = fresh.update(q, v)
+        assert (got is None) == (want is None)
+        touches += want is not None
+        assert contact.normal_force == fresh.normal_force
+        np.testing.assert_array_equal(contact.wrench_tool, fresh.wrench_tool)
+        if got is not None:
+            np.testing.assert_array_equal(got[6].vector, want[6].vector)
+    assert contact.normal_force == 0.0 and touches > 20 and skipped > 400, (touches, skipped)
+
+
 def test_belt_friction_opposes_the_slip_with_mu_times_the_normal_force():
     """Sliding along the pulley axis at 10 mm/s (well above the 1 mm/s regularisation)."""
     r, contact, q, n = pressed_contact()

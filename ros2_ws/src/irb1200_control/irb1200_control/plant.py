@@ -16,11 +16,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from operator import mul, sub
 
 import numpy as np
 import pinocchio as pin
 from irb1200_description.load import Load
-from irb1200_description.model import Robot
+from irb1200_description.model import PAYLOAD_JOINT, Robot
 from irb1200_description.scene import Guard, Scene
 
 POSITION, VELOCITY, EFFORT = 0, 1, 2
@@ -283,9 +284,12 @@ class PulleyContact:
     (a cylinder along world x): line contact between parallel cylinders, judged at the
     workpiece centre. Normal force k delta + c delta_dot for penetration delta > 0 (never
     pulling), belt friction mu F_n against the sliding velocity (regularized below 1 mm/s so
-    it does not chatter at rest)."""
+    it does not chatter at rest). Far from the pulley the kinematics is skipped while the
+    joints' travel since the last evaluation, times each joint's lever, cannot have closed
+    the gap then measured (as the collision guard does): the same answer, none."""
 
     SLIP_VELOCITY = 1e-3  # m/s
+    GAP_MARGIN = 1e-9  # m: more than the rounding of the kinematics
 
     def __init__(self, robot: Robot):
         self.robot = robot
@@ -303,6 +307,9 @@ class PulleyContact:
         self.mu = float(pulley["friction"])
         self.com_in_tool = p.payload.com_in_tool
         self.half_height = 0.5 * p.payload.height
+        centre_in_link6 = robot.tool_in_link6.act(np.asarray(self.com_in_tool, dtype=float))
+        self.levers = robot.levers(PAYLOAD_JOINT, float(np.linalg.norm(centre_in_link6)))
+        self.far: tuple[list[float], float] | None = None  # (q, gap to the contact region) of the last evaluation
         self.normal_force = 0.0
         self.wrench_tool = np.zeros(6)  # [force; torque] on the workpiece, tool axes, about tool0
         # the external forces Pinocchio takes, one per joint: only body 6's is ever set
@@ -319,6 +326,11 @@ class PulleyContact:
         normal_force and wrench_tool. The geometry runs on Python floats (numpy's per-call
         cost on 3-vectors is more than the arithmetic); the frames on Pinocchio."""
         self.clear()
+        q_now = q.tolist()
+        if self.far is not None:
+            q_far, gap = self.far
+            if sum(map(mul, self.levers, map(abs, map(sub, q_now, q_far)))) < gap:
+                return None
         model, data, frame = self.robot.model, self.robot.data, self.robot.tool_id
         pin.forwardKinematics(model, data, q, v)
         tool = pin.updateFramePlacement(model, data, frame)
@@ -327,6 +339,9 @@ class PulleyContact:
         along, (rx, ry, rz), dist = pulley_offset((cx, cy, cz), self._centre, self._axis)
         overlap = self.half_width + self.half_height - abs(along)
         delta = self.reach - dist
+        # the centre's distance from the region where it touches (1-Lipschitz in its position)
+        gap = max(-delta, -overlap) - self.GAP_MARGIN
+        self.far = (q_now, gap) if gap > 0.0 else None
         if delta <= 0.0 or overlap <= 0.0 or dist < 1e-9:
             return None
         nx, ny, nz = rx / dist, ry / dist, rz / dist  # from the pulley axis out to the workpiece

@@ -180,6 +180,13 @@ class Robot:
             self._blocks[key] = np.ix_(e, e)
         return self._blocks[key]
 
+    def levers(self, body: int, reach: float) -> list[float]:
+        """Per joint (m/rad): the farthest a point of `body` (a joint index) within `reach` of
+        that joint's origin can move per radian of the joint, whatever the configuration: the
+        chain's length from the joint out to the body, plus reach; 0 beyond the body."""
+        length = [float(np.linalg.norm(placement.translation)) for placement in self.model.jointPlacements]
+        return [sum(length[j + 1 : body + 1]) + reach if j <= body else 0.0 for j in range(1, self.n + 1)]
+
     def energy(self, q: np.ndarray, qd: np.ndarray) -> float:
         """Total mechanical energy: 1/2 qd^T M qd (rotors included) + potential."""
         qd = np.asarray(qd, float)

@@ -154,17 +154,12 @@ class Scene:
         """Per pair and joint: how far the pair can close per radian of that joint (m/rad).
         Joints below the lower body move both rigidly; joint j moves the upper body's points
         at most (chain length from joint j to its body + its reach) per radian."""
-        model = self.model
-        link_length = [float(np.linalg.norm(model.jointPlacements[j].translation)) for j in range(model.njoints)]
-        n = self.robot.n
-        out = np.zeros((len(pairs), n))
+        out = np.zeros((len(pairs), self.robot.n))
         for row, (a, b) in enumerate(pairs):
             if self.body[a] > self.body[b]:
                 a, b = b, a
             low, high = self.body[a], self.body[b]
-            for j in range(low + 1, high + 1):
-                chain = sum(link_length[j + 1 : high + 1])
-                out[row, j - 1] = chain + self.reach[b]
+            out[row, low:high] = self.robot.levers(high, self.reach[b])[low:high]
         return out
 
     # -- queries ---------------------------------------------------------------------
