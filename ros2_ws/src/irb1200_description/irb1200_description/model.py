@@ -60,7 +60,7 @@ class Robot:
         self._body6 = self.model.inertias[PAYLOAD_JOINT].copy()
         self.payload_mass = 0.0
         self._lower = np.tri(self.n, dtype=bool, k=-1)
-        self._blocks: dict[tuple[int, ...], tuple] = {}
+        self._driven_joints: dict[tuple, list[int]] = {}
 
     # -- payload -------------------------------------------------------------------
     def payload_inertia(self, mass: float, com_in_tool=None, inertia_per_kg=None) -> pin.Inertia:
@@ -161,24 +161,34 @@ class Robot:
         solved (LDL^T) on Python floats: numpy's per-call cost is more than a 3x3 solve."""
         q = np.asarray(q, float)
         qd = np.asarray(qd, float)
-        e = [j for j, driven in enumerate(effort) if driven]
+        e = self._driven(effort)
         if len(e) == self.n:  # every joint torque-driven: plain forward dynamics
             tau = np.array(tau, dtype=float)
             return self.accel(q, qd, tau, fext), tau
-        qdd = np.array(qdd_prescribed, dtype=float)
+        model, data = self.model, self.data
+        qdd = [float(x) for x in qdd_prescribed]
+        if len(qdd) != self.n:
+            raise ValueError(f"qdd_prescribed has {len(qdd)} values for {self.n} joints")
         if e:
-            qdd[e] = 0.0
-            h = self.rne(q, qd, qdd, fext).tolist()
-            block = pin.crba(self.model, self.data, q)[self._block(e)].tolist()  # crba fills the upper triangle
-            qdd[e] = solve_spd(block, [tau[j] - h[j] for j in e])
-        return qdd, self.rne(q, qd, qdd, fext)
+            for j in e:
+                qdd[j] = 0.0
+            args = (model, data, q, qd, np.array(qdd))
+            h = (pin.rnea(*args, fext) if fext is not None else pin.rnea(*args)).tolist()
+            M = pin.crba(model, data, q).tolist()  # crba fills the upper triangle
+            solution = solve_spd([[M[i][j] for j in e] for i in e], [tau[j] - h[j] for j in e])
+            for j, x in zip(e, solution, strict=True):
+                qdd[j] = x
+        qdd = np.array(qdd)
+        args = (model, data, q, qd, qdd)
+        return qdd, (pin.rnea(*args, fext) if fext is not None else pin.rnea(*args)).copy()
 
-    def _block(self, e: list[int]):
-        """The index of M's block on the joints e (cached: a law drives the same joints every tick)."""
-        key = tuple(e)
-        if key not in self._blocks:
-            self._blocks[key] = np.ix_(e, e)
-        return self._blocks[key]
+    def _driven(self, effort) -> list[int]:
+        """The torque-driven joints of an effort pattern (cached: a law drives the same joints every tick)."""
+        key = tuple(effort)  # numpy's booleans hash and compare as Python's
+        e = self._driven_joints.get(key)
+        if e is None:
+            e = self._driven_joints[key] = [j for j, driven in enumerate(key) if driven]
+        return e
 
     def levers(self, body: int, reach: float) -> list[float]:
         """Per joint (m/rad): the farthest a point of `body` (a joint index) within `reach` of
