@@ -144,11 +144,10 @@ class Plant:
         if len(interface) != n or len(value) != n or not all(map(math.isfinite, value)):
             raise CommandError("command must hold one finite value per joint")
         effort, kin = self._pattern(interface)
-        report = StepReport()
         q0, v0 = self.q.tolist(), self.v.tolist()
         v_max, tau_max = self._v_max, self._tau_max
         # kinematic joints: the velocity they will have over this tick
-        v_kin, tau_cmd, over, sat = [0.0] * n, [0.0] * n, [], []
+        v_kin, tau_cmd, over, sat, limited = [0.0] * n, [0.0] * n, [], [], []
         for j, kind in enumerate(interface):
             x = value[j]
             if kind == EFFORT:
@@ -163,28 +162,29 @@ class Plant:
                 over.append(j)
             v_kin[j] = vk
         if over:
-            report.limited.append(_limit("speed", over))
+            limited.append(_limit("speed", over))
         if sat:
-            report.limited.append(_limit("torque", sat))
+            limited.append(_limit("torque", sat))
         h = dt / self.substeps
         # kinematic joints move at v_kin through the tick (so a position command is met
         # exactly); the dynamic joints feel the tick-average acceleration of that change
         qdd_kin = [0.0 if e else (vk - v) / dt for e, vk, v in zip(effort, v_kin, v0, strict=True)]
-        v_kin_kin = [v_kin[j] for j in kin]
-        q, v = self.q.copy(), self.v.copy()
+        qs, vs = q0, v0
+        q, v = self.q, self.v  # the state as Pinocchio takes it
         tau_sum = None
         for substep in range(self.substeps):
+            if substep:
+                q, v = np.array(qs), np.array(vs)
             fresh = substep > 0 or self.sensed is None or self.sensed[:2] != (self.tick, self.holding)
             fext = self.contact_force(q, v) if fresh else self.sensed[2]
             qdd, tau_act = self.robot.accel_prescribed(q, v, tau_cmd, qdd_kin, effort, fext)
             tau_sum = tau_act if tau_sum is None else tau_sum + tau_act
-            v += qdd * h
-            if kin:
-                v[kin] = v_kin_kin
-            q += v * h
+            vs = [x + a * h for x, a in zip(vs, qdd.tolist(), strict=True)]
+            for j in kin:
+                vs[j] = v_kin[j]
+            qs = [x + y * h for x, y in zip(qs, vs, strict=True)]
         self.tau = tau_sum / self.substeps if self.substeps > 1 else tau_sum
         # speed and joint limits on the dynamic joints
-        qs, vs = q.tolist(), v.tolist()
         fast, out = [], []
         q_min, q_max = self._q_min, self._q_max
         for j in range(n):
@@ -196,17 +196,13 @@ class Plant:
                 vs[j] = 0.0
                 out.append(j)
         if fast:
-            report.limited.append(_limit("speed", fast))
+            limited.append(_limit("speed", fast))
         if out:
-            report.limited.append(_limit("position", out))
-            q[:] = qs
-        if fast or out:
-            v[:] = vs
-        if self.guard is not None:
-            report.collision = self.guard.step(q0, qs)
-        self.q, self.v = q, v
+            limited.append(_limit("position", out))
+        collision = self.guard.step(q0, qs) if self.guard is not None else None
+        self.q, self.v = np.array(qs), np.array(vs)
         self.tick += 1
-        return report
+        return StepReport(limited, collision)
 
     def _pattern(self, interface: list[int]) -> tuple[list[bool], list[int]]:
         """Per joint whether it is torque-driven, and the kinematic joints, of an interface
