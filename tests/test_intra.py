@@ -134,6 +134,29 @@ def test_a_bus_without_an_executor_turn_refuses_to_queue():
         bus.wake()
 
 
+def test_a_bus_inbox_keeps_every_message_in_order_until_taken_and_wakes_nothing(graph):
+    """Off the chain in one process, a node reads a stream from a BusInbox: each publication is
+    appended to it, none is dispatched (the executor is not woken), the inbox counts as a
+    reader (the plant's start gate waits for it) and leaves the topic when destroyed."""
+    bus, node, executor = graph
+    plant, owner = node("plant"), node("owner")
+    pub = bus.create_publisher(plant, JointState, JOINT_STATES, STATE_QOS)
+    inbox = bus.create_inbox(owner, JointState, JOINT_STATES, STATE_QOS)
+    assert bus.count_subscribers(owner, JOINT_STATES) == 1 and pub.get_subscription_count() == 1
+    for k in range(300):
+        pub.publish(state(k))
+    assert not bus.queue and not bus.woken
+    assert [tick_of(data) for data in inbox.take()] == list(range(300))
+    assert inbox.take() == []
+    pub.publish(state(300))
+    assert [tick_of(data) for data in inbox.take()] == [300]
+    inbox.destroy()
+    pub.publish(state(301))
+    assert inbox.take() == [] and bus.count_subscribers(owner, JOINT_STATES) == 0
+    with pytest.raises(ValueError, match="not on the bus"):
+        bus.create_inbox(owner, String, TASK_STATUS, STATE_QOS)
+
+
 def test_an_inbox_keeps_every_message_in_order_as_cdr_until_taken(graph):
     """Off the chain, a node reads a 1 kHz stream from an Inbox: nothing is dispatched per
     message (its hidden reader is spun by no executor), and a take hands over everything

@@ -235,14 +235,16 @@ def declare(node, name: str, default, description: str):
 
 def stream_inputs(node, intra_process, period: float, poll, streams) -> tuple[Inbox, ...] | None:
     """The 1 kHz `streams` ((msg_type, topic, callback), STATE_QOS) of a node off the lockstep
-    chain. Run alone with period > 0: inboxes, returned, that `poll` takes every `period` wall
-    seconds (and the node destroys with itself). Else, and on a graph's bus in one process:
-    message by message to each callback, and None."""
+    chain. With period > 0: inboxes, returned, that `poll` takes every `period` wall seconds
+    (and the node destroys with itself): DDS's (Inbox) when the node runs alone, the bus's
+    (BusInbox) when it shares a graph's process. Else message by message to each callback,
+    and None."""
     from irb1200_control.nodes.intra import DDS
 
-    if intra_process is None and period > 0.0:
+    if period > 0.0:
         wall_timer(node, period, poll)
-        return tuple(Inbox(node, msg_type, topic, STATE_QOS) for msg_type, topic, _ in streams)
+        make = Inbox if intra_process is None else intra_process.create_inbox
+        return tuple(make(node, msg_type, topic, STATE_QOS) for msg_type, topic, _ in streams)
     for msg_type, topic, callback in streams:
         (intra_process or DDS).create_subscription(node, msg_type, topic, callback, STATE_QOS)
     return None

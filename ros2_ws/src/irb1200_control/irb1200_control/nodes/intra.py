@@ -8,7 +8,10 @@ as they are, in publication order, dispatched from one timer on the shared execu
 also published through DDS whenever a reader outside the bus is matched (`ros2 topic echo`,
 another process's recorder), so the topics look the same from outside. Only topics whose one
 publisher is in the process belong here: an external publisher on them would not be heard by
-the bus readers. Bytes are immutable, so a reader may keep what it was handed.
+the bus readers. Bytes are immutable, so a reader may keep what it was handed. A node off
+the lockstep chain reads a stream from a BusInbox instead (`create_inbox`): the publisher
+appends each message to it and nothing is dispatched, as its DDS inbox (nodes/common.py Inbox)
+does for it in a process of its own.
 
 The nodes' sim-time clocks follow the bus's /clock too (`share_clock`): every rclpy node on
 sim time has a TimeSource with a /clock reader of its own, and each /clock taken through DDS
@@ -67,6 +70,7 @@ class IntraPublisher:
         self.publisher = node.create_publisher(msg_type, topic, qos,
                                                event_callbacks=PublisherEventCallbacks(matched=self.on_matched))
         self.readers = bus.readers.setdefault(topic, [])
+        self.inboxes = bus.inboxes.setdefault(topic, [])
 
     def on_matched(self, info) -> None:
         self.outside_readers = info.current_count
@@ -76,6 +80,8 @@ class IntraPublisher:
             raise TypeError(f"the bus carries CDR bytes, not {type(msg).__name__}")
         if self.outside_readers:
             self.publisher.publish(msg)
+        for messages in self.inboxes:
+            messages.append(msg)
         if self.readers:
             queue = self.bus.queue
             for reader in self.readers:
@@ -85,12 +91,33 @@ class IntraPublisher:
     def get_subscription_count(self) -> int:
         """Readers outside the bus (asked of DDS now) and on it."""
         self.outside_readers = self.publisher.get_subscription_count()
-        return self.outside_readers + len(self.readers)
+        return self.outside_readers + len(self.readers) + len(self.inboxes)
+
+
+class BusInbox:
+    """A bus stream that a node off the lockstep chain takes in batches, as common.Inbox takes
+    it from DDS: every publication is appended here, and `take` hands over all of them."""
+
+    def __init__(self, bus: IntraProcess, topic: str):
+        self.messages: list[bytes] = []
+        self.boxes = bus.inboxes.setdefault(topic, [])
+        self.boxes.append(self.messages)
+
+    def take(self) -> list[bytes]:
+        """Every message published since the last take, oldest first."""
+        taken = self.messages[:]
+        self.messages.clear()
+        return taken
+
+    def destroy(self) -> None:
+        if self.messages in self.boxes:
+            self.boxes.remove(self.messages)
 
 
 class IntraProcess:
     def __init__(self):
         self.readers: dict[str, list[Callable]] = {}
+        self.inboxes: dict[str, list[list[bytes]]] = {}  # per topic, the message lists of its BusInboxes
         self.queue: deque[tuple[Callable, object]] = deque()
         self.timer = None
         self.woken = False
@@ -113,8 +140,14 @@ class IntraProcess:
         self.readers.setdefault(topic, []).append(callback)
         return None
 
+    def create_inbox(self, node, msg_type, topic: str, qos) -> BusInbox:
+        """A BusInbox on a bus topic (the arguments as common.Inbox's)."""
+        if topic not in STREAMS:
+            raise ValueError(f"{topic} is not on the bus")
+        return BusInbox(self, topic)
+
     def count_subscribers(self, node, topic: str) -> int:
-        return node.count_subscribers(topic) + len(self.readers.get(topic, ()))
+        return node.count_subscribers(topic) + len(self.readers.get(topic, ())) + len(self.inboxes.get(topic, ()))
 
     @staticmethod
     def carries(topic: str) -> bool:

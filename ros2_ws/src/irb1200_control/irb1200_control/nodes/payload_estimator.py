@@ -73,7 +73,7 @@ class PayloadEstimatorNode(Node):
         self.samples = declare(self, "samples", 0, "samples used in the regression (0: every tick)")
         self.batch_period = declare(
             self, "batch_period", 0.01,
-            "s between takes of the 1 kHz input when run alone (0: each message as it comes)",
+            "s between takes of the 1 kHz input (0: each message as it comes)",
         )
         load_window = declare(self, "load_window", 101, "load identification: tracking-error smoothing window")
         row_window = declare(self, "load_row_window", 401, "load identification: the rows' low-pass window")

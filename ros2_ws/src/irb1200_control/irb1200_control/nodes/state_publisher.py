@@ -70,7 +70,7 @@ class StatePublisher(Node):
         description = declare(self, "robot_description", "", "URDF to publish and follow (empty: irb1200.urdf)")
         frequency = declare(self, "publish_frequency", 50.0, "Hz of sim time of the /tf grid")
         self.batch_period = declare(
-            self, "batch_period", 0.02, "s between takes of /joint_states when run alone (0: each message as it comes)"
+            self, "batch_period", 0.02, "s between takes of /joint_states (0: each message as it comes)"
         )
         if not 0.0 < frequency <= rate:
             raise ValueError(f"publish_frequency must be in (0, {rate:g}] Hz, got {frequency}")

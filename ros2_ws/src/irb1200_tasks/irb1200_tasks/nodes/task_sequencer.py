@@ -11,8 +11,8 @@ its reference to rest `abort_stop_time` after that stamp under the law already r
 encoder went silent, or a command was refused) fails the running task and stops the
 controller's segment the same way, so a restarted node resumes by holding, never mid-segment.
 A callback that raises fails the running task; the node stays up.
-Run as its own process it takes /joint_states off the lockstep chain, in batches
-(`batch_period`) and whenever a goal or the plant's status comes, and reads the latest state
+Off the lockstep chain, it takes /joint_states in batches (`batch_period`; from the bus
+when it shares a graph's process) and whenever a goal or the plant's status comes, and reads the latest state
 of each batch only (an abort is stamped with its tick).
 """
 
@@ -108,7 +108,7 @@ class TaskSequencer(Node):
         # off the lockstep chain: /joint_states taken in batches, and whenever a goal or the
         # plant's status comes (an abort is stamped with the latest tick taken)
         self.batch_period = declare(
-            self, "batch_period", 0.01, "s between takes of /joint_states when run alone (0: each message as it comes)"
+            self, "batch_period", 0.01, "s between takes of /joint_states (0: each message as it comes)"
         )
         self.robot = Robot(p)
         self.planner = Planner(self.robot)
