@@ -778,7 +778,12 @@ class LogClock:
     def log_time(self, channel: int, received_ns: int, stamped_cdr: bytes | None = None) -> int:
         """A message's log time on `channel`; stamped_cdr: the message, if it opens with a stamp."""
         own = leading_stamp_ns(stamped_cdr) if stamped_cdr is not None and self.sim_time else 0
-        t = max(own or self.stamp(received_ns), self._last.get(channel, 0))
+        return self.at(channel, own or self.stamp(received_ns))
+
+    def at(self, channel: int, time_ns: int) -> int:
+        """The log time on `channel` of a message logged at time_ns (a stamp known to be one,
+        zero included): the same unless that would go backwards."""
+        t = max(time_ns, self._last.get(channel, 0))
         self._last[channel] = t
         return t
 

@@ -116,6 +116,7 @@ class StatePublisher(Node):
     def on_plant_status(self, msg: DiagnosticStatus) -> None:
         if not msg.message.startswith(("paused", "braking")):
             return
+        self.poll()  # the states the plant published before it, up to the one it stopped at
         self.stopped = int(next((kv.value for kv in msg.values if kv.key == "tick"), -1))
         if self.latest is not None and cdr_tick(self.latest, self.dt_ns) == self.stopped:
             self.publish(self.latest)

@@ -10,7 +10,10 @@ up to the last closed chunk.
 
 In a graph sharing one process and one executor (`irb1200 mission --inprocess`), the 1 kHz
 streams of the intra-process bus (irb1200_control/nodes/intra.py) come as the CDR bytes their
-publishers wrote, the bytes a DDS writer sends, without a DDS delivery per message, and a
+publishers wrote, the bytes a DDS writer sends, without a DDS delivery per message: those
+that open with their stamp, on sim time, wait in bus inboxes for the batch (their log time
+is that stamp); /clock and the rest come one by one, in the order of arrival, since a
+message without a stamp is logged at the sim time of the /clock before it. A
 child process writes the bag (bag.BagWriterProcess), off the graph's core; should the graph's
 process be killed, the child closes the bag with what it was sent.
 """
@@ -25,8 +28,9 @@ import time
 from dataclasses import dataclass, field
 
 import rclpy
+from irb1200_control.cdr import leading_stamp_ns
 from irb1200_control.nodes.common import init_ros, wall_timer
-from irb1200_control.nodes.intra import IntraProcess
+from irb1200_control.nodes.intra import BusInbox, IntraProcess
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.exceptions import NameValidationException, ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -61,14 +65,15 @@ class Recording:
     channel_id: int | None  # None: /clock taken only to know the sim time
     stamped: bool  # the message opens with its stamp: that is its log time on sim time
     taken: list = field(default_factory=list)  # (recording, CDR bytes, message info)
+    inbox: BusInbox | None = None  # a bus stream taken in batches
 
 
 class BagRecorder(Node):
     def __init__(self, intra_process: IntraProcess | None = None, writer_cpus: set[int] | None = None,
                  **node_options):
-        """intra_process: the bus of the graph whose executor this node shares; everything
-        then comes to callbacks one message at a time, a timer writes the batches, and a child
-        process (bag.BagWriterProcess, on `writer_cpus`) does the writing."""
+        """intra_process: the bus of the graph whose executor this node shares; a timer then
+        writes the batches of the bus inboxes and of what came to callbacks one message at a
+        time, and a child process (bag.BagWriterProcess, on `writer_cpus`) does the writing."""
         super().__init__("bag_recorder", **node_options)
         self.bus = intra_process
         output = self.declare_parameter("output", "", ParameterDescriptor(
@@ -128,6 +133,11 @@ class BagRecorder(Node):
         if self.bus is None:
             subscription = self.create_subscription(msg_type, topic, functools.partial(self.on_message, topic), qos,
                                                     raw=True)
+        elif self.bus.carries(topic) and stamped and topic != CLOCK_TOPIC and self.log_clock.sim_time:
+            self.recordings[topic] = Recording(topic, None, channel_id, stamped,
+                                               inbox=self.bus.create_inbox(self, msg_type, topic, qos))
+            self.get_logger().info(f"subscribed to {topic} (the bus)")
+            return
         elif self.bus.carries(topic):
             subscription = self.bus.create_subscription(self, msg_type, topic, functools.partial(self.on_event, topic),
                                                         qos)
@@ -150,10 +160,17 @@ class BagRecorder(Node):
 
     def write_taken(self) -> None:
         """Write everything received so far in reception order: on a shared executor what the
-        callbacks were handed, else everything queued on every subscription, taken now."""
+        callbacks were handed and the bus inboxes hold, else everything queued on every
+        subscription, taken now."""
         for recording, data, received_ns in self.arrived:
             self.write(recording, data, received_ns)
         self.arrived.clear()
+        for recording in self.recordings.values() if self.bus is not None else ():
+            if recording.inbox is not None:
+                # the graph's own publishers stamp them (tick 0's stamp is 0, not "none")
+                channel = recording.channel_id
+                for data in recording.inbox.take():
+                    self.bag.write(channel, self.log_clock.at(channel, leading_stamp_ns(data)), data, 0, 0)
         for recording in self.recordings.values() if self.bus is None else ():
             handle = recording.subscription.handle
             with handle:
@@ -178,6 +195,12 @@ class BagRecorder(Node):
     def on_discovery_timer(self) -> None:
         self.discover()
         self.bag.maybe_flush()
+
+    def destroy_node(self) -> None:
+        for recording in self.recordings.values():
+            if recording.inbox is not None:
+                recording.inbox.destroy()
+        super().destroy_node()
 
     def close(self) -> None:
         self.write_taken()
