@@ -229,6 +229,8 @@ def test_log_times_are_header_stamps_on_sim_time_and_never_go_back_per_channel()
     assert sim.log_time(1, 557) == 1_000_000_000  # no stamp of its own: the last /clock
     assert sim.log_time(0, 558, state(0)) == 1_004_000_000  # unstamped (0): the clock, but never back
     assert sim.log_time(2, 559, state(0)) == 1_000_000_000
+    assert sim.at(3, 0) == 0  # a stamp known to be one (a bus stream's): zero is tick 0
+    assert sim.at(3, 2_000_000) == 2_000_000 and sim.at(3, 1_000_000) == 2_000_000
     wall = bagcore.LogClock(False, lambda: 5)
     assert wall.log_time(0, 1234, state(1_004_000_000)) == 1234  # on wall time: reception time
 
