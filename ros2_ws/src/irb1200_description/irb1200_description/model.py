@@ -135,9 +135,12 @@ class Robot:
 
     def rne(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, fext=None) -> np.ndarray:
         """Inverse dynamics: tau = M qdd + C qd + g - J^T f_ext."""
-        args = (self.model, self.data, np.asarray(q, float), np.asarray(qd, float), np.asarray(qdd, float))
-        tau = pin.rnea(*args, fext) if fext is not None else pin.rnea(*args)
-        return tau.copy()
+        return self._rnea(np.asarray(q, float), np.asarray(qd, float), np.asarray(qdd, float), fext).copy()
+
+    def _rnea(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, fext) -> np.ndarray:
+        """pin.rnea on float arrays, with the external forces if any (its result is the data's tau)."""
+        args = (self.model, self.data, q, qd, qdd)
+        return pin.rnea(*args, fext) if fext is not None else pin.rnea(*args)
 
     def accel(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, fext=None) -> np.ndarray:
         """Forward dynamics (ABA): joint accelerations for the applied torques."""
@@ -165,22 +168,19 @@ class Robot:
         if len(e) == self.n:  # every joint torque-driven: plain forward dynamics
             tau = np.array(tau, dtype=float)
             return self.accel(q, qd, tau, fext), tau
-        model, data = self.model, self.data
         qdd = [float(x) for x in qdd_prescribed]
         if len(qdd) != self.n:
             raise ValueError(f"qdd_prescribed has {len(qdd)} values for {self.n} joints")
         if e:
             for j in e:
                 qdd[j] = 0.0
-            args = (model, data, q, qd, np.array(qdd))
-            h = (pin.rnea(*args, fext) if fext is not None else pin.rnea(*args)).tolist()
-            M = pin.crba(model, data, q).tolist()  # crba fills the upper triangle
+            h = self._rnea(q, qd, np.array(qdd), fext).tolist()
+            M = pin.crba(self.model, self.data, q).tolist()  # crba fills the upper triangle
             solution = solve_spd([[M[i][j] for j in e] for i in e], [tau[j] - h[j] for j in e])
             for j, x in zip(e, solution, strict=True):
                 qdd[j] = x
         qdd = np.array(qdd)
-        args = (model, data, q, qd, qdd)
-        return qdd, (pin.rnea(*args, fext) if fext is not None else pin.rnea(*args)).copy()
+        return qdd, self._rnea(q, qd, qdd, fext).copy()
 
     def _driven(self, effort) -> list[int]:
         """The torque-driven joints of an effort pattern (cached: a law drives the same joints every tick)."""
