@@ -233,7 +233,7 @@ def declare(node, name: str, default, description: str):
     return node.declare_parameter(name, default, ParameterDescriptor(description=description)).value
 
 
-def stream_inputs(node, intra_process, period: float, poll, streams) -> tuple[Inbox, ...] | None:
+def stream_inputs(node, intra_process, period: float, poll, streams) -> tuple | None:
     """The 1 kHz `streams` ((msg_type, topic, callback), STATE_QOS) of a node off the lockstep
     chain. With period > 0: inboxes, returned, that `poll` takes every `period` wall seconds
     (and the node destroys with itself): DDS's (Inbox) when the node runs alone, the bus's

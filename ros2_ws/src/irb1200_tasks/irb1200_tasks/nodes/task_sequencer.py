@@ -12,8 +12,8 @@ encoder went silent, or a command was refused) fails the running task and stops 
 controller's segment the same way, so a restarted node resumes by holding, never mid-segment.
 A callback that raises fails the running task; the node stays up.
 Off the lockstep chain, it takes /joint_states in batches (`batch_period`; from the bus
-when it shares a graph's process) and whenever a goal or the plant's status comes, and reads the latest state
-of each batch only (an abort is stamped with its tick).
+when it shares a graph's process) and whenever a goal or the plant's status comes, and
+reads the latest state of each batch only (an abort is stamped with its tick).
 """
 
 from __future__ import annotations
