@@ -1,12 +1,12 @@
 # One-command set-up: every target bootstraps .venv from requirements.txt, builds tf2_msgs
-# (missing from the pip wheels) into it, installs the three ament_python packages into it
+# (missing from the pip wheels) into it, installs the ament_python packages into it
 # (console scripts in .venv/bin) and colcon-builds ros2_ws (executables in
 # ros2_ws/install/<pkg>/lib/<pkg>/). Re-runs skip what is current.
 SHELL := /bin/bash
 PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
-PKGS := irb1200_description irb1200_control irb1200_tasks
+PKGS := irb1200_description irb1200_control irb1200_tasks irb1200_bag irb1200_report irb1200_bringup
 MSGS := $(wildcard ros2_ws/src/tf2_msgs/msg/*.msg) ros2_ws/src/tf2_msgs/CMakeLists.txt ros2_ws/src/tf2_msgs/package.xml
 SRC := $(shell find ros2_ws/src -path ros2_ws/src/tf2_msgs -prune -o -type f \( -name '*.py' -o -name '*.yaml' -o -name '*.xml' -o -name '*.urdf' -o -name 'setup.cfg' -o -path '*/resource/*' \) -print 2>/dev/null)
 PYTEST_ARGS ?=

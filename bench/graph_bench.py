@@ -21,12 +21,13 @@ import tempfile
 import time
 from pathlib import Path
 
+from irb1200_bringup.registry import graph
+
 sys.path.insert(0, str(Path(__file__).parent))
 import bare_chain  # noqa: E402
 
 BIN = Path(sys.executable).parent
-CHAIN = ("plant_simulator", "encoder_quantizer", "joint_controller")
-NODES = CHAIN + ("payload_estimator", "task_sequencer", "bag_recorder")
+NODES = {node.name for node in graph()}  # the processes whose CPU a separate mission reports
 
 
 def env(domain: int) -> dict:

@@ -2,7 +2,7 @@
 controller's model carries: the truth, the full identified load, the mass only (on the grip's
 nominal COM and shape), and nothing. No ROS: the cores' closed loop (plant + 0.1 deg encoders +
 controller), from the laser pose, the stroke out (joint 6 turning a full turn) for each load:
-the DESIGN's cylinder and the parameter file's example loads. The identified load comes from
+the design's cylinder and the parameter file's example loads. The identified load comes from
 the identification motion run first on the same plant (LoadIdentifier, as in the tests).
 
 Prints a table (RMS tracking error per joint, degrees) and one JSON line.

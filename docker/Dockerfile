@@ -20,4 +20,4 @@ RUN . /opt/ros/jazzy/setup.sh && cd /ws/ros2_ws \
 RUN printf '%s\n' '. /opt/ros/jazzy/setup.sh' '. /ws/ros2_ws/install/setup.sh' \
     'export AMENT_PREFIX_PATH=$AMENT_PREFIX_PATH:/ws/.venv' 'export PATH=/ws/.venv/bin:$PATH' > /ws/env.sh
 ENTRYPOINT ["/bin/bash", "-c", ". /ws/env.sh && exec \"$@\"", "--"]
-CMD ["ros2", "run", "irb1200_tasks", "irb1200", "mission"]
+CMD ["ros2", "run", "irb1200_bringup", "irb1200", "mission"]

@@ -15,7 +15,7 @@ import pytest
 from irb1200_description import params as params_mod
 
 DT = 1.0 / float(params_mod.load().tasks["rate"])  # the lockstep tick, s
-STEP = math.radians(0.1)  # encoder_quantizer's default resolution_deg (DESIGN §5)
+STEP = math.radians(0.1)  # encoder_quantizer's default resolution_deg (docs/design.md §5)
 
 # Domains 0-99 are the graph tests'; 100-149 are test_bag.py's; 150-232 for the rest. A session
 # takes them in turn from a start of its own, so a domain comes back only after 100 others (a
@@ -142,11 +142,11 @@ class DrivenPlant(Spinning):
             stamp_tick,
         )
         from irb1200_control.nodes.plant_simulator import PlantSimulator
-        from rclpy.experimental import EventsExecutor
+        from irb1200_control.nodes.rclpy_internals import events_executor
         from rclpy.parameter import Parameter
         from sensor_msgs.msg import JointState
 
-        self.executor = EventsExecutor(context=context)
+        self.executor = events_executor(context=context)
         overrides = {"start_grace": 0.0, **parameters}
         self.plant = PlantSimulator(context=context,
                                     parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
@@ -185,7 +185,7 @@ def driven_plant(ros_context):
 def start_node(path, env: dict, params: dict | None = None, log: Path | None = None) -> subprocess.Popen:
     """A node executable as its own process, its parameters as --ros-args (as `irb1200 mission`
     passes them), its output piped (text) or written to a log file."""
-    from irb1200_tasks.mission import ros_args
+    from irb1200_bringup.mission import ros_args
 
     args = [str(path), *(ros_args(params) if params else [])]
     if log is None:

@@ -1,6 +1,6 @@
-"""Bag recorder and player (DESIGN.md §7): rosbag2-compatible MCAP bags, crash safety, replay.
+"""Bag recorder and player (docs/design.md §7): rosbag2-compatible MCAP bags, crash safety, replay.
 
-The core (irb1200_tasks.bag) is tested on its own; the nodes run as separate processes (their
+The core (irb1200_bag.bag) is tested on its own; the nodes run as separate processes (their
 console scripts) next to a separate publisher process (tests/bag_publisher.py, every message
 numbered per topic), all on this test process's own ROS_DOMAIN_ID (100-149). The bags are
 read back with three independent readers: rosbags (Jazzy typestore), mcap (CRCs validated)
@@ -27,7 +27,7 @@ import rclpy
 import yaml
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import WrenchStamped
-from irb1200_tasks import bag as bagcore
+from irb1200_bag import bag as bagcore
 from mcap.reader import NonSeekingReader, make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rclpy.context import Context
@@ -217,7 +217,7 @@ def test_log_clock_is_reception_time_or_last_sim_clock():
 
 
 def test_log_times_are_header_stamps_on_sim_time_and_never_go_back_per_channel():
-    """DESIGN §7: a message's own stamp where it opens with one; else the node clock (the last
+    """docs/design.md §7: a message's own stamp where it opens with one; else the node clock (the last
     /clock) at reception; per channel never backwards."""
     def state(ns: int) -> bytes:
         return serialize_message(WrenchStamped(header=Header(stamp=Time(sec=ns // 10**9, nanosec=ns % 10**9))))

@@ -12,13 +12,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import EXAMPLE_LOADS, MISSIONS
+from irb1200_bag import bag as bag_mod
 from irb1200_description import params as params_mod
 from irb1200_description.kinematics import Kinematics
 from irb1200_description.load import Load
-from irb1200_tasks import bag as bag_mod
-from irb1200_tasks.report import load_run as read_run
-from irb1200_tasks.report import metrics as run_metrics
-from irb1200_tasks.report import tracking
+from irb1200_report.metrics import metrics as run_metrics
+from irb1200_report.metrics import tracking
+from irb1200_report.run import load_run as read_run
 
 pytestmark = pytest.mark.ros
 IRB1200 = str(Path(sys.executable).parent / "irb1200")
@@ -116,7 +116,7 @@ def test_runs_are_bit_identical(missions):
 
 @pytest.mark.parametrize("name", ["torque", "torque_inprocess"])
 def test_log_times_are_header_stamps_and_clock_follows_every_tenth_tick(missions, name):
-    """DESIGN §5/§7: the bag's log time of a stamped message is its stamp; /clock comes every
+    """docs/design.md §5/§7: the bag's log time of a stamped message is its stamp; /clock comes every
     clock_period (10) ticks and on the ticks where the plant pauses, never for a tick twice."""
     from irb1200_control.cdr import leading_stamp_ns
 
@@ -340,7 +340,7 @@ def test_plant_integrates_only_the_command_for_its_tick(ros_context):
     import rclpy
     from irb1200_control.nodes.common import JOINT_COMMANDS, JOINT_STATES, STATE_QOS, stamp_tick, tick_stamp
     from irb1200_control.nodes.plant_simulator import PlantSimulator
-    from rclpy.experimental import EventsExecutor
+    from irb1200_control.nodes.rclpy_internals import events_executor
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Header
 
@@ -376,7 +376,7 @@ def test_plant_integrates_only_the_command_for_its_tick(ros_context):
             pub.publish(JointState(header=header(tick), name=names, position=target(tick)))
 
     ctrl.create_timer(0.002, answer)
-    ex = EventsExecutor(context=ros_context)
+    ex = events_executor(context=ros_context)
     ex.add_node(plant)
     ex.add_node(ctrl)
     deadline = time.monotonic() + 20

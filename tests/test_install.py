@@ -3,32 +3,38 @@
 from __future__ import annotations
 
 import os
-import re
 import signal
 import subprocess
 import sys
 import time
+from importlib.metadata import distribution
 from pathlib import Path
 
 import pytest
 import rclpy
 from conftest import start_node
+from irb1200_bringup.registry import NODES
 
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / "ros2_ws" / "src"
 INSTALL = ROOT / "ros2_ws" / "install"
 BIN = Path(sys.executable).parent
-PACKAGES = ("irb1200_description", "irb1200_control", "irb1200_tasks")
+PACKAGES = ("irb1200_description", "irb1200_control", "irb1200_tasks", "irb1200_bag", "irb1200_report",
+            "irb1200_bringup")
 # executables that are not ROS nodes answer --help and exit
 COMMANDS = {"irb1200", "irb1200_urdf"}
 
 
 def console_scripts() -> list[tuple[str, str]]:
-    out = []
-    for pkg in PACKAGES:
-        text = (SRC / pkg / "setup.py").read_text()
-        out += [(pkg, name) for name in re.findall(r'"\s*([A-Za-z0-9_]+)\s*=\s*[\w.]+:\w+\s*"', text)]
-    return out
+    """(package, executable) of every console script the installed packages declare."""
+    return [(pkg, ep.name) for pkg in PACKAGES for ep in distribution(pkg).entry_points.select(group="console_scripts")]
+
+
+def test_every_node_of_the_registry_is_an_executable_of_its_package():
+    for node in NODES:
+        found = distribution(node.package).entry_points.select(group="console_scripts", name=node.name)
+        assert [ep.value for ep in found] == [f"{node.module}:main"], f"ros2 run {node.package} {node.name}"
+    assert {exe for _, exe in console_scripts()} == {n.name for n in NODES} | COMMANDS | {"bag_player"}
 
 
 def test_package_manifests_are_ament_python():
@@ -59,8 +65,7 @@ def test_commands_run():
 
 def test_nodes_start_and_stop_cleanly(ros_env, ros_context):
     nodes = [(pkg, exe) for pkg, exe in console_scripts() if exe not in COMMANDS]
-    if not nodes:
-        pytest.skip("no node executables declared yet")
+    assert len(nodes) == len(NODES) + 1, nodes  # the registry's and bag_player
     procs = {}
     for pkg, exe in nodes:
         if exe == "bag_player":

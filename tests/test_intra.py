@@ -10,8 +10,8 @@ import rclpy
 from irb1200_control.cdr import joint_state_head, leading_stamp_ns, write_joint_state
 from irb1200_control.nodes.common import JOINT_COMMANDS, JOINT_STATES, STATE_QOS, TASK_STATUS
 from irb1200_control.nodes.intra import DELIVERIES_PER_TURN, IntraProcess
+from irb1200_control.nodes.rclpy_internals import events_executor
 from rclpy.clock import Clock, ClockType
-from rclpy.experimental import EventsExecutor
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
@@ -21,7 +21,7 @@ pytestmark = pytest.mark.ros
 @pytest.fixture
 def graph(ros_context):
     context = ros_context
-    executor = EventsExecutor(context=context)
+    executor = events_executor(context=context)
     bus = IntraProcess()
     nodes = []
 

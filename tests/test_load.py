@@ -32,7 +32,7 @@ def named_load(robot: Robot, name: str) -> Load:
 # -- load data ---------------------------------------------------------------------------
 def test_the_workpiece_is_the_cylinder_of_the_design(robot):
     load = robot.params.payload.load()
-    # DESIGN §3: 2 kg, h 0.12 m, d 0.06 m: m (3 r^2 + h^2) / 12 and m r^2 / 2
+    # docs/design.md §3: 2 kg, h 0.12 m, d 0.06 m: m (3 r^2 + h^2) / 12 and m r^2 / 2
     assert load.mass == 2.0
     assert np.allclose(load.principal_moments(), [0.0009, 0.00285, 0.00285], rtol=1e-12)
     assert load.checked() is load
@@ -256,7 +256,7 @@ def test_unusable_batches_are_refused_by_name(robot, identification, change, rea
     ],
 )
 def test_the_mission_refuses_a_load_no_body_has_before_anything_starts(tmp_path, capsys, flags, reason):
-    from irb1200_tasks.cli import main
+    from irb1200_bringup.cli import main
 
     bag = tmp_path / "bag"
     assert main(["mission", "--bag", str(bag), *flags]) == 2

@@ -44,7 +44,7 @@ def test_urdf_joints_frames_and_inertials(robot):
     for name in ("base_link", "link_1", "link_6", "tool0"):
         assert model.existFrame(name)
     p = robot.params.robot
-    # body i's COM and inertia, seen from DH frame i, are exactly DESIGN.md §2
+    # body i's COM and inertia, seen from DH frame i, are exactly docs/design.md §2
     for i in range(6):
         q = np.random.default_rng(i).uniform(-1, 1, 6)
         frames = robot.kin.fkine_all(q)
@@ -275,7 +275,7 @@ def test_mdot_minus_2c_is_skew(robot):
 
 def _closed_form_arm(p, q: np.ndarray, qd3: np.ndarray):
     """Report eq. 15-19 for joints 1-3 with the wrist locked at q[3:], written directly from
-    the DH table and DESIGN.md's COM convention (no Pinocchio): M = sum m J_v^T J_v + J_w^T R I R^T J_w,
+    the DH table and docs/design.md's COM convention (no Pinocchio): M = sum m J_v^T J_v + J_w^T R I R^T J_w,
     C from the Christoffel symbols (complex-step derivatives of M), g = dP/dq."""
 
     def frames(qq):

@@ -29,7 +29,7 @@ def turn_of(stroke) -> float:
 
 
 def test_laser_turn_is_minus_two_pi_at_the_natural_solution(planner, q_laser):
-    """DESIGN §4: at the natural IK of g_laser joint 6 is ~42.7 deg; +2 pi would end at
+    """docs/design.md §4: at the natural IK of g_laser joint 6 is ~42.7 deg; +2 pi would end at
     ~402.7 deg, past its 400 deg limit, so the stroke turns -2 pi and the return +2 pi."""
     assert math.degrees(q_laser[5]) == pytest.approx(42.7, abs=0.1)
     assert math.degrees(q_laser[5] + 2 * math.pi) > math.degrees(planner.r.q_max[5])

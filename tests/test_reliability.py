@@ -19,16 +19,20 @@ import pytest
 from conftest import Spinning, start_node
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from irb1200_tasks.goal import goal_label
-from irb1200_tasks.mission import executable
-from irb1200_tasks.tasks import COMMANDS, TASKS
+from irb1200_bringup.mission import executable
+from irb1200_bringup.registry import CLIENT, GraphNode, graph, start_gate
+from irb1200_control.nodes.common import JOINT_STATES, PLANT_STATUS, TASK_GOAL, TASK_STATUS, TRAJECTORY
+from irb1200_tasks.tasks import COMMANDS, TASKS, goal_label
 
 pytestmark = pytest.mark.ros
-GRAPH = ("plant_simulator", "encoder_quantizer", "joint_controller", "payload_estimator", "task_sequencer")
+NODES = graph(view=False, recorder=False)
+GRAPH = tuple(node.name for node in NODES)
 FINAL = ("succeeded", "failed", "rejected")
-# the plant's first tick waits for every reader: encoder, sequencer and the probe on
-# /joint_states, controller and payload estimator on /encoder/joint_states, the sequencer
-START_GATE = ["/joint_states=3", "/encoder/joint_states=2", "/task_goal=1"]
+# what the Probe below reads and writes
+PROBE = GraphNode("reliability_probe", "", CLIENT, reads=(TASK_STATUS, JOINT_STATES, PLANT_STATUS, TRAJECTORY),
+                  writes=(TASK_GOAL,))
+# the plant's first tick waits for every reader of the graph and of the probe
+START_GATE = [f"{topic}={n}" for topic, n in start_gate([*NODES, PROBE]).items()]
 
 
 class Graph:
@@ -80,7 +84,7 @@ class Probe(Spinning):
             TRAJECTORY,
             stamp_tick,
         )
-        from rclpy.experimental import EventsExecutor
+        from irb1200_control.nodes.rclpy_internals import events_executor
         from sensor_msgs.msg import JointState
         from std_msgs.msg import String
         from trajectory_msgs.msg import JointTrajectory
@@ -109,7 +113,7 @@ class Probe(Spinning):
 
         self.node.create_subscription(DiagnosticStatus, PLANT_STATUS, on_plant_status, LATCHED_QOS)
         self.node.create_subscription(JointTrajectory, TRAJECTORY, on_trajectory, EVENT_QOS)
-        self.executor = EventsExecutor(context=context)
+        self.executor = events_executor(context=context)
         self.executor.add_node(self.node)
 
     def send(self, text: str) -> None:

@@ -4,7 +4,7 @@ The mission is the session's default one (conftest.py: `missions["torque_inproce
 process); the report is regenerated from the bag by the CLI in a separate process, and its
 metrics are checked against the bag's raw messages, decoded and reduced here by code that
 shares nothing with report.py but the bag reader: rclpy.serialization on the records of
-irb1200_tasks.bag.Bag, a forward kinematics written out from the DH table, numpy for the rest.
+irb1200_bag.bag.Bag, a forward kinematics written out from the DH table, numpy for the rest.
 The figures themselves are also made from a synthetic run of a mission that stopped early.
 """
 
@@ -45,7 +45,7 @@ def tick(stamp) -> int:
 
 def read_bag(path: Path) -> dict:
     from diagnostic_msgs.msg import DiagnosticStatus
-    from irb1200_tasks.bag import Bag
+    from irb1200_bag.bag import Bag
     from rclpy.serialization import deserialize_message
     from sensor_msgs.msg import JointState
     from std_msgs.msg import String
@@ -229,7 +229,7 @@ def test_report_metrics_match_bag(report, raw):
 
 # -- a synthetic run: figures of a mission that stopped early ------------------------------------
 def synthetic_run(failed_after_pick: bool):
-    from irb1200_tasks.report import Run, Segment
+    from irb1200_report.run import Run, Segment
 
     n = 600
     s = np.linspace(0.0, 1.0, n)[:, None]
@@ -244,8 +244,8 @@ def synthetic_run(failed_after_pick: bool):
 
 
 def test_figures_of_a_short_run(tmp_path):
-    from irb1200_tasks import plots, report_page
-    from irb1200_tasks.report import metrics
+    from irb1200_report import page, plots
+    from irb1200_report.metrics import metrics
 
     run = synthetic_run(failed_after_pick=True)
     data = metrics(run)
@@ -256,14 +256,14 @@ def test_figures_of_a_short_run(tmp_path):
         assert width >= 500 and height >= 350
         title, caption = plots.caption(path)
         assert title and caption
-    pages = report_page.write_page(run, data, paths, tmp_path)
+    pages = page.write_page(run, data, paths, tmp_path)
     md = pages[0].read_text(encoding="utf-8")
     assert "| state | failed |" in md and "Payload estimate" not in md
     assert "| pick | rate |" in md
 
 
 def test_payload_figure_with_true_mass(tmp_path):
-    from irb1200_tasks import plots
+    from irb1200_report import plots
 
     run = synthetic_run(failed_after_pick=False)
     run.statuses.append({"task": "estimate_payload", "state": "succeeded", "stamp": 0.6, "mass": 2.05,
@@ -281,7 +281,7 @@ def test_payload_figure_with_true_mass(tmp_path):
 def test_batch_kinematics_matches_fkine():
     from irb1200_description import params
     from irb1200_description.kinematics import Kinematics
-    from irb1200_tasks.plots import fkine_all_batch
+    from irb1200_report.plots import fkine_all_batch
 
     kin = Kinematics(params.load().robot)
     q = np.random.default_rng(7).uniform(-3.0, 3.0, (20, 6))

@@ -13,7 +13,7 @@ import pytest
 from irb1200_description.frames import FrameTree, compose, parse_joints, quaternion, quaternion_matrix
 from irb1200_description.kinematics import rotation_error
 from irb1200_description.urdf import generate
-from irb1200_tasks.report import transforms_of
+from irb1200_report.run import transforms_of
 
 UPSTREAM_TF_HASH = "RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087"
 NS = 1_000_000_000
@@ -149,7 +149,7 @@ def test_the_foxglove_layout_shows_what_a_mission_bag_records(missions):
     import json
     from pathlib import Path
 
-    from irb1200_tasks import bag as bag_mod
+    from irb1200_bag import bag as bag_mod
 
     layout = json.loads((Path(__file__).resolve().parents[1] / "foxglove" / "irb1200_cell.json").read_text())
     panels = layout["configById"]

@@ -3,12 +3,14 @@
 <package format="3">
   <name>irb1200_control</name>
   <version>0.1.0</version>
-  <description>IRB 1200 plant simulator, encoder quantizer, joint controllers and payload estimator (rclpy nodes on pure-Python cores).</description>
+  <description>IRB 1200 plant simulator, encoder quantizer, joint controllers, payload estimator and the 3-D view's nodes (rclpy nodes on pure-Python cores).</description>
   <maintainer email="maintainers@irb1200-cell.org">IRB 1200 cell maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>irb1200_description</exec_depend>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
@@ -17,6 +19,7 @@
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>tf2_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
+  <exec_depend>pinocchio</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
 
   <test_depend>python3-pytest</test_depend>

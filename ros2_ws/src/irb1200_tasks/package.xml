@@ -3,7 +3,7 @@
 <package format="3">
   <name>irb1200_tasks</name>
   <version>0.1.0</version>
-  <description>IRB 1200 task sequencer and planning, MCAP bag recorder/player, mission CLI and reports.</description>
+  <description>IRB 1200 task sequencer, goals and task planning (collision-checked trajectories).</description>
   <maintainer email="maintainers@irb1200-cell.org">IRB 1200 cell maintainers</maintainer>
   <license>Apache-2.0</license>
 
@@ -12,11 +12,10 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
-  <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>trajectory_msgs</exec_depend>
-  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>pinocchio</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -14,13 +14,10 @@ setup(
     zip_safe=True,
     maintainer="IRB 1200 cell maintainers",
     maintainer_email="maintainers@irb1200-cell.org",
-    description="IRB 1200 task sequencer and planning, MCAP bag recorder/player, mission CLI and reports.",
+    description="IRB 1200 task sequencer, goals and task planning.",
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "irb1200 = irb1200_tasks.cli:main",
-            "bag_recorder = irb1200_tasks.nodes.bag_recorder:main",
-            "bag_player = irb1200_tasks.nodes.bag_player:main",
             "task_sequencer = irb1200_tasks.nodes.task_sequencer:main",
         ],
     },

@@ -15,14 +15,13 @@ between the stamp and the arrays (frame_id, then the names), the same for every 
 publisher, so it is written once (`joint_state_head`) and compared, not decoded, on reading.
 
 A tf2_msgs/TFMessage (the state publisher's /tf, 50 Hz) is only written: publishing its
-bytes costs rclpy about a quarter of publishing the message object (measured here, one reader
-in the process: 35 against 143 us).
+bytes costs rclpy a fraction of publishing the message object (docs/performance.md).
 
 A segment's trajectory_msgs/JointTrajectory (one point a tick, thousands of them) is written
 and read as a numpy record array: past the first point every point starts 4 bytes past an
-8-byte boundary, so all have one layout. rclpy's message objects cost ~20 us a point to
-build and as much again to serialize or to convert back (measured here: a 5001-point segment
-took 0.3 s from the sequencer's arrays to the controller's, while the plant waited for it).
+8-byte boundary, so all have one layout. rclpy's message objects cost tens of microseconds a
+point to build and as much again to serialize or to convert back, while the plant waits at
+the segment's start for it (docs/performance.md).
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Joint control laws and the controller core (no ROS).
 
-Laws (DESIGN.md §5), chosen per trajectory segment:
+Laws (docs/design.md §5), chosen per trajectory segment:
 - angle:  position command q_d (the report's joint angle control),
 - rate:   velocity command v = -k (q - q_d) [+ qd_d if feed-forward is on],
 - torque: computed torque tau = M(q)(qdd_d - K_d (qd - qd_d) - K_p (q - q_d)) + C qd + g on the

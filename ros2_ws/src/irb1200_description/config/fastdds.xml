@@ -5,8 +5,8 @@
 
   Fast DDS announces a new participant 5 times in 0.5 s and then every 3 s. A whole graph
   started at once on a small machine brings its participants up over 1-2 s, and a pair whose
-  announcement windows do not overlap found each other only at the next 3 s announcement:
-  the lockstep graph's first tick came after ~4.2 s instead of ~1.5 s. Announcing for 3 s
+  announcement windows do not overlap found each other only at the next 3 s announcement,
+  seconds late (docs/performance.md has the start-up times). Announcing for 3 s
   (30 times, every 100 ms) covers the start-up. Nothing else changes: QoS, transports
   (shared memory on one host), ROS_DOMAIN_ID and ROS_AUTOMATIC_DISCOVERY_RANGE still apply.
 -->

@@ -1,5 +1,5 @@
 # ABB IRB 1200-5/0.9 and its work cell: every number the project uses (SI units, rad).
-# DESIGN.md §2-§3 is the reference; the URDF and the Pinocchio model are generated from here.
+# docs/design.md §2-§3 is the reference; the URDF and the Pinocchio model are generated from here.
 robot:
   name: irb1200
   joint_names: [joint_1, joint_2, joint_3, joint_4, joint_5, joint_6]

@@ -54,6 +54,17 @@ class Goal:
     options: dict = field(default_factory=dict)
 
 
+def goal_label(text: str) -> str:
+    """The task name the sequencer will report the goal under."""
+    try:
+        obj = json.loads(text)
+        if isinstance(obj, dict) and isinstance(obj.get("task"), str):
+            return obj["task"][:40]
+    except (ValueError, RecursionError):
+        pass
+    return text.strip()[:40]
+
+
 def parse_goal(text: str) -> Goal:
     if not isinstance(text, str):
         raise GoalError("goal must be a string")

@@ -21,7 +21,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from irb1200_control.nodes.common import CELL_MARKERS, LATCHED_QOS, PLANT_STATUS, declare, run_node
 
-ROOT_FRAME = "base_link"  # the URDF's root: the robot base stands at the world origin (DESIGN §3)
+ROOT_FRAME = "base_link"  # the URDF's root: the robot base stands at the world origin (docs/design.md §3)
 TOOL_FRAME = "tool0"
 
 

@@ -8,20 +8,21 @@ import signal
 import sys
 import threading
 import time
+from collections.abc import Callable
 
 import rclpy
 from builtin_interfaces.msg import Time
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
-from rclpy.experimental import EventsExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
 from irb1200_control.cdr import leading_stamp_ns
+from irb1200_control.nodes.rclpy_internals import events_executor, parameter_overridden, take_all
 
-# Topics (DESIGN.md §5)
+# Topics (docs/design.md §5)
 CLOCK = "/clock"
 JOINT_STATES = "/joint_states"
 ENCODER_STATES = "/encoder/joint_states"
@@ -42,6 +43,10 @@ ROBOT_DESCRIPTION = "/robot_description"
 TF = "/tf"
 TF_STATIC = "/tf_static"
 CELL_MARKERS = "/cell/markers"
+
+# The 1 kHz streams, written and read as CDR bytes (irb1200_control/cdr.py); in one process
+# they travel on the intra-process bus (nodes/intra.py)
+STREAMS = frozenset({CLOCK, JOINT_STATES, ENCODER_STATES, JOINT_COMMANDS, FT_WRENCH})
 
 # Lockstep state/command topics: reliable, and deep enough that a slow reader (a bag
 # recorder) never makes the writer drop a sample.
@@ -68,6 +73,27 @@ CLOCK_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )
+
+
+class DDS:
+    """The plain rclpy path, with the bus's interface: what a node uses when it has no bus."""
+
+    @staticmethod
+    def create_publisher(node, msg_type, topic: str, qos):
+        return node.create_publisher(msg_type, topic, qos)
+
+    @staticmethod
+    def create_subscription(node, msg_type, topic: str, callback: Callable, qos):
+        """On a stream the callback gets each message's CDR bytes."""
+        return node.create_subscription(msg_type, topic, callback, qos, raw=topic in STREAMS)
+
+    @staticmethod
+    def count_subscribers(node, topic: str) -> int:
+        return node.count_subscribers(topic)
+
+    @staticmethod
+    def carries(topic: str) -> bool:
+        return False
 
 
 def tick_stamp(tick: int, dt_ns: int, out: Time | None = None) -> Time:
@@ -102,18 +128,18 @@ def wall_timer(node, period: float, callback):
 
 def default_to_sim_time(node) -> None:
     """Nodes run on sim time unless the user says otherwise (`-p use_sim_time:=false`)."""
-    if "use_sim_time" not in getattr(node, "_parameter_overrides", {}):
+    if not parameter_overridden(node, "use_sim_time"):
         node.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, True)])
 
 
 def spin_nodes(nodes, stop: threading.Event | None = None, timeout_sec: float = 0.1, drain: bool = False) -> None:
     """Spin until SIGINT/SIGTERM or `stop`.
 
-    EventsExecutor dispatches about 5x faster than SingleThreadedExecutor here; its spin()
-    busy-loops and ignores SIGINT in this rclpy, so spin_once with a timeout instead.
-    drain: once stopped, wait until every reader has what the nodes published, and handle
-    what reached these nodes meanwhile (a graph in one process recording itself)."""
-    executor = EventsExecutor()
+    On rclpy's EventsExecutor (rclpy_internals.events_executor), spun once at a time with a
+    timeout: its spin() ignores SIGINT. drain: once stopped, wait until every reader has what
+    the nodes published, and handle what reached these nodes meanwhile (a graph in one process
+    recording itself)."""
+    executor = events_executor()
     for node in nodes:
         executor.add_node(node)
     stop = stop or threading.Event()
@@ -144,8 +170,8 @@ class Inbox:
     node takes them every `period` wall seconds, or whenever it needs the latest. The reader
     sits on a hidden node of the same context that no executor spins, so no message wakes
     the process, and none is turned into a Python message unless the node asks
-    (rclpy.serialization.deserialize_message). Measured here for a JointState stream: ~90 us
-    of CPU a message taken every 10 ms, ~230 us dispatched as messages in 2 ms batches."""
+    (rclpy.serialization.deserialize_message): a batch take costs far less CPU a message than
+    the executor's dispatch of each."""
 
     def __init__(self, node, msg_type, topic: str, qos):
         from rclpy.node import Node
@@ -157,12 +183,7 @@ class Inbox:
 
     def take(self) -> list[bytes]:
         """Every message received since the last take, oldest first."""
-        taken = []
-        handle = self.subscription.handle
-        with handle:
-            while (message := handle.take_message(self.msg_type, True)) is not None:
-                taken.append(message[0])
-        return taken
+        return [data for data, _ in take_all(self.subscription)]
 
     def destroy(self) -> None:
         self.reader.destroy_node()
@@ -239,8 +260,6 @@ def stream_inputs(node, intra_process, period: float, poll, streams) -> tuple | 
     (and the node destroys with itself): DDS's (Inbox) when the node runs alone, the bus's
     (BusInbox) when it shares a graph's process. Else message by message to each callback,
     and None."""
-    from irb1200_control.nodes.intra import DDS
-
     if period > 0.0:
         wall_timer(node, period, poll)
         make = Inbox if intra_process is None else intra_process.create_inbox

@@ -15,7 +15,7 @@ does for it in a process of its own.
 
 The nodes' sim-time clocks follow the bus's /clock too (`share_clock`): every rclpy node on
 sim time has a TimeSource with a /clock reader of its own, and each /clock taken through DDS
-and handed to it cost the executor ~50 µs, for each of eight nodes.
+and handed to each of them would cost the shared executor a delivery per node.
 """
 
 from __future__ import annotations
@@ -24,37 +24,16 @@ from collections import deque
 from collections.abc import Callable
 
 from rclpy.event_handler import PublisherEventCallbacks
-from rclpy.time_source import TimeSource
+from rclpy.time_source import TimeSource  # the type share_clock returns
 from rosgraph_msgs.msg import Clock
 
 from irb1200_control.cdr import leading_stamp_ns
-from irb1200_control.nodes.common import CLOCK, ENCODER_STATES, FT_WRENCH, JOINT_COMMANDS, JOINT_STATES, wall_timer
+from irb1200_control.nodes.common import CLOCK, STREAMS, wall_timer
+from irb1200_control.nodes.rclpy_internals import attach_clock, drop_time_source_reader, feed_clock, shared_time_source
 
-STREAMS = frozenset({CLOCK, JOINT_STATES, ENCODER_STATES, JOINT_COMMANDS, FT_WRENCH})
 # deliveries per executor turn: the executor serves goals, services and timers between
 DELIVERIES_PER_TURN = 200
 WAKE_PERIOD_S = 1e-6
-
-
-class DDS:
-    """The plain rclpy path, with the bus's interface: what a node uses when it has no bus."""
-
-    @staticmethod
-    def create_publisher(node, msg_type, topic: str, qos):
-        return node.create_publisher(msg_type, topic, qos)
-
-    @staticmethod
-    def create_subscription(node, msg_type, topic: str, callback: Callable, qos):
-        """On a stream the callback gets each message's CDR bytes."""
-        return node.create_subscription(msg_type, topic, callback, qos, raw=topic in STREAMS)
-
-    @staticmethod
-    def count_subscribers(node, topic: str) -> int:
-        return node.count_subscribers(topic)
-
-    @staticmethod
-    def carries(topic: str) -> bool:
-        return False
 
 
 class IntraPublisher:
@@ -159,20 +138,17 @@ class IntraProcess:
         (call before the first spin). use_sim_time keeps its meaning: set to false, a node's
         own time source makes its clock the system clock again; set back to true, it reads
         /clock itself (as well: the same times)."""
-        shared = TimeSource()
-        shared.ros_time_is_active = True  # with no node of its own it reads no topic
+        shared = shared_time_source()
         for node in nodes:
             if not node.get_parameter("use_sim_time").value:
                 continue
-            for sub in list(node.subscriptions):
-                if sub.topic_name == CLOCK and isinstance(getattr(sub.callback, "__self__", None), TimeSource):
-                    node.destroy_subscription(sub)
-            shared.attach_clock(node.get_clock())
+            drop_time_source_reader(node)
+            attach_clock(shared, node.get_clock())
         msg = Clock()
 
         def on_clock(data: bytes) -> None:
             msg.clock.sec, msg.clock.nanosec = divmod(leading_stamp_ns(data), 1_000_000_000)
-            shared.clock_callback(msg)
+            feed_clock(shared, msg)
 
         self.readers.setdefault(CLOCK, []).append(on_clock)
         return shared

@@ -38,6 +38,7 @@ from irb1200_control.cdr import (
 )
 from irb1200_control.laws import GAIN_NAMES, Gains, JointController, Reference
 from irb1200_control.nodes.common import (
+    DDS,
     ENCODER_STATES,
     EVENT_QOS,
     FORCE_REFERENCE,
@@ -57,7 +58,7 @@ from irb1200_control.nodes.common import (
     trajectory_arrays,
     wall_timer,
 )
-from irb1200_control.nodes.intra import DDS, IntraProcess
+from irb1200_control.nodes.intra import IntraProcess
 from irb1200_control.plant import EFFORT, POSITION, VELOCITY
 
 WRENCH_TICKS = 128  # F/T readings kept (the answer waits for its tick's reading: one or two ticks)

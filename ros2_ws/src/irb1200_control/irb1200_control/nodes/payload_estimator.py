@@ -100,8 +100,8 @@ class PayloadEstimatorNode(Node):
         self.window: tuple[int, int] | None = None  # ticks [first, last] to collect
         # the segment's first state arrives before its announcement (the plant paused on
         # it), and the chain runs on as soon as the controller has the segment's trajectory,
-        # which may be before this node has handled the announcement (seen ~0.1 s, once
-        # 2.5 s, behind the states), so the last RECENT_S of samples are kept at all times:
+        # which may be before this node has handled the announcement (DDS may deliver it
+        # seconds behind the states), so the last RECENT_S of samples are kept at all times:
         # (tick, CDR bytes), decoded once they fall in a window
         self.recent_q: deque = deque(maxlen=round(RECENT_S * rate))
         self.recent_cmd: deque = deque(maxlen=round(RECENT_S * rate))

@@ -43,6 +43,7 @@ from irb1200_control.cdr import (
 from irb1200_control.nodes.common import (
     CLOCK,
     CLOCK_QOS,
+    DDS,
     EVENT_QOS,
     FT_WRENCH,
     GRIPPER_COMMAND,
@@ -55,7 +56,7 @@ from irb1200_control.nodes.common import (
     run_node,
     stamp_ns_tick,
 )
-from irb1200_control.nodes.intra import DDS, IntraProcess
+from irb1200_control.nodes.intra import IntraProcess
 from irb1200_control.plant import Command, CommandError, Gripper, Plant, PulleyContact
 
 STARTING, RUNNING, PAUSED, BRAKING = "starting", "running", "paused", "braking"

@@ -134,7 +134,7 @@ class StatePublisher(Node):
         except (KeyError, ValueError) as err:  # CDRError is a ValueError
             self.get_logger().error(f"joint state at tick {tick} does not fit the URDF: {err}", once=True)
             return
-        tf = write_tf_message(tick * self.dt_ns, transforms)  # CDR: a message object costs ~4x to publish
+        tf = write_tf_message(tick * self.dt_ns, transforms)  # CDR bytes: a message object costs rclpy more to publish
         if self.tf_pub.get_subscription_count() == 0:
             # no reader matched yet (a recorder's subscription can match moments after the first
             # tick): keep the frames for the first one, so a bag has /tf from its first state

@@ -56,7 +56,6 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, String
 from trajectory_msgs.msg import JointTrajectory
 
-from irb1200_tasks.goal import goal_label
 from irb1200_tasks.planning import PlanError, Planner
 from irb1200_tasks.tasks import (
     AwaitEstimate,
@@ -68,6 +67,7 @@ from irb1200_tasks.tasks import (
     Report,
     TaskFailed,
     dry_run,
+    goal_label,
     parse_goal,
     run_task,
 )

@@ -1,4 +1,4 @@
-"""rosbag2-compatible MCAP bags: write, read, recover (DESIGN.md §7). No rclpy here.
+"""rosbag2-compatible MCAP bags: write, read, recover (docs/design.md §7). No rclpy here.
 
 A bag is a directory holding `metadata.yaml` and `<name>_0.mcap`, laid out the way rosbag2
 (Jazzy, storage plugin `mcap`) writes them, so `ros2 bag info/play`, Foxglove, `rosbags` and
@@ -18,11 +18,9 @@ chunk. `recover()` rebuilds the summary and metadata.yaml from what the .mcap fi
 
 from __future__ import annotations
 
-import datetime
 import heapq
 import importlib
 import json
-import math
 import os
 import re
 import signal
@@ -49,7 +47,7 @@ ROS_DISTRO = "jazzy"
 METADATA_VERSION = 9
 METADATA_FILE = "metadata.yaml"
 STORAGE_ID = "mcap"
-LIBRARY = "irb1200_tasks.bag (mcap-python)"
+LIBRARY = "irb1200_bag (mcap-python)"
 CLOCK_TOPIC = "/clock"
 
 # A mission streams ~1 MB/s of uncompressed CDR (JointState x3, WrenchStamped and Clock at
@@ -542,7 +540,7 @@ _WRITER_MAIN = (
     "import os, sys\n"
     "if sys.argv[4]:\n"
     "    os.sched_setaffinity(0, [int(cpu) for cpu in sys.argv[4].split(',')])\n"
-    "from irb1200_tasks.bag import serve_bag_writer\n"
+    "from irb1200_bag.bag import serve_bag_writer\n"
     "serve_bag_writer(int(sys.argv[1]), sys.argv[2], sys.argv[3])\n"
 )
 
@@ -749,7 +747,7 @@ def opens_with_stamp(type_name: str) -> bool:
 
 
 class LogClock:
-    """Log times for messages taken in batches (DESIGN.md §7).
+    """Log times for messages taken in batches (docs/design.md §7).
 
     On sim time a message's log time is its own stamp where it opens with one (a header's stamp,
     /clock's time): exact and deterministic whatever the rate of /clock. Other messages get the
@@ -810,69 +808,3 @@ def paced(messages: Iterable[tuple[str, int, bytes]], start_ns: int, rate: float
 
 # ----------------------------------------------------------------------------------------
 # `irb1200 bag info|recover`
-
-
-def _size(n: int) -> str:
-    if n < 1024:
-        return f"{n} B"
-    exponent = min(int(math.log(n, 1024)), 3)
-    return f"{n / 1024**exponent:.1f} {('KiB', 'MiB', 'GiB')[exponent - 1]}"
-
-
-def _stamp(ns: int) -> str:
-    moment = datetime.datetime.fromtimestamp(ns / 1e9, datetime.UTC)
-    return f"{moment:%b %d %Y %H:%M:%S}.{ns % 1_000_000_000:09d} ({ns // 1_000_000_000}.{ns % 1_000_000_000:09d})"
-
-
-def format_info(info: BagInfo) -> str:
-    """What `ros2 bag info` prints: files, size, duration, start/end, counts and types per topic."""
-    size = sum((info.path / f.path).stat().st_size for f in info.files if (info.path / f.path).exists())
-    lines = [
-        f"Files:             {', '.join(f.path for f in info.files)}",
-        f"Bag size:          {_size(size)}",
-        f"Storage id:        {STORAGE_ID}",
-        f"ROS Distro:        {info.ros_distro}",
-        f"Duration:          {info.duration_ns / 1e9:.9f}s",
-    ]
-    if info.message_count:
-        lines += [f"Start:             {_stamp(info.start_ns)}", f"End:               {_stamp(info.end_ns)}"]
-    lines.append(f"Messages:          {info.message_count}")
-    width = max((len(t.name) for t in info.topics), default=0)
-    type_width = max((len(t.type) for t in info.topics), default=0)
-    for i, t in enumerate(sorted(info.topics, key=lambda t: t.name)):
-        label = "Topic information: " if i == 0 else " " * 19
-        lines.append(f"{label}Topic: {t.name:<{width}} | Type: {t.type:<{type_width}} | Count: {t.message_count} | "
-                     "Serialization Format: cdr")
-    if not info.topics:
-        lines.append("Topic information:")
-    return "\n".join(lines)
-
-
-def _run_info(args) -> int:
-    try:
-        print(format_info(Bag(args.bag).info))
-    except BagError as err:
-        print(f"irb1200 bag info: error: {err}", file=sys.stderr)
-        return 1
-    return 0
-
-
-def _run_recover(args) -> int:
-    try:
-        info = recover(args.bag)
-    except BagError as err:
-        print(f"irb1200 bag recover: error: {err}", file=sys.stderr)
-        return 1
-    print(f"{info.path / METADATA_FILE}: rebuilt, {info.message_count} messages on {len(info.topics)} topics")
-    return 0
-
-
-def add_commands(commands) -> None:
-    parser = commands.add_parser("bag", help="inspect and repair MCAP bags (rosbag2 layout)")
-    actions = parser.add_subparsers(dest="bag_command", required=True, metavar="ACTION")
-    info = actions.add_parser("info", help="duration, message counts and types per topic")
-    info.add_argument("bag", help="bag directory")
-    info.set_defaults(func=_run_info)
-    fix = actions.add_parser("recover", help="rebuild metadata.yaml and the MCAP summary after a crash")
-    fix.add_argument("bag", help="bag directory")
-    fix.set_defaults(func=_run_recover)

@@ -25,36 +25,12 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from irb1200_control.nodes.common import TASK_GOAL
 from irb1200_description import params as params_mod
 from irb1200_description.load import Load, LoadError
 
-EXECUTABLES = {
-    "plant_simulator": "irb1200_control",
-    "encoder_quantizer": "irb1200_control",
-    "joint_controller": "irb1200_control",
-    "payload_estimator": "irb1200_control",
-    "task_sequencer": "irb1200_tasks",
-    "state_publisher": "irb1200_control",
-    "cell_markers": "irb1200_control",
-    "bag_recorder": "irb1200_tasks",
-}
-VIEW = ("state_publisher", "cell_markers")  # the 3-D view's nodes (--no-view leaves them out)
-# Readers of each topic in the graph besides the bag recorder (the CLI reads /task_status).
-GRAPH_READERS = {
-    "/joint_states": 2,  # encoder_quantizer, task_sequencer
-    "/encoder/joint_states": 2,  # joint_controller, payload_estimator
-    "/joint_commands": 2,  # plant_simulator, payload_estimator
-    "/joint_controller/joint_trajectory": 1,
-    "/gripper/command": 1,
-    "/plant/status": 1,
-    "/task_goal": 1,
-    "/task_status": 2,  # the mission CLI, payload_estimator
-    "/payload/status": 1,  # task_sequencer
-    "/ft_sensor/wrench": 1,  # joint_controller
-}
-# ... and those of the view's nodes: /tf from tick 0 in every bag
-VIEW_READERS = {"/joint_states": 1, "/plant/status": 2, "/tf": 0}
-CHAIN = ("plant_simulator", "encoder_quantizer", "joint_controller")
+from .registry import BY_NAME, CHAIN, MISSION_CLIENT, RECORDER, TASKS, VIEW, GraphNode, graph, start_gate
+
 FINAL_STATES = ("succeeded", "failed", "rejected")
 EXIT_INTERRUPTED = 130
 
@@ -73,7 +49,7 @@ def executable(name: str) -> str:
     beside = Path(sys.executable).parent / name
     if beside.is_file():
         return str(beside)
-    pkg = EXECUTABLES[name]
+    pkg = BY_NAME[name].package
     for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
         candidate = Path(prefix) / "lib" / pkg / name
         if prefix and candidate.is_file():
@@ -84,8 +60,8 @@ def executable(name: str) -> str:
     return found
 
 
-def graph_nodes(args) -> list[str]:
-    return [name for name in EXECUTABLES if args.view or name not in VIEW]
+def graph_nodes(args) -> list[GraphNode]:
+    return graph(view=args.view)
 
 
 def true_load(args) -> Load:
@@ -98,26 +74,17 @@ def true_load(args) -> Load:
 
 
 def node_parameters(args, bag: Path) -> dict[str, dict]:
-    readers = dict(GRAPH_READERS)
-    if args.view:
-        for topic, n in VIEW_READERS.items():
-            readers[topic] = readers.get(topic, 0) + n
-    gate = [f"{topic}={n + 1}" for topic, n in readers.items()]
-    plant = {"real_time_factor": float(args.real_time_factor), "wait_for_subscribers": gate}
+    gate = start_gate([*graph_nodes(args), MISSION_CLIENT])
+    plant = {"real_time_factor": float(args.real_time_factor),
+             "wait_for_subscribers": [f"{topic}={n}" for topic, n in gate.items()]}
     load = true_load(args)
     plant.update(payload_mass=load.mass, payload_com=load.com.tolist(), payload_inertia=load.inertia_values())
     if args.belt_friction is not None:
         plant["belt_friction"] = float(args.belt_friction)
-    return {
-        "plant_simulator": plant,
-        "encoder_quantizer": {},
-        "joint_controller": {},
-        "payload_estimator": {},
-        "task_sequencer": {},
-        "state_publisher": {},
-        "cell_markers": {},
-        "bag_recorder": {"output": str(bag), "use_sim_time": True},
-    }
+    params: dict[str, dict] = {node.name: {} for node in graph_nodes(args)}
+    params["plant_simulator"] = plant
+    params["bag_recorder"] = {"output": str(bag), "use_sim_time": True}
+    return params
 
 
 def ros_args(params: dict) -> list[str]:
@@ -129,6 +96,11 @@ def ros_args(params: dict) -> list[str]:
             value = str(value).lower()
         out += ["-p", f"{key}:={value}"]
     return out
+
+
+def goal_readers(args) -> int:
+    """How many readers /task_goal has in the mission's graph, the recorder among them."""
+    return start_gate([*graph_nodes(args), MISSION_CLIENT])[TASK_GOAL]
 
 
 def goal_text(args) -> str:
@@ -168,22 +140,23 @@ class Progress:
             self.done.set()
 
 
-def make_client_node(progress: Progress, goal: str, **node_options):
-    """A node that sends the goal once the sequencer listens, and follows /task_status."""
+def make_client_node(progress: Progress, goal: str, goal_readers: int, **node_options):
+    """A node that sends the goal once its `goal_readers` listen (the sequencer, the recorder),
+    and follows /task_status."""
     from irb1200_control.nodes.common import EVENT_QOS, TASK_GOAL, TASK_STATUS
     from rclpy.node import Node
     from std_msgs.msg import String
 
     class MissionClient(Node):
         def __init__(self):
-            super().__init__("irb1200_mission", **node_options)
+            super().__init__(MISSION_CLIENT.name, **node_options)
             self.goal_pub = self.create_publisher(String, TASK_GOAL, EVENT_QOS)
             self.create_subscription(String, TASK_STATUS, self.on_status, EVENT_QOS)
             self.sent = False
             self.create_timer(0.05, self.send_when_ready)
 
         def send_when_ready(self) -> None:
-            if not self.sent and self.goal_pub.get_subscription_count() >= GRAPH_READERS["/task_goal"] + 1:
+            if not self.sent and self.goal_pub.get_subscription_count() >= goal_readers:
                 self.goal_pub.publish(String(data=goal))
                 self.sent = True
 
@@ -213,9 +186,10 @@ def start_process(name: str, params: dict, log_dir: Path | None, cpus: set[int] 
 
 def stop_processes(procs: dict[str, subprocess.Popen]) -> None:
     """Producers first so the recorder sees everything, the recorder last."""
-    order = ("task_sequencer", "payload_estimator", "joint_controller", "encoder_quantizer", "plant_simulator",
-             *VIEW, "bag_recorder")
-    for name in order:
+    def named(role: str) -> list[str]:
+        return [node.name for node in graph() if node.role == role]
+
+    for name in [*reversed(named(TASKS)), *reversed(named(CHAIN)), *named(VIEW), *named(RECORDER)]:
         proc = procs.get(name)
         if proc and proc.poll() is None:
             proc.send_signal(signal.SIGINT)
@@ -235,13 +209,13 @@ def run_separate(args, bag: Path, progress: Progress, stop: threading.Event) -> 
     procs: dict[str, subprocess.Popen] = {}
     log_dir = Path(args.log_dir) if args.log_dir else None
     try:
-        for name in graph_nodes(args):
-            cpus = (pinning[0] if name in CHAIN else pinning[1]) if pinning else None
-            procs[name] = start_process(name, params, log_dir, cpus)
+        for node in graph_nodes(args):
+            cpus = (pinning[0] if node.role == CHAIN else pinning[1]) if pinning else None
+            procs[node.name] = start_process(node.name, params, log_dir, cpus)
         if pinning:
             os.sched_setaffinity(0, pinning[1])
         rclpy.init(signal_handler_options=_no_signal_handlers())
-        client = make_client_node(progress, goal_text(args))
+        client = make_client_node(progress, goal_text(args), goal_readers(args))
         watcher = threading.Thread(target=_watch, args=(procs, progress, stop), daemon=True)
         watcher.start()
         spin_nodes([client], stop)
@@ -255,30 +229,10 @@ def run_separate(args, bag: Path, progress: Progress, stop: threading.Event) -> 
 
 def run_inprocess(args, bag: Path, progress: Progress, stop: threading.Event) -> int:
     import rclpy
-    from irb1200_control.nodes.cell_markers import CellMarkers
     from irb1200_control.nodes.common import spin_nodes, use_discovery_profile
-    from irb1200_control.nodes.encoder_quantizer import EncoderQuantizer
     from irb1200_control.nodes.intra import IntraProcess
-    from irb1200_control.nodes.joint_controller import JointControllerNode
-    from irb1200_control.nodes.payload_estimator import PayloadEstimatorNode
-    from irb1200_control.nodes.plant_simulator import PlantSimulator
-    from irb1200_control.nodes.state_publisher import StatePublisher
     from rclpy.parameter import Parameter
 
-    from irb1200_tasks.nodes.bag_recorder import BagRecorder
-    from irb1200_tasks.nodes.task_sequencer import TaskSequencer
-
-    classes = {
-        "plant_simulator": PlantSimulator,
-        "encoder_quantizer": EncoderQuantizer,
-        "joint_controller": JointControllerNode,
-        "payload_estimator": PayloadEstimatorNode,
-        "task_sequencer": TaskSequencer,
-        "state_publisher": StatePublisher,
-        "cell_markers": CellMarkers,
-        "bag_recorder": BagRecorder,
-    }
-    streams = set(classes) - {"cell_markers"}  # the nodes that read or write the bus's streams
     use_discovery_profile()
     params = node_parameters(args, bag)
     saved_affinity = os.sched_getaffinity(0)
@@ -286,22 +240,24 @@ def run_inprocess(args, bag: Path, progress: Progress, stop: threading.Event) ->
     if pinning:
         os.sched_setaffinity(0, pinning[0])  # one executor: one core; DDS's threads stay near it
     rclpy.init(signal_handler_options=_no_signal_handlers())
-    nodes = []
+    nodes, recorders = [], []
     bus = IntraProcess()  # the 1 kHz streams between these nodes skip DDS
     try:
-        for name in graph_nodes(args):
-            overrides = [Parameter(k, value=v) for k, v in params[name].items()]
-            options = {"intra_process": bus} if name in streams else {}
-            if name == "bag_recorder" and pinning:
+        for spec in graph_nodes(args):
+            overrides = [Parameter(k, value=v) for k, v in params[spec.name].items()]
+            options = {"intra_process": bus} if spec.bus else {}
+            if spec.role == RECORDER and pinning:
                 options["writer_cpus"] = pinning[1]  # the bag's writing off the executor's core
-            nodes.append(classes[name](parameter_overrides=overrides, **options))
+            nodes.append(spec.load()(parameter_overrides=overrides, **options))
+            if spec.role == RECORDER:
+                recorders.append(nodes[-1])
         bus.attach(nodes[0])  # before the first spin: nothing is published on the bus until then
         bus.share_clock(nodes)
-        nodes.append(make_client_node(progress, goal_text(args)))
+        nodes.append(make_client_node(progress, goal_text(args), goal_readers(args)))
         spin_nodes(nodes, stop, drain=True)  # the recorder gets what the last callbacks published
     finally:
         for node in reversed(nodes):
-            if isinstance(node, BagRecorder):
+            if node in recorders:
                 node.close()  # finalize the bag
             node.destroy_node()
         rclpy.shutdown()
@@ -403,7 +359,7 @@ def run(args) -> int:
     runner(args, bag, progress, stop)
     result = progress.result
     if args.report and (bag / "metadata.yaml").is_file():
-        from .report import write_report
+        from irb1200_report.report import write_report
 
         data = write_report(bag, Path(args.report), result, true_load(args))
         print(summary_table(data))

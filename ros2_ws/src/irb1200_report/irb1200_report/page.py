@@ -15,6 +15,7 @@ from pathlib import Path
 from irb1200_description.load import LOAD_KEYS
 
 from . import plots
+from .metrics import payload_estimate
 
 TITLE = "IRB 1200 mission report"
 JOINT_COLUMNS = (1, 2, 3)  # joints whose tracking error the segment table lists
@@ -75,7 +76,7 @@ def grip_table(metrics: dict) -> Table | None:
 
 
 def payload_table(statuses: list[dict]) -> Table | None:
-    est = plots.payload_estimate(statuses)
+    est = payload_estimate(statuses)
     if est is None:
         return None
     m, s = est

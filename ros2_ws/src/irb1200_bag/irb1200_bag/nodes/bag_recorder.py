@@ -1,4 +1,4 @@
-"""bag_recorder: every (or the listed) topic -> a rosbag2-compatible MCAP bag (DESIGN.md §7).
+"""bag_recorder: every (or the listed) topic -> a rosbag2-compatible MCAP bag (docs/design.md §7).
 
 Subscribes raw (CDR bytes, no deserialization) with each topic's publishers' reliability and
 durability and keep-all history, so a reliable stream loses nothing. Topics appearing later
@@ -31,6 +31,7 @@ import rclpy
 from irb1200_control.cdr import leading_stamp_ns
 from irb1200_control.nodes.common import init_ros, wall_timer
 from irb1200_control.nodes.intra import BusInbox, IntraProcess
+from irb1200_control.nodes.rclpy_internals import take_all
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.exceptions import NameValidationException, ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -40,7 +41,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.subscription import Subscription
 from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
 
-from irb1200_tasks.bag import (
+from irb1200_bag.bag import (
     CLOCK_TOPIC,
     BagError,
     BagWriter,
@@ -53,7 +54,7 @@ from irb1200_tasks.bag import (
 )
 
 DISCOVERY_PERIOD_S = 0.1  # rosbag2's topic polling interval
-# One executor wake costs rclpy ~0.1-0.5 ms, more than taking a message, so the loop wakes at
+# An executor wake costs rclpy more than taking a message, so the loop wakes at
 # this period and takes everything queued (keep-all readers hold it meanwhile).
 BATCH_PERIOD_S = 0.01
 
@@ -172,10 +173,7 @@ class BagRecorder(Node):
                 for data in recording.inbox.take():
                     self.bag.write(channel, self.log_clock.at(channel, leading_stamp_ns(data)), data, 0, 0)
         for recording in self.recordings.values() if self.bus is None else ():
-            handle = recording.subscription.handle
-            with handle:
-                while (taken := handle.take_message(recording.subscription.msg_type, True)) is not None:
-                    recording.taken.append((recording, *taken))
+            recording.taken += [(recording, data, info) for data, info in take_all(recording.subscription)]
         batches = [r.taken for r in self.recordings.values() if r.taken]
         # merge, not sort: each topic keeps its own order even if the wall clock steps back
         for recording, data, info in heapq.merge(*batches, key=lambda m: m[2]["received_timestamp"]):

@@ -1,4 +1,4 @@
-"""bag_player: a bag's messages -> their original topics, types, QoS and timing (DESIGN.md §7).
+"""bag_player: a bag's messages -> their original topics, types, QoS and timing (docs/design.md §7).
 
 Publishes the recorded CDR bytes unchanged, paced by the messages' log times (scaled by
 `rate`), optionally from `start_offset` seconds in, in a `loop`, and with `/clock` following
@@ -22,7 +22,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
-from irb1200_tasks.bag import CLOCK_TOPIC, Bag, BagError, message_class, paced, replay_qos
+from irb1200_bag.bag import CLOCK_TOPIC, Bag, BagError, message_class, paced, replay_qos
 
 CLOCK_PERIOD_NS = 10_000_000  # /clock keeps ticking at least this often (wall time) between messages
 ACK_TIMEOUT = Duration(seconds=5)

@@ -9,7 +9,7 @@ show for a run (no payload estimate, no segment of its task) returns no plot. Ad
 figure means writing one more such function and appending it to FIGURES.
 
 Every PNG carries its title and caption in its own metadata (the PNG text chunks "Title"
-and "Description"), so `report_page` captions any figure in the directory without knowing
+and "Description"), so `page` captions any figure in the directory without knowing
 it; `caption()` reads them back.
 """
 
@@ -33,8 +33,10 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
-if TYPE_CHECKING:  # report imports ROS message code; plots only needs its data classes' shape
-    from .report import Run, Segment
+from .metrics import payload_estimate, polish_series
+
+if TYPE_CHECKING:  # run imports ROS message code; plots only needs its data classes' shape
+    from .run import Run, Segment
 
 JOINTS = (2, 3, 5)  # the joints the report's Fig. 6/10/13 compare (1-based)
 DPI = 110
@@ -166,15 +168,6 @@ def group_tasks(segments: list[Segment]) -> list[TaskRun]:
         else:
             out.append(TaskRun(name, [seg]))
     return out
-
-
-def payload_estimate(statuses: list[dict]) -> tuple[float, float] | None:
-    """(mass, standard error) in kg from the last successful estimate_payload or identify_load status."""
-    found = None
-    for s in statuses:
-        if s.get("task") in ("estimate_payload", "identify_load") and s.get("state") == "succeeded" and "mass" in s:
-            found = (float(s["mass"]), float(s.get("mass_std", float("nan"))))
-    return found
 
 
 @dataclass
@@ -771,8 +764,6 @@ def write_animation(ctx: PlotContext, path: Path, frames: int = GIF_FRAMES, budg
 
 def fig_polish(ctx: PlotContext) -> list[Plot]:
     """Normal contact force and arc angle along the polishing sweep."""
-    from .report import polish_series
-
     series = polish_series(ctx.run)
     if series is None:
         return []

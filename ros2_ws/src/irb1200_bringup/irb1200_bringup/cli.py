@@ -12,9 +12,13 @@ import sys
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="irb1200", description="IRB 1200 work cell on ROS 2")
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    from . import bag, goal, mission, poses, report
+    from irb1200_bag import cli as bag
+    from irb1200_report import report
+    from irb1200_tasks import poses
 
-    for module in (mission, goal, report, bag, poses):
+    from . import goal, interfaces, mission
+
+    for module in (mission, goal, report, bag, poses, interfaces):
         module.add_commands(commands)
     return parser
 

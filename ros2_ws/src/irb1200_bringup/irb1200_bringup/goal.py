@@ -16,20 +16,10 @@ EXIT = {"succeeded": 0, "failed": 1, "rejected": 2}
 EXIT_TIMEOUT = 3
 
 
-def goal_label(text: str) -> str:
-    """The task name the sequencer will report the goal under."""
-    try:
-        obj = json.loads(text)
-        if isinstance(obj, dict) and isinstance(obj.get("task"), str):
-            return obj["task"][:40]
-    except (ValueError, RecursionError):
-        pass
-    return text.strip()[:40]
-
-
 def run(args) -> int:
     import rclpy
     from irb1200_control.nodes.common import EVENT_QOS, TASK_GOAL, TASK_STATUS, spin_nodes, use_discovery_profile
+    from irb1200_tasks.tasks import goal_label
     from rclpy.node import Node
     from std_msgs.msg import String
 

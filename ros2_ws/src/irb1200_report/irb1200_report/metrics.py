@@ -1,149 +1,19 @@
-"""Mission report from a recorded bag: metrics.json (and the figures of `plots`).
-
-`irb1200 report BAG --out DIR` regenerates it from any mission bag; `irb1200 mission
---report DIR` calls the same code.
-"""
+"""The mission's figures from a run read back from its bag: tracking per segment, the grip,
+the payload estimate, the load against the truth, polishing force, clearances. No ROS here."""
 
 from __future__ import annotations
 
-import json
 import math
-import sys
-from dataclasses import dataclass, field
-from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from irb1200_control.laws import Gains
-from irb1200_control.nodes.common import (
-    CELL_MARKERS,
-    FT_WRENCH,
-    JOINT_STATES,
-    PLANT_STATUS,
-    ROBOT_DESCRIPTION,
-    TASK_STATUS,
-    TF,
-    TF_STATIC,
-    TRAJECTORY,
-    stamp_tick,
-)
 from irb1200_description import params as params_mod
 from irb1200_description.kinematics import Kinematics, rotation_error
 from irb1200_description.load import Load
 
-from . import bag as bag_mod
-
-
-@dataclass
-class Segment:
-    label: str
-    law: str
-    start: int  # tick of the first point
-    q: np.ndarray  # (N, 6) reference
-    allowed: tuple = ()  # the contacts it planned (pairs of body names), from its running status
-
-    @property
-    def end(self) -> int:
-        return self.start + len(self.q) - 1
-
-
-@dataclass
-class Run:
-    """What a mission bag holds, as arrays indexed by tick."""
-
-    dt: float
-    ticks: np.ndarray  # (T,) tick of each /joint_states message
-    q: np.ndarray  # (T, 6) true joints
-    segments: list[Segment] = field(default_factory=list)
-    statuses: list[dict] = field(default_factory=list)
-    grip_tick: int | None = None  # tick at which the gripper first held the workpiece
-    holding: list[tuple[int, bool]] = field(default_factory=list)  # (tick, holding) per plant status
-    # the 3-D view's topics, where the bag has them
-    robot_description: str = ""
-    tf_static: list = field(default_factory=list)  # transforms (frames.Transform)
-    tf: dict = field(default_factory=dict)  # tick -> that stamp's transforms
-    markers: list = field(default_factory=list)  # (log tick, visualization_msgs/MarkerArray)
-    wrench: dict = field(default_factory=dict)  # tick -> F/T reading (6,), tool axes
-
-    def states_between(self, start: int, end: int) -> tuple[np.ndarray, np.ndarray]:
-        sel = (self.ticks >= start) & (self.ticks <= end)
-        return self.ticks[sel], self.q[sel]
-
-
-def load_run(path: str | Path) -> Run:
-    from rclpy.serialization import deserialize_message
-
-    p = params_mod.load()
-    dt_ns = round(1e9 / float(p.tasks["rate"]))
-    bag = bag_mod.Bag(path)
-    types = {t.name: bag_mod.message_class(t.type) for t in bag.info.topics}
-    ticks, qs, trajectories, statuses, segment_info = [], [], [], [], []
-    grip_tick = None
-    holding = []
-    wrench = {}
-    view = (ROBOT_DESCRIPTION, TF_STATIC, TF, CELL_MARKERS)
-    wanted = [t for t in (JOINT_STATES, TRAJECTORY, TASK_STATUS, PLANT_STATUS, FT_WRENCH, *view) if t in types]
-    description, tf_static, tf, markers = "", [], {}, []
-    for topic, log_time, data in bag.messages(wanted):
-        msg = deserialize_message(data, types[topic])
-        if topic in view:
-            if topic == ROBOT_DESCRIPTION:
-                description = msg.data
-            elif topic == TF_STATIC:
-                tf_static += transforms_of(msg)
-            elif topic == TF and msg.transforms:
-                tf[stamp_tick(msg.transforms[0].header.stamp, dt_ns)] = transforms_of(msg)
-            else:
-                markers.append((round(log_time / dt_ns), msg))
-            continue
-        if topic == JOINT_STATES:
-            ticks.append(stamp_tick(msg.header.stamp, dt_ns))
-            qs.append(msg.position)
-        elif topic == TRAJECTORY and msg.points:
-            start = stamp_tick(msg.header.stamp, dt_ns)
-            trajectories.append((start, np.array([pt.positions for pt in msg.points])))
-        elif topic == FT_WRENCH:
-            w = msg.wrench
-            tick = stamp_tick(msg.header.stamp, dt_ns)
-            wrench[tick] = np.array([w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z])
-        elif topic == TASK_STATUS:
-            status = json.loads(msg.data)
-            statuses.append(status)
-            if status.get("segment"):
-                segment_info.append(status)
-        elif topic == PLANT_STATUS:
-            values = {kv.key: kv.value for kv in msg.values}
-            holding.append((int(values["tick"]), values.get("holding") == "true"))
-            if grip_tick is None and holding[-1][1]:
-                grip_tick = holding[-1][0]
-    segments = []
-    for start, q in trajectories:
-        info = next((s for s in segment_info if round(s["stamp"] / (dt_ns * 1e-9)) == start), {})
-        allowed = tuple(tuple(pair) for pair in info.get("allowed", ()))
-        segments.append(Segment(info.get("segment", "hold"), info.get("law", ""), start, q, allowed))
-    order = np.argsort(ticks, kind="stable")
-    return Run(
-        dt=dt_ns * 1e-9,
-        ticks=np.asarray(ticks, dtype=int)[order],
-        q=np.asarray(qs, dtype=float).reshape(-1, 6)[order],
-        segments=segments,
-        statuses=statuses,
-        grip_tick=grip_tick,
-        holding=holding,
-        wrench=wrench,
-        robot_description=description,
-        tf_static=tf_static,
-        tf=tf,
-        markers=markers,
-    )
-
-
-def transforms_of(msg) -> list:
-    """A TFMessage's transforms as (parent, child, xyz, quaternion xyzw) tuples."""
-    out = []
-    for t in msg.transforms:
-        tr, r = t.transform.translation, t.transform.rotation
-        out.append((t.header.frame_id, t.child_frame_id, (tr.x, tr.y, tr.z), (r.x, r.y, r.z, r.w)))
-    return out
+if TYPE_CHECKING:  # run imports ROS message code; the figures only need its data classes' shape
+    from .run import Run, Segment
 
 
 def tracking(run: Run, seg: Segment, skip: float = 0.0) -> dict:
@@ -162,7 +32,7 @@ def tracking(run: Run, seg: Segment, skip: float = 0.0) -> dict:
 def polish_series(run: Run) -> dict | None:
     """Along the polishing sweep: time, normal contact force, arc angle and the workpiece
     centre's distance from the pulley axis (from the recorded joints and F/T readings)."""
-    from .planning import Planner
+    from irb1200_tasks.planning import Planner
 
     seg = next((s for s in run.segments if s.label == "polish/sweep"), None)
     if seg is None:
@@ -306,41 +176,10 @@ def load_comparison(identified: dict, truth: Load) -> dict:
     }
 
 
-def write_report(bag: Path, out_dir: Path, result=None, truth: Load | None = None) -> dict:
-    """metrics.json, the figures and the page; `truth` (the plant's load, which the bag does not
-    hold) is set beside the identified load when given."""
-    from . import plots, report_page
-
-    out_dir.mkdir(parents=True, exist_ok=True)
-    run_data = load_run(bag)
-    data = metrics(run_data)
-    if truth is not None and "load" in data:
-        data["load"].update(load_comparison(data["load"]["identified"], truth))
-    if result is not None:
-        data.setdefault("mission", {})
-        data["mission"].update(
-            {"state": result.state, "wall_time_s": round(result.wall_time, 3), "sim_time_s": result.sim_time}
-        )
-        if result.wall_time > 0:
-            data["mission"]["real_time_factor"] = round(result.sim_time / result.wall_time, 3)
-    (out_dir / "metrics.json").write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
-    figures = plots.write_plots(run_data, data, out_dir, true_mass=None if truth is None else truth.mass)
-    report_page.write_page(run_data, data, figures, out_dir, source=bag)
-    return data
-
-
-def run(args) -> int:
-    try:
-        write_report(Path(args.bag), Path(args.out))
-    except bag_mod.BagError as err:
-        print(f"irb1200 report: {err}", file=sys.stderr)
-        return 2
-    print(f"report written to {args.out}")
-    return 0
-
-
-def add_commands(commands) -> None:
-    parser = commands.add_parser("report", help="metrics (and plots) from a mission bag")
-    parser.add_argument("bag", help="bag directory")
-    parser.add_argument("--out", required=True, help="output directory")
-    parser.set_defaults(func=run)
+def payload_estimate(statuses: list[dict]) -> tuple[float, float] | None:
+    """(mass, standard error) in kg from the last successful estimate_payload or identify_load status."""
+    found = None
+    for s in statuses:
+        if s.get("task") in ("estimate_payload", "identify_load") and s.get("state") == "succeeded" and "mass" in s:
+            found = (float(s["mass"]), float(s.get("mass_std", float("nan"))))
+    return found

@@ -1,0 +1,25 @@
+from setuptools import find_packages, setup
+
+package_name = "irb1200_bag"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="IRB 1200 cell maintainers",
+    maintainer_email="maintainers@irb1200-cell.org",
+    description="rosbag2-compatible MCAP bags: writer, reader, recovery, recorder and player nodes.",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            "bag_recorder = irb1200_bag.nodes.bag_recorder:main",
+            "bag_player = irb1200_bag.nodes.bag_player:main",
+        ],
+    },
+)

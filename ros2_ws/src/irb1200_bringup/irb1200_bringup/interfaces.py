@@ -1,0 +1,189 @@
+"""`irb1200 interfaces`: docs/interfaces.md, written from the nodes themselves.
+
+Each node of the registry is made as `ros2 run` makes it (its own parameters' defaults, no
+graph around it, nothing spun), and what it declares is read back through rclpy's public
+graph and parameter API, as `ros2 node info` and `ros2 param describe` would show it: the
+topics it subscribes to and publishes (its batch readers, hidden `_<node>_inbox_<topic>` nodes,
+included) with their types and QoS, and every parameter with its type, default and
+description. The goals come from the task parser's own tables. tests/test_interfaces.py
+fails when docs/interfaces.md is not what this writes.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+from .registry import NODES, RECORDER, GraphNode
+
+INFRASTRUCTURE = {"/rosout", "/parameter_events"}  # every rclpy node's
+RCLPY_PARAMETERS = {"start_type_description_service"}  # rclpy's own, on every node
+HEADER = """# Interfaces
+
+Every node of the graph: the topics it reads and writes (type, QoS) and its parameters
+(type, default, description), then the goals `/task_goal` takes. Written by
+`irb1200 interfaces > docs/interfaces.md` from the nodes themselves; `tests/test_interfaces.py`
+fails when this page and the nodes differ. The design behind them is [design.md](design.md).
+
+All nodes but the plant (and the player) run on sim time by default (`use_sim_time` true).
+QoS: *reliable*/*best effort*, *volatile*/*transient local* (latched: a late joiner gets the
+last message). Streams at 1 kHz keep up to 1000 messages per reader, events 100.
+"""
+
+
+def _qos(profile) -> str:
+    from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+
+    reliability = {ReliabilityPolicy.RELIABLE: "reliable", ReliabilityPolicy.BEST_EFFORT: "best effort"}
+    durability = {DurabilityPolicy.VOLATILE: "volatile", DurabilityPolicy.TRANSIENT_LOCAL: "transient local"}
+    return (f"{reliability.get(profile.reliability, profile.reliability.name.lower())}, "
+            f"{durability.get(profile.durability, profile.durability.name.lower())}")
+
+
+def _value(value) -> str:
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, str):
+        return f'"{value}"'
+    if isinstance(value, list | tuple) or hasattr(value, "tolist"):
+        return "[" + ", ".join(_value(v) for v in list(value)) + "]"
+    return repr(value)
+
+
+def _cell(text: str) -> str:
+    return str(text).replace("|", "\\|").replace("\n", " ")
+
+
+def endpoints(probe, name: str) -> dict[str, list[tuple[str, str, str]]]:
+    """{"reads"/"writes": [(topic, type, QoS)]} of the node called `name` and its inbox nodes,
+    as the graph sees them."""
+    owners = [name] + [n for n, ns in probe.get_node_names_and_namespaces() if n.startswith(f"_{name}_inbox_")]
+    found: dict[str, set] = {"reads": set(), "writes": set()}
+    for owner in owners:
+        for kind, by_node, info in (
+            ("reads", probe.get_subscriber_names_and_types_by_node, probe.get_subscriptions_info_by_topic),
+            ("writes", probe.get_publisher_names_and_types_by_node, probe.get_publishers_info_by_topic),
+        ):
+            for topic, types in by_node(owner, "/"):
+                if topic in INFRASTRUCTURE:
+                    continue
+                qos = {_qos(e.qos_profile) for e in info(topic) if e.node_name == owner}
+                found[kind].add((topic, ", ".join(types), "; ".join(sorted(qos))))
+    return {kind: sorted(entries) for kind, entries in found.items()}
+
+
+def parameters(node) -> list[tuple[str, str, str, str]]:
+    """(name, type, value at start, description) of every parameter the node declared."""
+    from rclpy.exceptions import ParameterUninitializedException
+    from rclpy.parameter import Parameter
+
+    out = []
+    for name in sorted(node.list_parameters([], 0).names):
+        if name in RCLPY_PARAMETERS:
+            continue
+        descriptor = node.describe_parameter(name)
+        try:
+            value = _value(node.get_parameter(name).value)
+        except ParameterUninitializedException:
+            value = "(unset)"
+        description = descriptor.description or ("run on the /clock's time" if name == "use_sim_time" else "")
+        kind = Parameter.Type(descriptor.type).name.lower().replace("_array", "[]")
+        out.append((name, kind, value, description))
+    return out
+
+
+def describe(spec: GraphNode, context) -> dict:
+    """What one node declares: made standalone (in a scratch directory: a recorder creates its
+    bag where it starts), inspected, destroyed."""
+    import rclpy
+
+    cwd = os.getcwd()
+    with tempfile.TemporaryDirectory() as scratch:
+        os.chdir(scratch)
+        node = probe = None
+        try:
+            node = spec.load()(context=context)
+            probe = rclpy.create_node(f"_interfaces_probe_{spec.name}", context=context)
+            doc = (sys.modules[type(node).__module__].__doc__ or "").strip().split("\n\n")[0]
+            # a recorder's readers are whatever it found on the graph: its doc says what it reads
+            found = endpoints(probe, spec.name) if spec.role != RECORDER else {"reads": [], "writes": []}
+            return {"doc": " ".join(doc.split()), "params": parameters(node), **found}
+        finally:
+            if probe is not None:
+                probe.destroy_node()
+            if hasattr(node, "close"):
+                node.close()
+            if node is not None:
+                node.destroy_node()
+            os.chdir(cwd)
+
+
+def goals_section() -> list[str]:
+    from irb1200_control.laws import LAWS
+    from irb1200_tasks import tasks
+
+    lines = ["## Goals (`/task_goal`, std_msgs/msg/String)", "",
+             "A task name, or a JSON object `{\"task\": NAME, option: value, ...}`. Tasks: "
+             + ", ".join(f"`{t}`" for t in tasks.TASKS) + "; commands: " + ", ".join(f"`{c}`" for c in tasks.COMMANDS)
+             + ". Every goal gets `accepted`/`running` statuses and one final `succeeded`, `failed` or `rejected` "
+             "on `/task_status` (JSON: `task`, `state`, `reason`, `stamp` in sim seconds).", "",
+             "| option | values |", "|---|---|",
+             f"| `controller` | {', '.join(f'`{law}`' for law in LAWS)} (default `{tasks.DEFAULT_CONTROLLER}`) |"]
+    for key, (lo, hi) in tasks.NUMBER_OPTIONS.items():
+        lines.append(f"| `{key}` | a number in [{lo:g}, {hi:g}] |")
+    for key in tasks.BOOL_OPTIONS:
+        lines.append(f"| `{key}` | true or false |")
+    lines.append(f"| `payload` | {', '.join(f'`{c}`' for c in tasks.PAYLOAD_CHOICES)}, or a known mass in "
+                 f"[0, {tasks.MAX_PAYLOAD:g}] kg |")
+    lines.append("| `joints` (move) | six joint angles, rad |")
+    lines.append("| `pose` (move) | `{\"position\": [x, y, z], \"orientation\": [qx, qy, qz, qw]}`: tool0 in the base "
+                 "frame, m |")
+    lines.append(f"| `path` (move, with `pose`) | {', '.join(f'`{p}`' for p in tasks.MOVE_PATHS)} |")
+    return lines
+
+
+def markdown(context) -> str:
+    lines = [HEADER]
+    for spec in NODES:
+        d = describe(spec, context)
+        lines += [f"## {spec.name}", "", f"`ros2 run {spec.package} {spec.name}` — {d['doc']}", ""]
+        if spec.role == RECORDER:
+            lines += ["Reads every topic it discovers (or the `topics` it is given), with its publishers' "
+                      "reliability and durability and keep-all history.", ""]
+        for kind in ("reads", "writes"):
+            if d[kind]:
+                lines += [f"| {kind} | type | QoS |", "|---|---|---|"]
+                lines += [f"| `{t}` | {ty} | {q} |" for t, ty, q in d[kind]]
+                lines.append("")
+        lines += ["| parameter | type | default | description |", "|---|---|---|---|"]
+        lines += [f"| `{n}` | {k} | `{_cell(v)}` | {_cell(desc)} |" for n, k, v, desc in d["params"]]
+        lines.append("")
+    lines += goals_section()
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def run(args) -> int:
+    import rclpy
+    from irb1200_control.nodes.common import use_discovery_profile
+
+    use_discovery_profile()
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        text = markdown(context)
+    finally:
+        rclpy.shutdown(context=context)
+    if args.out:
+        Path(args.out).write_text(text, encoding="utf-8")
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
+def add_commands(commands) -> None:
+    parser = commands.add_parser("interfaces", help="every node's topics, QoS and parameters, and the goals, "
+                                 "as Markdown (docs/interfaces.md)")
+    parser.add_argument("--out", help="write to this file instead of standard output")
+    parser.set_defaults(func=run)

@@ -1,0 +1,56 @@
+"""Mission report from a recorded bag: metrics.json, the figures of `plots` and the page.
+
+`irb1200 report BAG --out DIR` regenerates it from any mission bag; `irb1200 mission
+--report DIR` calls the same code.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+from irb1200_bag.bag import BagError
+from irb1200_description.load import Load
+
+from . import page, plots
+from .metrics import load_comparison, metrics
+from .run import load_run
+
+
+def write_report(bag: Path, out_dir: Path, result=None, truth: Load | None = None) -> dict:
+    """metrics.json, the figures and the page; `truth` (the plant's load, which the bag does not
+    hold) is set beside the identified load when given."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    run_data = load_run(bag)
+    data = metrics(run_data)
+    if truth is not None and "load" in data:
+        data["load"].update(load_comparison(data["load"]["identified"], truth))
+    if result is not None:
+        data.setdefault("mission", {})
+        data["mission"].update(
+            {"state": result.state, "wall_time_s": round(result.wall_time, 3), "sim_time_s": result.sim_time}
+        )
+        if result.wall_time > 0:
+            data["mission"]["real_time_factor"] = round(result.sim_time / result.wall_time, 3)
+    (out_dir / "metrics.json").write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
+    figures = plots.write_plots(run_data, data, out_dir, true_mass=None if truth is None else truth.mass)
+    page.write_page(run_data, data, figures, out_dir, source=bag)
+    return data
+
+
+def run(args) -> int:
+    try:
+        write_report(Path(args.bag), Path(args.out))
+    except BagError as err:
+        print(f"irb1200 report: {err}", file=sys.stderr)
+        return 2
+    print(f"report written to {args.out}")
+    return 0
+
+
+def add_commands(commands) -> None:
+    parser = commands.add_parser("report", help="metrics (and plots) from a mission bag")
+    parser.add_argument("bag", help="bag directory")
+    parser.add_argument("--out", required=True, help="output directory")
+    parser.set_defaults(func=run)

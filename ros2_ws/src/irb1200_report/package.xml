@@ -1,0 +1,24 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>irb1200_report</name>
+  <version>0.1.0</version>
+  <description>IRB 1200 mission report from a bag: metrics, plots (matplotlib), Markdown and HTML pages.</description>
+  <maintainer email="maintainers@irb1200-cell.org">IRB 1200 cell maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>irb1200_description</exec_depend>
+  <exec_depend>irb1200_control</exec_depend>
+  <exec_depend>irb1200_tasks</exec_depend>
+  <exec_depend>irb1200_bag</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-pil</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

@@ -1,0 +1,131 @@
+"""The packages as a ROS maintainer meets them: every import declared in package.xml (by its
+rosdep key) or named as a pip requirement, no module importing itself in a circle, and
+nothing in the repository pointing outside it. No ROS needed: the source files are read."""
+
+from __future__ import annotations
+
+import ast
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from catkin_pkg.package import parse_package
+
+ROOT = Path(__file__).resolve().parents[1]
+SRC = ROOT / "ros2_ws" / "src"
+PACKAGES = sorted(p.parent.name for p in SRC.glob("irb1200_*/package.xml"))
+# import name -> rosdep key, for what is not a ROS package of the same name
+ROSDEP_KEYS = {
+    "numpy": "python3-numpy",
+    "yaml": "python3-yaml",
+    "matplotlib": "python3-matplotlib",
+    "mpl_toolkits": "python3-matplotlib",
+    "PIL": "python3-pil",
+    "pinocchio": "pinocchio",
+    "coal": "coal",
+}
+ROS_PACKAGES = {"rclpy", "rcl_interfaces", "builtin_interfaces", "ament_index_python", "std_msgs", "sensor_msgs",
+                "geometry_msgs", "trajectory_msgs", "rosgraph_msgs", "diagnostic_msgs", "tf2_msgs",
+                "visualization_msgs", *PACKAGES}
+PIP_ONLY = {"mcap": "mcap", "zstandard": "zstandard"}  # no rosdep key: requirements.txt and the README name them
+
+
+def modules(package: str) -> dict[str, Path]:
+    """Dotted module name -> file, for every module of a package."""
+    base = SRC / package
+    out = {}
+    for path in sorted((base / package).rglob("*.py")):
+        parts = list(path.relative_to(base).with_suffix("").parts)
+        if parts[-1] == "__init__":
+            parts.pop()
+        out[".".join(parts)] = path
+    return out
+
+
+def imports(name: str, path: Path) -> set[str]:
+    """Every module a file imports, anywhere in it (function-level imports too), as absolute names."""
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            found |= {alias.name for alias in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                anchor = package.split(".")[: len(package.split(".")) - node.level + 1]
+                base = ".".join(anchor + ([node.module] if node.module else []))
+            found.add(base)
+            found |= {f"{base}.{alias.name}" for alias in node.names}
+    return found
+
+
+ALL_MODULES = {name: path for pkg in PACKAGES for name, path in modules(pkg).items()}
+
+
+@pytest.mark.parametrize("package", PACKAGES)
+def test_every_import_is_a_declared_dependency(package):
+    manifest = parse_package(str(SRC / package / "package.xml"))
+    declared = {d.name for d in manifest.exec_depends + manifest.build_export_depends + manifest.build_depends}
+    needed = {}
+    for name, path in modules(package).items():
+        for module in imports(name, path):
+            top = module.split(".")[0]
+            if top in sys.stdlib_module_names or top == package or top in PIP_ONLY:
+                continue
+            assert top in ROSDEP_KEYS or top in ROS_PACKAGES, f"{path.name} imports {top}: which rosdep key is it?"
+            needed.setdefault(ROSDEP_KEYS.get(top, top), path.name)
+    missing = {key: where for key, where in needed.items() if key not in declared}
+    assert not missing, f"{package}/package.xml lacks <exec_depend> for {missing}"
+    unused = declared - set(needed)
+    assert not unused, f"{package}/package.xml declares what no module imports: {unused}"
+
+
+def test_what_has_no_rosdep_key_is_a_pip_requirement_the_readme_names():
+    requirements = (ROOT / "requirements.txt").read_text()
+    readme = (ROOT / "README.md").read_text()
+    for module, dist in PIP_ONLY.items():
+        used = [name for name, path in ALL_MODULES.items() if any(m.split(".")[0] == module
+                                                                   for m in imports(name, path))]
+        assert used, f"{module} is listed as a pip requirement but nothing imports it"
+        assert f"\n{dist}==" in requirements, f"{dist} is not pinned in requirements.txt"
+        assert f"`{dist}`" in readme, f"the README does not name {dist} as a pip requirement"
+
+
+def test_no_module_imports_itself_in_a_circle():
+    edges = {name: {m for m in imports(name, path) if m in ALL_MODULES and m != name}
+             for name, path in ALL_MODULES.items()}
+    # a package's __init__ is imported with any of its modules: not an edge of its own
+    edges = {name: {m for m in targets if not name.startswith(m + ".")} for name, targets in edges.items()}
+    state: dict[str, int] = {}
+    path: list[str] = []
+
+    def visit(name: str) -> None:
+        state[name] = 1
+        path.append(name)
+        for target in sorted(edges[name]):
+            if state.get(target) == 1:
+                cycle = path[path.index(target):] + [target]
+                pytest.fail("import circle: " + " -> ".join(cycle))
+            if target not in state:
+                visit(target)
+        path.pop()
+        state[name] = 2
+
+    for name in sorted(edges):
+        if name not in state:
+            visit(name)
+
+
+def test_nothing_in_the_repository_points_outside_it():
+    tracked = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True, check=True).stdout.split()
+    offenders = []
+    for rel in tracked:
+        path = ROOT / rel
+        if not path.is_file() or path.suffix in {".png", ".gif", ".mcap"} or rel == "tests/test_packages.py":
+            continue
+        text = path.read_text(encoding="utf-8", errors="replace")
+        if "../shared" in text or re.search(r"\bDESIGN\b", text):
+            offenders.append(rel)
+    assert not offenders, f"these point at a design outside the repository (docs/design.md is ours): {offenders}"
