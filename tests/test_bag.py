@@ -342,7 +342,7 @@ def test_a_bag_writer_process_closes_the_bag_when_its_parent_dies(tmp_path):
     in it, readable without recovery."""
     script = (
         "import os, signal, struct, sys\n"
-        "from irb1200_tasks import bag\n"
+        "from irb1200_bag import bag\n"
         "writer = bag.BagWriterProcess(sys.argv[1])\n"
         "channel = writer.add_topic('/numbers', 'std_msgs/msg/Float64', [])\n"
         "for i in range(1000):\n"
