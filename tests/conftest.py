@@ -105,7 +105,7 @@ def ros_context(ros_env, monkeypatch):
 
 
 class Spinning:
-    """Spin `self.executor` until a condition holds (the time-out only bounds a hang) or for a while."""
+    """Spin `self.executor` until a condition holds (the time-out only bounds a hang)."""
 
     executor = None
 
@@ -115,13 +115,6 @@ class Spinning:
         deadline = time.monotonic() + timeout
         while not condition():
             assert time.monotonic() < deadline, f"timed out after {timeout} s waiting for {what}"
-            self.executor.spin_once(timeout_sec=0.01)
-
-    def spin_for(self, seconds: float) -> None:
-        import time
-
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
             self.executor.spin_once(timeout_sec=0.01)
 
 
@@ -160,6 +153,17 @@ class DrivenPlant(Spinning):
                                         LATCHED_QOS)
         self.executor.add_node(self.plant)
         self.executor.add_node(self.driver)
+
+    def settle(self) -> None:
+        """Until what the driver sent has been handled by the plant, and what the plant sent
+        back by the driver: each writer's messages acknowledged by their readers, then the
+        executor's queue run to its end (no wall-clock window)."""
+        from irb1200_control.nodes.common import run_queued
+        from rclpy.duration import Duration
+
+        for publisher in (self.pub, self.plant.state_pub, self.plant.status_pub):
+            assert publisher.wait_for_all_acked(Duration(seconds=10)), f"{publisher.topic_name} not acknowledged"
+            run_queued(self.executor)
 
     def close(self) -> None:
         for node in (self.plant, self.driver):
@@ -228,13 +232,18 @@ def missions(tmp_path_factory) -> dict[str, Path]:
     """Every mission's bag (logs beside it), recorded once per test session."""
     assert sorted(sum(ROUNDS, [])) == sorted(MISSIONS)
     bags = {}
+    cpus = sorted(os.sched_getaffinity(0))
     for names in ROUNDS:
         procs = {}
-        for name in names:
+        for k, name in enumerate(names):
             out = tmp_path_factory.mktemp(name)
             env = dict(os.environ, ROS_DOMAIN_ID=str(next_domain()), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
             cmd = [IRB1200, "mission", "--bag", str(out / "bag"), "--log-dir", str(out / "logs"), *MISSIONS[name]]
-            procs[name] = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+            # missions run together get a CPU each (alone on one, a mission pins nothing); else
+            # each would pin its executor to the first CPU, and both would share it
+            own = {cpus[k % len(cpus)]} if len(names) > 1 else None
+            procs[name] = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                           preexec_fn=(lambda cpu=own: os.sched_setaffinity(0, cpu)) if own else None)
             bags[name] = out / "bag"
         for name, proc in procs.items():
             out, _ = proc.communicate(timeout=300)

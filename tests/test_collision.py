@@ -279,7 +279,8 @@ def test_the_plant_node_brakes_on_a_collision_naming_the_pair(robot, driven_plan
     driven.spin_until(lambda: any(s.startswith("braking") for s in driven.statuses), 30, "the brake")
     braking = [s for s in driven.statuses if s.startswith("braking")]
     assert braking == ["braking: collision: gripper\u2013desk"], driven.statuses
-    driven.spin_for(0.3)  # the state that touched (sent after the status) and the held ones after it
+    # the state that touched (sent after the status) and ten held ones after it
+    driven.spin_until(lambda: max(states) > first + 10, 30, "ten held states after the touch")
     ticks = sorted(states)
     moving = [t for t in ticks if not np.array_equal(states[t], states[ticks[-1]])]
     touched = moving[-1] + 1  # the first of the states the plant holds

@@ -352,7 +352,10 @@ def test_plant_integrates_only_the_command_for_its_tick(ros_context):
     def header(tick: int) -> Header:
         return Header(stamp=tick_stamp(tick, 1_000_000))
 
-    plant = PlantSimulator(context=ros_context)
+    from rclpy.parameter import Parameter
+
+    # the slow answers must not read as a dead controller on a loaded machine: no brake here
+    plant = PlantSimulator(context=ros_context, parameter_overrides=[Parameter("command_timeout", value=60.0)])
     ctrl = rclpy.create_node("slow_controller", context=ros_context)
     pub = ctrl.create_publisher(JointState, JOINT_COMMANDS, STATE_QOS)
     states: list[tuple[int, list[float], float]] = []

@@ -225,7 +225,12 @@ def test_fuzzed_goals_are_each_answered_once_and_nothing_moves(graph):
             assert status["state"] == "rejected" and status["reason"], status
 
     one_goal()
-    probe.spin_for(0.5)  # nothing arrives late
+    # the sequencer answers goals in order on one reliable topic: a late or second answer to
+    # any goal above would come before the answer to this last one
+    start = len(probe.statuses)
+    probe.send("abort")
+    sent.append("abort")
+    probe.spin_until(lambda: probe.finals(start), 10, "the answer to the last goal")
     assert len(sent) >= 1000
     assert len(probe.finals()) == len(sent), "a goal was answered twice or never"
     assert not nodes.dead(), f"nodes died: {nodes.dead()}"
@@ -378,8 +383,9 @@ def test_killed_node_brakes_the_arm_and_a_restart_resumes(graph, victim):
     probe.send("home")
     home = probe.wait_final("home", start, 60)
     assert home["state"] == "succeeded", home
-    probe.spin_for(0.3)
-    assert len(probe.finals(start)) == 1, "more than one final status for one goal"
+    probe.send("abort")  # answered after anything the sequencer still had to say of home
+    probe.spin_until(lambda: any(s["task"] == "abort" for s in probe.finals(start)), 10, "the answer to abort")
+    assert [s["task"] for s in probe.finals(start)] == ["home", "abort"], "more than one final status for one goal"
     assert nodes.procs["plant_simulator"].pid == plant_pid and not nodes.dead()
 
 
@@ -411,13 +417,14 @@ def test_a_braking_plant_resumes_on_a_hold_stamped_with_any_held_tick(driven_pla
     driven.spin_until(lambda: max(states) >= brake + 50, 30, "50 held ticks")
     for stale in (lambda: command(brake - 1), lambda: command(brake + 10, states[brake])):
         stale()  # a hold from before the brake, a motion command: still braking
-        driven.spin_for(0.1)
-        assert statuses[-1].startswith("braking"), statuses[-3:]
+        driven.settle()
+        assert driven.plant.phase == "braking" and statuses[-1].startswith("braking"), statuses[-3:]
     command(brake + 10)  # a hold for a held tick, 40 ticks or more behind the plant
     driven.spin_until(lambda: statuses[-1] == "paused: no reference", 30, "the hold to resume lockstep")
+    driven.settle()
     stood = max(states)
-    driven.spin_for(0.2)
-    assert max(states) == stood, "time ran on after the hold"
+    # paused: the plant integrates and publishes nothing until a command for its tick comes
+    assert driven.plant.phase == "paused" and driven.plant.plant.tick == stood, "time ran on after the hold"
     assert all(states[t] == states[brake] for t in states if t >= brake), "moved while braking"
 
 

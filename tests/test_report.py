@@ -179,11 +179,25 @@ def test_report_images(report):
         # a drawing, not a blank: mostly white paper with a fair share of ink
         ink = (pixels < 200).mean()
         assert 0.01 < ink < 0.6, f"{path.name}: {ink:.1%} of the pixels are dark"
-    for path in out.glob("*.gif"):
-        with Image.open(path) as gif:
-            assert gif.format == "GIF" and gif.n_frames >= 20, (gif.format, gif.n_frames)
-            assert max(gif.size) <= 800
-        assert path.stat().st_size <= 3_000_000
+    from irb1200_report.plots import GIF_FRAMES
+
+    gif_path = out / "14_mission.gif"
+    with Image.open(gif_path) as gif:
+        assert gif.format == "GIF" and gif.n_frames == GIF_FRAMES, (gif.format, gif.n_frames)
+        assert max(gif.size) <= 800
+    assert gif_path.stat().st_size <= 3_000_000
+
+
+@pytest.mark.mission
+def test_the_same_bag_gives_the_same_animation(report, mission_bag, tmp_path):
+    """No frame depends on how fast the machine renders: the GIF drawn here, in this process,
+    is the CLI's to the byte."""
+    from irb1200_report import plots
+    from irb1200_report.run import load_run
+
+    out, _ = report
+    plots.write_animation(plots.PlotContext(load_run(mission_bag), metrics={}), tmp_path / "again.gif")
+    assert (tmp_path / "again.gif").read_bytes() == (out / "14_mission.gif").read_bytes()
 
 
 @pytest.mark.mission

@@ -16,7 +16,6 @@ it; `caption()` reads them back.
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -87,7 +86,6 @@ def fig_load(ctx: PlotContext) -> list[Plot]:
 
 GIF_FRAMES = 100
 GIF_SECONDS = 8.0  # playing time of the animation
-GIF_BUDGET_S = 10.0  # rendering time: past it, the rest of the mission gets fewer frames
 
 TASK_TITLES = {
     "pick": "Pick",
@@ -695,11 +693,11 @@ def fig_animation(ctx: PlotContext) -> list[Plot]:
     return [Plot(*ANIMATION, write=lambda path: write_animation(ctx, path))]
 
 
-def write_animation(ctx: PlotContext, path: Path, frames: int = GIF_FRAMES, budget_s: float = GIF_BUDGET_S) -> None:
-    """Render the mission frame by frame: the static cell is drawn once, each frame only
-    redraws the moving artists over it (blitting), then Pillow writes the GIF. On a slow
-    machine the frames still left are thinned out to stay within `budget_s`, each shown for
-    its share of the mission's sim time."""
+def write_animation(ctx: PlotContext, path: Path, frames: int = GIF_FRAMES) -> None:
+    """Render the mission at `frames` joint states evenly spaced over it, each shown for its
+    share of the mission's sim time: the static cell is drawn once, each frame only redraws
+    the moving artists over it (blitting), then Pillow writes the GIF. The same bag gives the
+    same GIF on any machine."""
     from PIL import Image
 
     run, cell = ctx.run, Cell.from_params(ctx.params)
@@ -721,10 +719,8 @@ def write_animation(ctx: PlotContext, path: Path, frames: int = GIF_FRAMES, budg
     title = fig.text(0.5, 0.965, "", ha="center", va="center", fontsize=10, animated=True)
     canvas.draw()
     background = canvas.copy_from_bbox(fig.bbox)
-    images, shown, start = [], [], time.monotonic()
-    queue = list(chosen)
-    while queue:
-        i = queue.pop(0)
+    images, shown = [], []
+    for i in chosen:
         tick = int(run.ticks[i])
         canvas.restore_region(background)
         for name, line in traces.items():
@@ -744,10 +740,6 @@ def write_animation(ctx: PlotContext, path: Path, frames: int = GIF_FRAMES, budg
         fig.draw_artist(title)
         images.append(Image.fromarray(np.asarray(canvas.buffer_rgba())[..., :3].copy()))
         shown.append(tick)
-        elapsed = time.monotonic() - start
-        room = max(1, int((budget_s - elapsed) / (elapsed / len(images))))
-        if len(queue) > room:
-            queue = queue[:-1:math.ceil(len(queue) / room)] + queue[-1:]  # keep the last pose
     # one palette for every frame (from the last one and swatches of the task colours), no
     # dithering: Pillow then stores only what changed from frame to frame
     from matplotlib.colors import to_rgb
