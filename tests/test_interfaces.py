@@ -29,6 +29,6 @@ def test_the_registry_names_the_topics_each_node_reads_and_writes(ros_context, s
 
 
 def test_every_parameter_has_a_description(ros_context):
-    for spec in NODES:
+    for spec in (*NODES, interfaces.PLAYER):
         for name, _, _, description in interfaces.describe(spec, ros_context)["params"]:
             assert description.strip(), f"{spec.name}: parameter {name} has no description"

@@ -18,6 +18,9 @@ from pathlib import Path
 
 from .registry import NODES, RECORDER, GraphNode
 
+# beside the graph: the player of recorded bags (made here with an empty bag to play)
+PLAYER = GraphNode("bag_player", "irb1200_bag.nodes.bag_player:BagPlayer", "tool")
+
 INFRASTRUCTURE = {"/rosout", "/parameter_events"}  # every rclpy node's
 RCLPY_PARAMETERS = {"start_type_description_service"}  # rclpy's own, on every node
 HEADER = """# Interfaces
@@ -74,8 +77,9 @@ def endpoints(probe, name: str) -> dict[str, list[tuple[str, str, str]]]:
     return {kind: sorted(entries) for kind, entries in found.items()}
 
 
-def parameters(node) -> list[tuple[str, str, str, str]]:
-    """(name, type, value at start, description) of every parameter the node declared."""
+def parameters(node, required: tuple[str, ...] = ()) -> list[tuple[str, str, str, str]]:
+    """(name, type, value at start, description) of every parameter the node declared; the
+    `required` ones, which the node was given to be made at all, show as such."""
     from rclpy.exceptions import ParameterUninitializedException
     from rclpy.parameter import Parameter
 
@@ -85,7 +89,7 @@ def parameters(node) -> list[tuple[str, str, str, str]]:
             continue
         descriptor = node.describe_parameter(name)
         try:
-            value = _value(node.get_parameter(name).value)
+            value = "(required)" if name in required else _value(node.get_parameter(name).value)
         except ParameterUninitializedException:
             value = "(unset)"
         description = descriptor.description or ("run on the /clock's time" if name == "use_sim_time" else "")
@@ -96,20 +100,27 @@ def parameters(node) -> list[tuple[str, str, str, str]]:
 
 def describe(spec: GraphNode, context) -> dict:
     """What one node declares: made standalone (in a scratch directory: a recorder creates its
-    bag where it starts), inspected, destroyed."""
+    bag where it starts, a player is given an empty bag there), inspected, destroyed."""
     import rclpy
+    from irb1200_bag.bag import BagWriter
+    from rclpy.parameter import Parameter
 
     cwd = os.getcwd()
     with tempfile.TemporaryDirectory() as scratch:
         os.chdir(scratch)
         node = probe = None
         try:
-            node = spec.load()(context=context)
+            given = {}
+            if spec is PLAYER:
+                BagWriter("empty").close()
+                given = {"bag": "empty"}
+            overrides = [Parameter(name, value=value) for name, value in given.items()]
+            node = spec.load()(context=context, parameter_overrides=overrides)
             probe = rclpy.create_node(f"_interfaces_probe_{spec.name}", context=context)
             doc = (sys.modules[type(node).__module__].__doc__ or "").strip().split("\n\n")[0]
             # a recorder's readers are whatever it found on the graph: its doc says what it reads
             found = endpoints(probe, spec.name) if spec.role != RECORDER else {"reads": [], "writes": []}
-            return {"doc": " ".join(doc.split()), "params": parameters(node), **found}
+            return {"doc": " ".join(doc.split()), "params": parameters(node, tuple(given)), **found}
         finally:
             if probe is not None:
                 probe.destroy_node()
@@ -146,12 +157,14 @@ def goals_section() -> list[str]:
 
 def markdown(context) -> str:
     lines = [HEADER]
-    for spec in NODES:
+    for spec in (*NODES, PLAYER):
         d = describe(spec, context)
         lines += [f"## {spec.name}", "", f"`ros2 run {spec.package} {spec.name}` — {d['doc']}", ""]
         if spec.role == RECORDER:
             lines += ["Reads every topic it discovers (or the `topics` it is given), with its publishers' "
                       "reliability and durability and keep-all history.", ""]
+        if spec is PLAYER:
+            lines += ["Writes the bag's topics with their recorded types and QoS (and `/clock` with `clock`).", ""]
         for kind in ("reads", "writes"):
             if d[kind]:
                 lines += [f"| {kind} | type | QoS |", "|---|---|---|"]

@@ -2,9 +2,10 @@
 
 Every node runs as its own process (the executables `ros2 run` starts), or with
 --inprocess all in this process on one executor, the 1 kHz streams on the intra-process
-bus (the recorder too: it serializes them itself). The plant does not
-tick until every recorded topic has all its readers, the bag recorder among them, so a
-recording starts at tick 0 every time; the exit code is 0 only when the mission succeeded.
+bus (the recorder too: it serializes them itself). The nodes are the registry's
+(registry.py). The plant does not tick until every topic the graph writes has all its
+readers, the bag recorder among them (registry.start_gate), so a recording starts at tick 0
+every time; the exit code is 0 only when the mission succeeded.
 
 On a machine with two CPUs or more the lockstep chain (plant, encoder, controller: three
 hops a tick, one after the other) is pinned to one CPU and everything else to the others

@@ -43,8 +43,8 @@ def clock_message(ns: int) -> Clock:
 
 
 class BagPlayer(Node):
-    def __init__(self):
-        super().__init__("bag_player")
+    def __init__(self, **node_options):
+        super().__init__("bag_player", **node_options)
         path = self.declare_parameter("bag", "", ParameterDescriptor(description="bag directory to play")).value
         self.rate = self.declare_parameter("rate", 1.0, ParameterDescriptor(
             description="playback speed factor (> 0): 2.0 plays twice as fast")).value
