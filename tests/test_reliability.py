@@ -12,6 +12,7 @@ import json
 import math
 import signal
 import subprocess
+import time
 from pathlib import Path
 
 import numpy as np
@@ -41,6 +42,7 @@ class Graph:
     def __init__(self, env: dict, log_dir: Path):
         self.env, self.log_dir = env, log_dir
         self.procs: dict[str, subprocess.Popen] = {}
+        self.logs: dict[str, Path] = {}
         for name in GRAPH:
             self.start(name)
 
@@ -48,6 +50,17 @@ class Graph:
         params = {"wait_for_subscribers": START_GATE} if name == "plant_simulator" else None
         log = self.log_dir / f"{name}.{len(self.procs)}.log"
         self.procs[name] = start_node(executable(name), self.env, params, log)
+        self.logs[name] = log
+
+    def tails(self, *names: str) -> str:
+        """The end of each node's latest log, its threads' stacks first asked for (SIGUSR1) if
+        it still runs: what a failure message needs to say where a node stood."""
+        for name in names:
+            if self.procs[name].poll() is None:
+                self.procs[name].send_signal(signal.SIGUSR1)
+        time.sleep(1.0)  # for the stacks to reach the logs
+        return "\n".join(f"--- {self.logs[name].name}\n{self.logs[name].read_text(errors='replace')[-3000:]}"
+                         for name in names)
 
     def kill(self, name: str) -> None:
         self.procs[name].kill()
@@ -378,7 +391,11 @@ def test_killed_node_brakes_the_arm_and_a_restart_resumes(graph, victim):
     assert nodes.procs["plant_simulator"].poll() is None
 
     nodes.start(victim)  # the graph comes back without restarting the plant
-    probe.spin_until(lambda: probe.plant[-1].startswith("paused"), 30, f"the restarted {victim} to answer")
+    try:
+        probe.spin_until(lambda: probe.plant[-1].startswith("paused"), 30, f"the restarted {victim} to answer")
+    except AssertionError as err:
+        raise AssertionError(f"{err}; the plant said {probe.plant[-3:]}\n{nodes.tails(victim, 'plant_simulator')}") \
+            from None
     start = len(probe.statuses)
     probe.send("home")
     home = probe.wait_final("home", start, 60)
