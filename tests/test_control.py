@@ -193,6 +193,28 @@ def test_controller_stop_starts_from_the_running_reference(robot, pick_traj):
     assert np.any(ctrl.reference.qd[1] != 0.0) and np.all(ctrl.reference.qd[2:] == 0.0)
 
 
+def _press(plant_robot: Robot, ctrl_robot: Robot, q0: np.ndarray, normal: np.ndarray, n_ticks: int):
+    """Hold q0 under the hybrid law at the polishing force through 0.1 deg encoders, the
+    plant against the pulley: the contact force along `normal` at every tick, and the law."""
+    plant = Plant(plant_robot, DT)
+    plant.contact = PulleyContact(plant_robot)
+    plant.holding = True
+    plant.reset(q0)
+    hold = np.tile(q0, (n_ticks, 1))
+    zeros = np.zeros_like(hold)
+    gains = Gains(law="hybrid", force_reference=float(ctrl_robot.params.tasks["polish"]["force"]))
+    ctrl = JointController(ctrl_robot, DT)
+    ctrl.set_reference(Reference(0, hold, zeros, zeros, gains))
+    quantize = Quantizer(STEP)
+    forces = []
+    while plant.tick < n_ticks - 1:
+        ctrl.wrench[:] = plant.sense_contact()
+        forces.append(float(plant_robot.kin.fkine(plant.q)[:3, :3] @ ctrl.wrench[:3] @ normal))
+        ctrl.observe(plant.tick, quantize(plant.q))
+        plant.step(ctrl.command(plant.tick))
+    return np.array(forces), gains
+
+
 @pytest.mark.parametrize("angle_deg", [-45.0, 45.0])
 def test_hybrid_law_presses_with_the_reference_force_under_an_unmodelled_payload(angle_deg):
     """The arm holds the 2 kg workpiece 1 mm off the pulley at either end of the polishing
@@ -203,35 +225,19 @@ def test_hybrid_law_presses_with_the_reference_force_under_an_unmodelled_payload
 
     plant_robot = Robot()
     plant_robot.attach_payload(plant_robot.params.payload.mass)
-    plant = Plant(plant_robot, DT)
-    plant.contact = PulleyContact(plant_robot)
-    plant.holding = True
     ctrl_robot = Robot()
     planner = Planner(ctrl_robot)
     pose, normal, *_ = planner.polish_geometry()
     theta = math.radians(angle_deg)
     q0 = ctrl_robot.ikine(pose(theta, planner.polish_reach() + 0.001), ctrl_robot.ikine(planner.poses["polish"]))
-    plant.reset(q0)
     gravity = ctrl_robot.params.robot.gravity
     # the weight's share towards the pulley (the normal points away from its axis)
     weight_on = -plant_robot.params.payload.mass * float(np.asarray(gravity) @ normal(theta))
     assert abs(weight_on) > 10.0 and np.sign(weight_on) == -np.sign(angle_deg)
 
     n_ticks = 1500
-    hold = np.tile(q0, (n_ticks, 1))
-    zeros = np.zeros_like(hold)
     force = float(ctrl_robot.params.tasks["polish"]["force"])
-    gains = Gains(law="hybrid", force_reference=force)
-    ctrl = JointController(ctrl_robot, DT)
-    ctrl.set_reference(Reference(0, hold, zeros, zeros, gains))
-    quantize = Quantizer(STEP)
-    forces = []
-    while plant.tick < n_ticks - 1:
-        ctrl.wrench[:] = plant.sense_contact()
-        forces.append(float(plant_robot.kin.fkine(plant.q)[:3, :3] @ ctrl.wrench[:3] @ normal(theta)))
-        ctrl.observe(plant.tick, quantize(plant.q))
-        plant.step(ctrl.command(plant.tick))
-    forces = np.array(forces)
+    forces, gains = _press(plant_robot, ctrl_robot, q0, normal(theta), n_ticks)
     in_contact = np.flatnonzero(forces > 0.0)
     assert len(in_contact), "never reached the pulley"
     first = int(in_contact[0])
@@ -243,6 +249,40 @@ def test_hybrid_law_presses_with_the_reference_force_under_an_unmodelled_payload
     assert first < 800
     assert np.all(forces[first:ramp_down] > 0.0), "the workpiece left the pulley"
     assert np.abs(settled - force).max() <= 0.25
+
+
+def test_hybrid_first_contact_peak_does_not_depend_on_where_the_encoders_step():
+    """The approach from the polishing standoff, started at five points across one encoder
+    step's distance at the workpiece (~0.8 mm): where the steps fall decides the speed the
+    workpiece touches the belt with (several times the approach speed: the distance feedback
+    moves in steps), and the force loop must not pass that on. The force ramp's curvature is
+    fed forward (F = k x), so what is left of the contact's speed in the peak is its early
+    transient, which the force loop absorbs: every start's peak within half the force band
+    (0.25 N) of the target, all within 0.1 N of each other. Without that feed-forward, the
+    peak came at the ramp's end, 5.19-5.37 N depending on the start."""
+    from irb1200_tasks.planning import Planner
+
+    plant_robot = Robot()
+    plant_robot.attach_payload(plant_robot.params.payload.mass)
+    ctrl_robot = Robot()
+    ctrl_robot.attach_payload(ctrl_robot.params.payload.mass)
+    planner = Planner(ctrl_robot)
+    pose, normal, *_ = planner.polish_geometry()
+    standoff = float(ctrl_robot.params.tasks["polish"]["standoff"])
+    force = float(ctrl_robot.params.tasks["polish"]["force"])
+    start = ctrl_robot.ikine(planner.poses["polish"])
+    n_ticks = 1600
+    peaks = []
+    for offset in np.linspace(0.0, 0.8e-3, 5):
+        q0 = ctrl_robot.ikine(pose(0.0, planner.polish_reach() + standoff + offset), start)
+        forces, gains = _press(plant_robot, ctrl_robot, q0, normal(0.0), n_ticks)
+        first = int(np.flatnonzero(forces > 0.0)[0])
+        ramp_down = n_ticks - 1 - round(gains.force_ramp / DT)
+        assert ramp_down - first >= 2 * round(gains.force_ramp / DT), "the hold ends before the ramp has settled"
+        peaks.append(float(forces[first:ramp_down].max()))
+    print(f"\nfirst-contact peaks {np.round(peaks, 3)} N")
+    assert max(peaks) <= force + 0.25
+    assert max(peaks) - min(peaks) <= 0.1
 
 
 def test_quantizer_values_are_the_array_quantization_bit_for_bit():

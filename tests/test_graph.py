@@ -292,11 +292,10 @@ def test_polishing_force_and_arc(missions, name):
 @pytest.mark.parametrize("name", ["torque", "no_friction"])
 def test_polishing_first_contact_stays_within_the_force_band(missions, name):
     """The same band as the sweep's (0.5 N around the 5 N target) at the first contact too.
-    Known to be close: the approach reaches the belt at a speed the encoders' last bits decide
-    (the distance to the pulley is quantized in ~0.8 mm steps), so a change that only changes
-    floating-point rounding moves the peak: the missions gave 5.62 N before the cores were
-    rewritten for speed and 5.28-5.29 N after; pure-core sweeps over start offsets of 0.05 deg
-    gave 5.30-5.68 N then."""
+    The approach reaches the belt at a speed the encoders' last bits decide (the distance to
+    the pulley is quantized in ~0.8 mm steps); the force loop keeps that out of the peak
+    (test_control's test_hybrid_first_contact_peak_does_not_depend_on_where_the_encoders_step
+    holds it within 0.25 N of the target across a step's worth of starts)."""
     polish = metrics(load_run(missions[name]))["polish"]
     target = float(P.tasks["polish"]["force"])
     print(f"\n{name}: first-contact peak {polish['force_peak_n']} N")

@@ -260,18 +260,22 @@ class HybridForceLaw:
         pin.computeJointJacobians(self.model, self.data)
         return pin.getFrameJacobian(self.model, self.data, self.frame, pin.LOCAL_WORLD_ALIGNED)[:3]
 
-    def force_reference(self, k: int, ref: Reference, g: Gains) -> tuple[float, float]:
-        """F_d and dF_d/dt: smoothstep ramps up from the contact force and down to zero."""
+    def force_reference(self, k: int, ref: Reference, g: Gains) -> tuple[float, float, float]:
+        """F_d, its rate and the curvature to feed forward: smoothstep ramps up from the contact
+        force and down to zero. Only the rise's curvature: fed the fall's, the law would set the
+        workpiece down at rest at the sweep's last tick, touching the belt into the release;
+        the force loop's lag on the fall leaves it moving off."""
         ramp = g.force_ramp
         t_up = (k - self.contact_tick) * self.dt
         t_down = (len(ref.q) - 1 - k) * self.dt
-        up, up_rate = _smoothstep(t_up / ramp)
-        down, down_rate = _smoothstep(t_down / ramp)
+        up, up_rate, up_accel = _smoothstep(t_up / ramp)
+        down, down_rate, _ = _smoothstep(t_down / ramp)
         rise = self.contact_force + (g.force_reference - self.contact_force) * up
         fall = g.force_reference * down
         if rise <= fall:
-            return rise, (g.force_reference - self.contact_force) * up_rate / ramp
-        return fall, -g.force_reference * down_rate / ramp
+            span = g.force_reference - self.contact_force
+            return rise, span * up_rate / ramp, span * up_accel / (ramp * ramp)
+        return fall, -g.force_reference * down_rate / ramp, 0.0
 
     def acceleration(self, q, v, ref: Reference, k: int, wrench_tool: np.ndarray, g: Gains) -> np.ndarray:
         placement_d, xd_d, xdd_d = self.centre_motion(ref.q[k], ref.qd[k], ref.qdd[k])
@@ -307,7 +311,7 @@ class HybridForceLaw:
             normal = feedback + centripetal
             self.push = 0.0
         else:
-            f_d, f_d_rate = self.force_reference(k, ref, g)
+            f_d, f_d_rate, f_d_accel = self.force_reference(k, ref, g)
             err = f_d - f_n
             self.integral += err * self.dt
             self.push = f_d + g.force_kp * err + g.force_ki * self.integral
@@ -315,9 +319,11 @@ class HybridForceLaw:
             # encoders' 0.1 deg steps make it far too noisy), from the encoders when not
             touching = f_n > 0.0 and self.last_force is not None and self.last_force > 0.0
             rate = (f_n - self.last_force) / self.dt if touching else -self.contact_stiffness * v_n
-            # damp the normal speed relative to the one the force ramp asks for
+            # damp the normal speed relative to the one the force ramp asks for, and press in
+            # at the ramp's own acceleration (F = k x): left to the force loop, its curvature
+            # is an overshoot at the ramp's end whose size the contact's speed decides
             normal = centripetal + self.approach_effort + (
-                g.normal_damping * (rate - f_d_rate) / self.contact_stiffness)
+                g.normal_damping * (rate - f_d_rate) - f_d_accel) / self.contact_stiffness
         self.last_force = f_n
         self.normal = np.array(n)
         self.tangential = np.array([f[i] - f_n * n[i] for i in range(3)])
@@ -335,10 +341,10 @@ class HybridForceLaw:
         return tau
 
 
-def _smoothstep(x: float) -> tuple[float, float]:
-    """3x^2 - 2x^3 on [0, 1] (clamped) and its derivative."""
+def _smoothstep(x: float) -> tuple[float, float, float]:
+    """3x^2 - 2x^3 on [0, 1] (clamped) and its first two derivatives."""
     if x <= 0.0:
-        return 0.0, 0.0
+        return 0.0, 0.0, 0.0
     if x >= 1.0:
-        return 1.0, 0.0
-    return x * x * (3.0 - 2.0 * x), 6.0 * x * (1.0 - x)
+        return 1.0, 0.0, 0.0
+    return x * x * (3.0 - 2.0 * x), 6.0 * x * (1.0 - x), 6.0 - 12.0 * x
