@@ -4,9 +4,14 @@ holding a pose), the separate-process mission and the in-process mission (real-t
 after start-up, start-up to the first tick, CPU per process), each with the 3-D view's nodes
 (state_publisher, cell_markers) and without them (--no-view), each the median of N runs.
 The chain's processes are pinned to one CPU in both chain figures, as `irb1200 mission`
-pins them (--no-pin: neither). Prints a table, then one JSON line.
+pins them (--no-pin: neither). With --foxglove, also both missions with the Foxglove server
+(`--foxglove PORT`) and one client subscribed to every channel it advertises, reading
+everything: what the live view costs the in-process mission, and the server's CPU per
+second of sim time (its own process in the separate mission). Prints a table, then one
+JSON line.
 
-    .venv/bin/python bench/graph_bench.py [--runs 3] [--ticks 20000] [--skip-mission] [--skip-no-view] [--no-pin]
+    .venv/bin/python bench/graph_bench.py [--runs 3] [--ticks 20000] [--skip-mission] [--skip-no-view]
+        [--no-pin] [--foxglove]
 """
 
 from __future__ import annotations
@@ -15,9 +20,11 @@ import argparse
 import json
 import os
 import re
+import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -27,7 +34,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 import bare_chain  # noqa: E402
 
 BIN = Path(sys.executable).parent
-NODES = {node.name for node in graph()}  # the processes whose CPU a separate mission reports
+NODES = {node.name for node in graph(server=True)}  # the processes whose CPU a separate mission reports
 
 
 def env(domain: int) -> dict:
@@ -122,14 +129,69 @@ def process_name(pid: int) -> str:
     return next((Path(a.decode()).name for a in argv[:2] if not a.endswith(b"python")), "")
 
 
-def mission(inprocess: bool, pin: bool, domain: int, view: bool = True) -> dict:
+def foxglove_viewer(port: int, stop: threading.Event, seen: dict) -> None:
+    """A Foxglove client (the protocol's own frames over `websockets`): subscribes to every
+    channel the server advertises, as it advertises it, and reads every frame until `stop`."""
+    import asyncio
+
+    import websockets
+
+    async def watch() -> None:
+        while not stop.is_set():
+            try:
+                ws = await websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"],
+                                              max_size=None)
+                break
+            except OSError:
+                await asyncio.sleep(0.2)
+        else:
+            return
+        subscription = 0
+        async with ws:
+            while not stop.is_set():
+                try:
+                    frame = await asyncio.wait_for(ws.recv(), 0.5)
+                except TimeoutError:
+                    continue
+                except websockets.ConnectionClosed:
+                    return
+                if isinstance(frame, bytes):
+                    seen["frames"] += 1
+                    seen["bytes"] += len(frame)
+                    continue
+                msg = json.loads(frame)
+                if msg.get("op") == "advertise":
+                    subs = []
+                    for channel in msg["channels"]:
+                        subscription += 1
+                        subs.append({"id": subscription, "channelId": channel["id"]})
+                    seen["channels"] += len(subs)
+                    await ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+
+    asyncio.run(watch())
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def mission(inprocess: bool, pin: bool, domain: int, view: bool = True, foxglove: bool = False) -> dict:
     """Run the mission CLI; the real-time factor from its progress lines, CPU per process
-    (sampled at every progress line, so a process's last sample is its CPU near its end)."""
+    (sampled at every progress line, so a process's last sample is its CPU near its end);
+    with `foxglove`, served to a client that reads everything."""
+    viewer, seen, stop = None, {"frames": 0, "bytes": 0, "channels": 0}, threading.Event()
     with tempfile.TemporaryDirectory() as tmp:
         args = [str(BIN / "irb1200"), "mission", "--bag", f"{tmp}/bag", "--log-dir", f"{tmp}/logs"]
         args += ["--inprocess"] if inprocess else []
         args += [] if view else ["--no-view"]
         args += [] if pin else ["--no-pin"]
+        if foxglove:
+            port = free_port()
+            args += ["--foxglove", str(port)]
+            viewer = threading.Thread(target=foxglove_viewer, args=(port, stop, seen), daemon=True)
+            viewer.start()
         start, spawned = time.monotonic(), time.time()
         with open(f"{tmp}/stderr.log", "w") as stderr:
             proc = subprocess.Popen(args, env=env(domain), stdout=subprocess.PIPE, stderr=stderr, text=True)
@@ -147,6 +209,9 @@ def mission(inprocess: bool, pin: bool, domain: int, view: bool = True) -> dict:
                         pass
             proc.wait()
         wall = time.monotonic() - start
+        stop.set()
+        if viewer is not None:
+            viewer.join(timeout=10)
         plant_log = Path(tmp) / ("stderr.log" if inprocess else "logs/plant_simulator.log")
         first_tick = re.search(FIRST_TICK_LOG, plant_log.read_text())
         startup = round(float(first_tick.group(1)) - spawned, 2) if first_tick else None
@@ -157,7 +222,8 @@ def mission(inprocess: bool, pin: bool, domain: int, view: bool = True) -> dict:
     started = next((w for w, _, ln in points if "mission: running" in ln), 0.0)
     wall_end, sim_end, _ = points[-1] if points else (0.0, 0.0, "")
     steady = sim_end / (wall_end - started) if wall_end > started else 0.0
-    return {
+    out = {"foxglove_client": seen} if foxglove else {}
+    return out | {
         "sim_s": sim_end,
         "wall_s": round(wall, 2),
         "rtf_with_startup": round(sim_end / wall, 3),
@@ -175,13 +241,16 @@ def main() -> int:
     parser.add_argument("--skip-no-view", action="store_true",
                         help="only the missions with the 3-D view's nodes, not also those without")
     parser.add_argument("--no-pin", dest="pin", action="store_false", help="pin nothing, in the chains and missions")
+    parser.add_argument("--foxglove", action="store_true",
+                        help="also the missions served to a Foxglove client that reads everything")
     args = parser.parse_args()
     base = 60 + os.getpid() % 20
     cpus = sorted(os.sched_getaffinity(0))
     pin_cpu = cpus[0] if args.pin and len(cpus) > 1 else None
     floors, chains = [], []
     missions: dict[str, list] = {"mission_separate": [], "mission_inprocess": [],
-                                 "mission_separate_no_view": [], "mission_inprocess_no_view": []}
+                                 "mission_separate_no_view": [], "mission_inprocess_no_view": [],
+                                 "mission_separate_foxglove": [], "mission_inprocess_foxglove": []}
     for _ in range(args.runs):  # interleaved, so that every figure sees the machine alike
         floors.append(bare_chain.measure(args.ticks, pin=pin_cpu, env=env(base)))
         chains.append(chain_tick(args.ticks, pin_cpu is not None, base + 1))
@@ -191,6 +260,9 @@ def main() -> int:
             if not args.skip_no_view:
                 missions["mission_separate_no_view"].append(mission(False, args.pin, base + 2, view=False))
                 missions["mission_inprocess_no_view"].append(mission(True, args.pin, base + 3, view=False))
+            if args.foxglove:
+                missions["mission_separate_foxglove"].append(mission(False, args.pin, base + 2, foxglove=True))
+                missions["mission_inprocess_foxglove"].append(mission(True, args.pin, base + 3, foxglove=True))
     result = {"pinned": pin_cpu is not None, "bare_chain": median_run(floors, "tick_ms"),
               "chain": median_run(chains, "tick_ms")}
     result["chain"]["vs_bare_chain"] = round(result["chain"]["tick_ms"] / result["bare_chain"]["tick_ms"], 3)
@@ -201,6 +273,13 @@ def main() -> int:
         with_view, without = result.get(f"mission_{mode}"), result.get(f"mission_{mode}_no_view")
         if with_view and without:
             result[f"view_cost_{mode}"] = round(1.0 - with_view["rtf_after_start"] / without["rtf_after_start"], 3)
+        served = result.get(f"mission_{mode}_foxglove")
+        if with_view and served:
+            result[f"foxglove_cost_{mode}"] = round(1.0 - served["rtf_after_start"] / with_view["rtf_after_start"], 3)
+    separate = result.get("mission_separate_foxglove")
+    if separate and "foxglove_server" in separate["cpu_s_per_process"]:
+        result["foxglove_server_cpu_per_sim_s"] = round(
+            separate["cpu_s_per_process"]["foxglove_server"] / separate["sim_s"], 4)
     print(f"{'measure (median of ' + str(args.runs) + ')':44s} {'value':>12s}   every run")
     for key, label in (("bare_chain", "bare chain (floor), tick"), ("chain", "project chain, tick")):
         r = result[key]
@@ -219,6 +298,11 @@ def main() -> int:
     for mode in ("separate", "inprocess"):
         if f"view_cost_{mode}" in result:
             print(f"{'3-D view nodes slow the ' + mode + ' mission by':44s} {100 * result[f'view_cost_{mode}']:8.1f} %")
+        if f"foxglove_cost_{mode}" in result:
+            print(f"{'a Foxglove client slows the ' + mode + ' mission by':44s} "
+                  f"{100 * result[f'foxglove_cost_{mode}']:8.1f} %")
+    if "foxglove_server_cpu_per_sim_s" in result:
+        print(f"{'foxglove_server CPU per second of sim time':44s} {result['foxglove_server_cpu_per_sim_s']:9.4f} s")
     print(json.dumps(result))
     return 0
 

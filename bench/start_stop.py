@@ -40,7 +40,8 @@ def cycle(domain: int, limit: float, scratch: Path) -> dict:
     procs = {}
     start = time.monotonic()
     for node in NODES:
-        params = {"output": str(scratch / f"bag_{domain}")} if node.name == "bag_recorder" else {}
+        params = {"bag_recorder": {"output": str(scratch / f"bag_{domain}")},
+                  "foxglove_server": {"port": 0}}.get(node.name, {})
         args = [executable(node.name), *(ros_args(params) if params else [])]
         procs[node.name] = subprocess.Popen(args, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     context = rclpy.Context()

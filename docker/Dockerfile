@@ -1,6 +1,8 @@
 # IRB 1200 work cell on a full ROS 2 Jazzy install. Build from the repository root:
 #   docker build -f docker/Dockerfile -t irb1200-cell .
 #   docker run --rm -v "$PWD/runs:/ws/runs" irb1200-cell          # runs the mission
+#   docker run --rm -p 8765:8765 irb1200-cell ros2 run irb1200_bringup irb1200 up --foxglove \
+#       --set foxglove_server.address=0.0.0.0                       # live in Foxglove: ws://localhost:8765
 FROM ros:jazzy
 
 # The same pinned Python dependencies as `make`, beside the image's ROS (Pinocchio from pip).

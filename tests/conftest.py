@@ -215,14 +215,7 @@ MISSIONS = {
 EXAMPLE_LOADS = ("off_axis", "heavy", "products")  # the parameter file's payload.example_loads
 
 
-def load_flags(name: str) -> tuple[str, ...]:
-    """The mission's flags that give the plant one of the example loads."""
-    raw = params_mod.load().payload.example_loads[name]
-    return ("--payload-mass", str(raw["mass"]), "--payload-com", *map(str, raw["com"]),
-            "--payload-inertia", *map(str, raw["inertia"]))
-
-
-MISSIONS.update({name: (*load_flags(name), "--inprocess") for name in EXAMPLE_LOADS})
+MISSIONS.update({name: ("--load", name, "--inprocess") for name in EXAMPLE_LOADS})
 ROUNDS = [["torque"], ["torque_inprocess", "torque_twin"], ["angle", "rate"], ["known_payload", "no_payload_model"],
           ["off_axis", "heavy"], ["no_friction", "products"]]
 

@@ -19,8 +19,7 @@ ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / "ros2_ws" / "src"
 INSTALL = ROOT / "ros2_ws" / "install"
 BIN = Path(sys.executable).parent
-PACKAGES = ("irb1200_description", "irb1200_control", "irb1200_tasks", "irb1200_bag", "irb1200_report",
-            "irb1200_bringup")
+PACKAGES = sorted(p.parent.name for p in SRC.glob("irb1200_*/package.xml"))
 # executables that are not ROS nodes answer --help and exit
 COMMANDS = {"irb1200", "irb1200_urdf"}
 
@@ -70,7 +69,9 @@ def test_nodes_start_and_stop_cleanly(ros_env, ros_context):
     for pkg, exe in nodes:
         if exe == "bag_player":
             continue  # needs a bag to play; covered by tests/test_bag.py
-        params = {"output": f"{ros_env['TMP']}/install_bag"} if exe == "bag_recorder" else None
+        # the recorder's bag in the test's directory, the server on a port of its own
+        params = {"bag_recorder": {"output": f"{ros_env['TMP']}/install_bag"},
+                  "foxglove_server": {"port": 0}}.get(exe)
         procs[exe] = start_node(INSTALL / pkg / "lib" / pkg / exe, ros_env, params)
     # until every node is in the graph (it is up and spinning), as a probe on their domain sees it
     probe = rclpy.create_node("install_probe", context=ros_context)

@@ -29,7 +29,9 @@ ROSDEP_KEYS = {
 ROS_PACKAGES = {"rclpy", "rcl_interfaces", "builtin_interfaces", "ament_index_python", "std_msgs", "sensor_msgs",
                 "geometry_msgs", "trajectory_msgs", "rosgraph_msgs", "diagnostic_msgs", "tf2_msgs",
                 "visualization_msgs", *PACKAGES}
-PIP_ONLY = {"mcap": "mcap", "zstandard": "zstandard"}  # no rosdep key: requirements.txt and the README name them
+# no rosdep key: requirements.txt and the README name them
+PIP_ONLY = {"mcap": "mcap", "zstandard": "zstandard", "dask": "dask", "distributed": "distributed",
+            "foxglove": "foxglove-sdk"}
 
 
 def modules(package: str) -> dict[str, Path]:

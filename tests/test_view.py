@@ -143,7 +143,7 @@ def message_paths(node) -> list[str]:
 
 
 def test_the_foxglove_layout_shows_what_a_mission_bag_records(missions):
-    """foxglove/irb1200_cell.json: a 3-D panel with the URDF from /robot_description and the
+    """irb1200_foxglove's layouts/irb1200_cell.json: a 3-D panel with the URDF from /robot_description and the
     cell markers, plots of joints 2, 3, 5 (reference vs actual) and the contact force; every
     topic it names is in a mission bag, and every field it plots exists in that topic's type."""
     import json
@@ -151,13 +151,14 @@ def test_the_foxglove_layout_shows_what_a_mission_bag_records(missions):
 
     from irb1200_bag import bag as bag_mod
 
-    layout = json.loads((Path(__file__).resolve().parents[1] / "foxglove" / "irb1200_cell.json").read_text())
+    layout = json.loads((Path(__file__).resolve().parents[1] / "ros2_ws" / "src" / "irb1200_foxglove" / "layouts"
+                         / "irb1200_cell.json").read_text())
     panels = layout["configById"]
     three_d = next(v for k, v in panels.items() if k.startswith("3D!"))
     assert three_d["layers"]["urdf"]["topic"] == "/robot_description" and three_d["followTf"] == "base_link"
     assert three_d["topics"]["/cell/markers"]["visible"]
     topics = {t.name: t.type for t in bag_mod.Bag(missions["torque"]).info.topics}
-    plotted = message_paths({k: v for k, v in panels.items() if not k.startswith("3D!")})
+    plotted = message_paths({k: v for k, v in panels.items() if not k.startswith(("3D!", "Publish!"))})
     assert len(plotted) >= 9
     for text in plotted + ["/robot_description", "/cell/markers"]:
         topic, _, fields = text.partition(".")
@@ -169,3 +170,9 @@ def test_the_foxglove_layout_shows_what_a_mission_bag_records(missions):
             if index:
                 value = 0.0  # an array element: its type is the array's
     assert {p.split(".")[0] for p in plotted} >= {"/joint_states", "/joint_controller/reference", "/ft_sensor/wrench"}
+    # the Publish panels' goals: what the task parser takes, on the topic it reads
+    from irb1200_tasks.tasks import parse_goal
+
+    presets = [v for k, v in panels.items() if k.startswith("Publish!")]
+    assert {p["topicName"] for p in presets} == {"/task_goal"} and len(presets) == 2
+    assert {parse_goal(json.loads(p["value"])["data"]).task for p in presets} == {"mission", "move"}

@@ -14,6 +14,9 @@
   <exec_depend>irb1200_report</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <!-- irb1200 sweep also needs dask and distributed (pip: requirements.txt; no rosdep key) -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 import os
 import sys
 import tempfile
+from contextlib import contextmanager
 from pathlib import Path
 
 from .registry import NODES, RECORDER, GraphNode
@@ -98,17 +99,18 @@ def parameters(node, required: tuple[str, ...] = ()) -> list[tuple[str, str, str
     return out
 
 
-def describe(spec: GraphNode, context) -> dict:
-    """What one node declares: made standalone (in a scratch directory: a recorder creates its
-    bag where it starts, a player is given an empty bag there), inspected, destroyed."""
-    import rclpy
+@contextmanager
+def standalone(spec: GraphNode, context):
+    """The node made as `ros2 run` makes it, in a scratch directory (a recorder creates its bag
+    where it starts, a player is given an empty bag there), not spun; destroyed on leaving.
+    Yields the node and the parameters it had to be given to be made at all."""
     from irb1200_bag.bag import BagWriter
     from rclpy.parameter import Parameter
 
     cwd = os.getcwd()
     with tempfile.TemporaryDirectory() as scratch:
         os.chdir(scratch)
-        node = probe = None
+        node = None
         try:
             given = {}
             if spec is PLAYER:
@@ -116,19 +118,28 @@ def describe(spec: GraphNode, context) -> dict:
                 given = {"bag": "empty"}
             overrides = [Parameter(name, value=value) for name, value in given.items()]
             node = spec.load()(context=context, parameter_overrides=overrides)
-            probe = rclpy.create_node(f"_interfaces_probe_{spec.name}", context=context)
-            doc = (sys.modules[type(node).__module__].__doc__ or "").strip().split("\n\n")[0]
-            # a recorder's readers are whatever it found on the graph: its doc says what it reads
-            found = endpoints(probe, spec.name) if spec.role != RECORDER else {"reads": [], "writes": []}
-            return {"doc": " ".join(doc.split()), "params": parameters(node, tuple(given)), **found}
+            yield node, tuple(given)
         finally:
-            if probe is not None:
-                probe.destroy_node()
             if hasattr(node, "close"):
                 node.close()
             if node is not None:
                 node.destroy_node()
             os.chdir(cwd)
+
+
+def describe(spec: GraphNode, context) -> dict:
+    """What one node declares, read back through a probe node beside it."""
+    import rclpy
+
+    with standalone(spec, context) as (node, given):
+        probe = rclpy.create_node(f"_interfaces_probe_{spec.name}", context=context)
+        try:
+            doc = (sys.modules[type(node).__module__].__doc__ or "").strip().split("\n\n")[0]
+            # a recorder's readers are whatever it found on the graph: its doc says what it reads
+            found = endpoints(probe, spec.name) if spec.role != RECORDER else {"reads": [], "writes": []}
+            return {"doc": " ".join(doc.split()), "params": parameters(node, given), **found}
+        finally:
+            probe.destroy_node()
 
 
 def goals_section() -> list[str]:

@@ -30,10 +30,23 @@ from irb1200_control.nodes.common import TASK_GOAL
 from irb1200_description import params as params_mod
 from irb1200_description.load import Load, LoadError
 
-from .registry import BY_NAME, CHAIN, MISSION_CLIENT, RECORDER, TASKS, VIEW, GraphNode, graph, start_gate
+from . import overrides
+from .registry import BY_NAME, CHAIN, MISSION_CLIENT, RECORDER, SERVER, TASKS, VIEW, GraphNode, graph, start_gate
 
 FINAL_STATES = ("succeeded", "failed", "rejected")
 EXIT_INTERRUPTED = 130
+# node parameters the mission sets from its own options (a --set of one is refused)
+RESERVED = {
+    ("plant_simulator", "payload_mass"): "--payload-mass",
+    ("plant_simulator", "payload_com"): "--payload-com",
+    ("plant_simulator", "payload_inertia"): "--payload-inertia",
+    ("plant_simulator", "belt_friction"): "--belt-friction",
+    ("plant_simulator", "real_time_factor"): "--real-time-factor",
+    ("plant_simulator", "wait_for_subscribers"): "nothing (the mission's start gate)",
+    ("bag_recorder", "output"): "--bag",
+    ("foxglove_server", "port"): "--foxglove PORT",
+}
+FOXGLOVE_PORT = 8765  # Foxglove's own default
 
 
 @dataclass
@@ -62,16 +75,32 @@ def executable(name: str) -> str:
 
 
 def graph_nodes(args) -> list[GraphNode]:
-    return graph(view=args.view)
+    return graph(view=args.view, recorder=getattr(args, "bag", None) is not None,
+                 server=getattr(args, "foxglove", None) is not None)
+
+
+WORKPIECE = "workpiece"  # --load's name for the config's own cylinder
+
+
+def load_names() -> tuple[str, ...]:
+    return (WORKPIECE, *params_mod.load().payload.example_loads)
 
 
 def true_load(args) -> Load:
-    """The plant's workpiece from --payload-mass/--payload-com/--payload-inertia, the rest from
-    the config's cylinder (its inertia scaled with a given mass); LoadError if no body has it."""
-    workpiece = params_mod.load().payload.load(args.payload_mass)
-    com = workpiece.com if args.payload_com is None else args.payload_com
-    inertia = workpiece.inertia_values() if args.payload_inertia is None else args.payload_inertia
-    return Load.from_values(workpiece.mass, com, inertia).checked()
+    """The plant's workpiece: --load's (the config's cylinder or one of its example loads),
+    then --payload-mass/--payload-com/--payload-inertia over it (the cylinder's inertia scaled
+    with a given mass); LoadError if no body has it."""
+    payload = params_mod.load().payload
+    name = getattr(args, "load", None) or WORKPIECE
+    if name == WORKPIECE:
+        base = payload.load(args.payload_mass)
+    else:
+        base = payload.example_load(name)
+        if args.payload_mass is not None:
+            base = Load(float(args.payload_mass), base.com, base.inertia)
+    com = base.com if args.payload_com is None else args.payload_com
+    inertia = base.inertia_values() if args.payload_inertia is None else args.payload_inertia
+    return Load.from_values(base.mass, com, inertia).checked()
 
 
 def node_parameters(args, bag: Path) -> dict[str, dict]:
@@ -84,19 +113,46 @@ def node_parameters(args, bag: Path) -> dict[str, dict]:
         plant["belt_friction"] = float(args.belt_friction)
     params: dict[str, dict] = {node.name: {} for node in graph_nodes(args)}
     params["plant_simulator"] = plant
-    params["bag_recorder"] = {"output": str(bag), "use_sim_time": True}
+    if bag is not None:
+        params["bag_recorder"] = {"output": str(bag), "use_sim_time": True}
+    if getattr(args, "foxglove", None) is not None:
+        params["foxglove_server"] = {"port": int(args.foxglove)}
+    for node, values in args.overrides.items():
+        params[node].update(values)
     return params
+
+
+def _yaml(value) -> str:
+    """A parameter value as `-p NAME:=VALUE` reads it (YAML): every digit of a float kept, a
+    string quoted when YAML would read it as something else."""
+    import yaml
+
+    if isinstance(value, list):
+        return "[" + ",".join(_yaml(v) for v in value) + "]"
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, str) and yaml.safe_load(value) != value:
+        return "'" + value.replace("'", "''") + "'"
+    return str(value)
 
 
 def ros_args(params: dict) -> list[str]:
     out = ["--ros-args"]
     for key, value in params.items():
-        if isinstance(value, list):  # quoted strings, or numbers as YAML reads them (repr keeps every digit)
-            value = "[" + ",".join(repr(float(v)) if isinstance(v, float) else f"'{v}'" for v in value) + "]"
-        elif isinstance(value, bool):
-            value = str(value).lower()
-        out += ["-p", f"{key}:={value}"]
+        out += ["-p", f"{key}:={_yaml(value)}"]
     return out
+
+
+def options_record(args) -> dict:
+    """Every option the mission ran with, and its --set values as NODE.PARAM: value."""
+    record = {key: getattr(args, key) for key in (
+        "controller", "load", "payload_mass", "payload_com", "payload_inertia", "payload_model", "belt_friction",
+        "real_time_factor", "inprocess", "view", "pin", "foxglove")}
+    record["set"] = {f"{node}.{name}": value for node, values in args.overrides.items()
+                     for name, value in values.items()}
+    return record
 
 
 def goal_readers(args) -> int:
@@ -104,7 +160,7 @@ def goal_readers(args) -> int:
     return start_gate([*graph_nodes(args), MISSION_CLIENT])[TASK_GOAL]
 
 
-def goal_text(args) -> str:
+def goal_text(args) -> str | None:
     goal = {"task": "mission", "controller": args.controller}
     model = args.payload_model
     if model is not None:
@@ -113,12 +169,14 @@ def goal_text(args) -> str:
 
 
 class Progress:
-    """Status lines on the terminal and the final result."""
+    """Status lines on the terminal and the final result; with `task`, the end of that task's
+    goal ends the run."""
 
-    def __init__(self, done: threading.Event, stream=sys.stdout):
+    def __init__(self, done: threading.Event, stream=sys.stdout, task: str | None = "mission"):
         self.stream = stream
         self.result = MissionResult()
         self.done = done
+        self.task = task
         self.start = time.monotonic()
 
     def on_status(self, status: dict) -> None:
@@ -133,7 +191,7 @@ class Progress:
             file=self.stream,
             flush=True,
         )
-        if status.get("task") == "mission" and status.get("state") in FINAL_STATES:
+        if self.task is not None and status.get("task") == self.task and status.get("state") in FINAL_STATES:
             self.result.state = status["state"]
             self.result.reason = status.get("reason", "")
             self.result.sim_time = stamp
@@ -141,9 +199,9 @@ class Progress:
             self.done.set()
 
 
-def make_client_node(progress: Progress, goal: str, goal_readers: int, **node_options):
-    """A node that sends the goal once its `goal_readers` listen (the sequencer, the recorder),
-    and follows /task_status."""
+def make_client_node(progress: Progress, goal: str | None, goal_readers: int, **node_options):
+    """A node that sends the goal (if any) once its `goal_readers` listen (the sequencer, the
+    recorder), and follows /task_status."""
     from irb1200_control.nodes.common import EVENT_QOS, TASK_GOAL, TASK_STATUS
     from rclpy.node import Node
     from std_msgs.msg import String
@@ -153,7 +211,7 @@ def make_client_node(progress: Progress, goal: str, goal_readers: int, **node_op
             super().__init__(MISSION_CLIENT.name, **node_options)
             self.goal_pub = self.create_publisher(String, TASK_GOAL, EVENT_QOS)
             self.create_subscription(String, TASK_STATUS, self.on_status, EVENT_QOS)
-            self.sent = False
+            self.sent = goal is None
             self.create_timer(0.05, self.send_when_ready)
 
         def send_when_ready(self) -> None:
@@ -188,9 +246,9 @@ def start_process(name: str, params: dict, log_dir: Path | None, cpus: set[int] 
 def stop_processes(procs: dict[str, subprocess.Popen]) -> None:
     """Producers first so the recorder sees everything, the recorder last."""
     def named(role: str) -> list[str]:
-        return [node.name for node in graph() if node.role == role]
+        return [node.name for node in graph(server=True) if node.role == role]
 
-    for name in [*reversed(named(TASKS)), *reversed(named(CHAIN)), *named(VIEW), *named(RECORDER)]:
+    for name in [*reversed(named(TASKS)), *reversed(named(CHAIN)), *named(VIEW), *named(SERVER), *named(RECORDER)]:
         proc = procs.get(name)
         if proc and proc.poll() is None:
             proc.send_signal(signal.SIGINT)
@@ -200,7 +258,7 @@ def stop_processes(procs: dict[str, subprocess.Popen]) -> None:
                 proc.kill()
 
 
-def run_separate(args, bag: Path, progress: Progress, stop: threading.Event) -> int:
+def run_separate(args, bag: Path | None, progress: Progress, stop: threading.Event, goal: str | None) -> int:
     import rclpy
     from irb1200_control.nodes.common import spin_nodes, use_discovery_profile
 
@@ -216,7 +274,7 @@ def run_separate(args, bag: Path, progress: Progress, stop: threading.Event) -> 
         if pinning:
             os.sched_setaffinity(0, pinning[1])
         rclpy.init(signal_handler_options=_no_signal_handlers())
-        client = make_client_node(progress, goal_text(args), goal_readers(args))
+        client = make_client_node(progress, goal, goal_readers(args))
         watcher = threading.Thread(target=_watch, args=(procs, progress, stop), daemon=True)
         watcher.start()
         spin_nodes([client], stop)
@@ -228,7 +286,7 @@ def run_separate(args, bag: Path, progress: Progress, stop: threading.Event) -> 
     return 0
 
 
-def run_inprocess(args, bag: Path, progress: Progress, stop: threading.Event) -> int:
+def run_inprocess(args, bag: Path | None, progress: Progress, stop: threading.Event, goal: str | None) -> int:
     import rclpy
     from irb1200_control.nodes.common import spin_nodes, use_discovery_profile
     from irb1200_control.nodes.intra import IntraProcess
@@ -254,7 +312,7 @@ def run_inprocess(args, bag: Path, progress: Progress, stop: threading.Event) ->
                 recorders.append(nodes[-1])
         bus.attach(nodes[0])  # before the first spin: nothing is published on the bus until then
         bus.share_clock(nodes)
-        nodes.append(make_client_node(progress, goal_text(args), goal_readers(args)))
+        nodes.append(make_client_node(progress, goal, goal_readers(args)))
         spin_nodes(nodes, stop, drain=True)  # the recorder gets what the last callbacks published
     finally:
         for node in reversed(nodes):
@@ -337,6 +395,11 @@ def run(args) -> int:
     except LoadError as err:
         print(f"irb1200 mission: the payload given is refused: {err}", file=sys.stderr)
         return 2
+    try:
+        args.overrides = overrides.check(args.set, [node.name for node in graph_nodes(args)], RESERVED)
+    except overrides.OverrideError as err:
+        print(f"irb1200 mission: {err}", file=sys.stderr)
+        return 2
     bag = Path(args.bag)
     if bag.exists():
         print(f"irb1200 mission: bag directory {bag} already exists", file=sys.stderr)
@@ -356,15 +419,18 @@ def run(args) -> int:
         signal.signal(sig, on_signal)
     mode = "one process" if args.inprocess else "separate processes"
     print(f"irb1200 mission: {args.controller} control, {mode}, recording to {bag}", flush=True)
+    if args.foxglove is not None:
+        print(foxglove_hint(args.foxglove), flush=True)
     runner = run_inprocess if args.inprocess else run_separate
-    runner(args, bag, progress, stop)
+    runner(args, bag, progress, stop, goal_text(args))
     result = progress.result
     if args.report and (bag / "metadata.yaml").is_file():
         from irb1200_report.report import write_report
 
-        data = write_report(bag, Path(args.report), result, true_load(args))
+        data = write_report(bag, Path(args.report), result, true_load(args), options=options_record(args),
+                            with_plots=args.plots)
         print(summary_table(data))
-        print(f"bag: {bag}\nreport: {Path(args.report) / 'report.md'}")
+        print(f"bag: {bag}\nreport: {Path(args.report) / ('report.md' if args.plots else 'metrics.json')}")
     if interrupted.is_set():
         print("irb1200 mission: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
@@ -379,21 +445,47 @@ def add_commands(commands) -> None:
     parser.add_argument("--bag", help="bag directory to write (must not exist; default runs/<timestamp>/bag)")
     parser.add_argument("--report", help="directory for the report (metrics.json, plots)")
     parser.add_argument("--controller", choices=("angle", "rate", "torque"), default="torque")
+    parser.add_argument(
+        "--payload-model", help="what the controller's model carries: estimate (default), none, or a mass in kg"
+    )
+    add_graph_options(parser, real_time_factor=0.0)
+    parser.add_argument("--no-plots", dest="plots", action="store_false",
+                        help="write only metrics.json to the report directory (no plots, no page)")
+    parser.set_defaults(func=run)
+
+
+def add_graph_options(parser, real_time_factor: float) -> None:
+    """The options of the graph itself, shared by `irb1200 mission` and `irb1200 up`."""
+    parser.add_argument("--load", choices=load_names(), default=WORKPIECE,
+                        help="the workpiece the plant carries: the config's cylinder or one of its example loads "
+                             "(--payload-mass/--payload-com/--payload-inertia change it further)")
     parser.add_argument("--payload-mass", type=float, help="true workpiece mass on the plant, kg (default: config)")
     parser.add_argument("--payload-com", type=float, nargs=3, metavar=("X", "Y", "Z"),
                         help="true workpiece COM in tool0, m (default: config)")
     parser.add_argument("--payload-inertia", type=float, nargs=6, metavar=("IXX", "IYY", "IZZ", "IXY", "IXZ", "IYZ"),
                         help="true workpiece inertia about its COM, tool0 axes, kg m^2 (default: the config's "
                              "cylinder, scaled with --payload-mass)")
-    parser.add_argument(
-        "--payload-model", help="what the controller's model carries: estimate (default), none, or a mass in kg"
-    )
     parser.add_argument("--belt-friction", type=float, help="belt friction coefficient on the plant (default: config)")
-    parser.add_argument("--real-time-factor", type=float, default=0.0, help="0 = as fast as possible")
+    parser.add_argument("--real-time-factor", type=float, default=real_time_factor,
+                        help=f"sim seconds per wall second; 0 = as fast as possible (default {real_time_factor:g})")
     parser.add_argument("--inprocess", action="store_true", help="all nodes in this process on one executor")
     parser.add_argument("--no-view", dest="view", action="store_false",
                         help="leave out the 3-D view's nodes (state_publisher, cell_markers)")
     parser.add_argument("--no-pin", dest="pin", action="store_false",
                         help="do not pin the lockstep chain to one CPU and the other nodes to the others")
     parser.add_argument("--log-dir", help="write each node's output to DIR/<node>.log")
-    parser.set_defaults(func=run)
+    parser.add_argument("--set", action="append", default=[], metavar="NODE.PARAM=VALUE",
+                        help="set any node's parameter (repeatable; the value read as YAML, e.g. "
+                             "--set encoder_quantizer.resolution_deg=0.05 --set joint_controller.kp=1600)")
+    parser.add_argument("--foxglove", type=int, nargs="?", const=FOXGLOVE_PORT, metavar="PORT",
+                        help=f"serve the graph to Foxglove on ws://127.0.0.1:PORT (default {FOXGLOVE_PORT}): "
+                             "the foxglove_server node")
+
+
+def foxglove_hint(port: int) -> str:
+    """How to watch the graph: the address and the layout file."""
+    from irb1200_description.params import share_dir
+
+    layout = share_dir("irb1200_foxglove") / "layouts" / "irb1200_cell.json"
+    return (f"Foxglove: Open connection -> Foxglove WebSocket -> ws://localhost:{port}; "
+            f"Layout -> Import from file: {layout}")

@@ -36,14 +36,15 @@ from irb1200_control.nodes.common import (
     TRAJECTORY,
 )
 
-CHAIN, TASKS, VIEW, RECORDER, CLIENT = "chain", "tasks", "view", "recorder", "client"
+CHAIN, TASKS, VIEW, RECORDER, SERVER, CLIENT = "chain", "tasks", "view", "recorder", "server", "client"
 
 
 @dataclass(frozen=True)
 class GraphNode:
     name: str  # the node's name, and its executable's
     node_class: str  # "module:Class"; empty for a client outside the registry's packages
-    role: str  # CHAIN: the lockstep chain; TASKS: the rest of the mission; VIEW: the 3-D view
+    role: str  # CHAIN: the lockstep chain; TASKS: the rest of the mission; VIEW: the 3-D view;
+    # RECORDER: the bag; SERVER: the live view's server (only when asked for)
     reads: tuple[str, ...] = ()  # topics it subscribes to (its sim-time clock's /clock aside)
     writes: tuple[str, ...] = ()
     bus: bool = True  # takes `intra_process` in one process (it reads or writes the bus's streams)
@@ -83,15 +84,19 @@ NODES = (
               reads=(PLANT_STATUS,), writes=(CELL_MARKERS,), bus=False),
     # reads every topic it discovers; the start gate counts it on each topic the graph writes
     GraphNode("bag_recorder", "irb1200_bag.nodes.bag_recorder:BagRecorder", RECORDER),
+    # serves every topic it discovers to Foxglove; writes what its clients publish (/task_goal)
+    GraphNode("foxglove_server", "irb1200_foxglove.nodes.foxglove_server:FoxgloveServer", SERVER),
 )
 BY_NAME = {node.name: node for node in NODES}
 # the mission CLI's own node: it sends the goal and follows the statuses
 MISSION_CLIENT = GraphNode("irb1200_mission", "", CLIENT, reads=(TASK_STATUS,), writes=(TASK_GOAL,))
 
 
-def graph(view: bool = True, recorder: bool = True) -> list[GraphNode]:
-    """The mission's nodes in start order: the chain, the tasks, the view, the recorder."""
-    return [n for n in NODES if (view or n.role != VIEW) and (recorder or n.role != RECORDER)]
+def graph(view: bool = True, recorder: bool = True, server: bool = False) -> list[GraphNode]:
+    """The graph's nodes in start order: the chain, the tasks, the view, the recorder, the
+    live view's server."""
+    return [n for n in NODES if (view or n.role != VIEW) and (recorder or n.role != RECORDER)
+            and (server or n.role != SERVER)]
 
 
 def start_gate(nodes: list[GraphNode]) -> dict[str, int]:

@@ -18,9 +18,11 @@ from .metrics import load_comparison, metrics
 from .run import load_run
 
 
-def write_report(bag: Path, out_dir: Path, result=None, truth: Load | None = None) -> dict:
-    """metrics.json, the figures and the page; `truth` (the plant's load, which the bag does not
-    hold) is set beside the identified load when given."""
+def write_report(bag: Path, out_dir: Path, result=None, truth: Load | None = None, options: dict | None = None,
+                 with_plots: bool = True) -> dict:
+    """metrics.json, and with `with_plots` the figures and the page; `truth` (the plant's load, which
+    the bag does not hold) is set beside the identified load when given, the run's `options`
+    under mission.options."""
     out_dir.mkdir(parents=True, exist_ok=True)
     run_data = load_run(bag)
     data = metrics(run_data)
@@ -33,7 +35,11 @@ def write_report(bag: Path, out_dir: Path, result=None, truth: Load | None = Non
         )
         if result.wall_time > 0:
             data["mission"]["real_time_factor"] = round(result.sim_time / result.wall_time, 3)
+    if options is not None:
+        data.setdefault("mission", {})["options"] = options
     (out_dir / "metrics.json").write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
+    if not with_plots:
+        return data
     figures = plots.write_plots(run_data, data, out_dir, true_mass=None if truth is None else truth.mass)
     page.write_page(run_data, data, figures, out_dir, source=bag)
     return data

@@ -247,6 +247,32 @@ def run_node(node_class, args=None) -> int:
     return 0
 
 
+def typed_parameter_value(value, kind, where: str):
+    """`value` as a parameter of rclpy type `kind` (a Parameter.Type or its number) takes it:
+    an integer for a double is a double, a number must be finite; ValueError naming `where`
+    and what is wrong otherwise."""
+    import math
+
+    T = Parameter.Type
+    kind = T(kind)
+    scalar = {T.BOOL: bool, T.INTEGER: int, T.DOUBLE: float, T.STRING: str}
+    arrays = {T.BOOL_ARRAY: T.BOOL, T.INTEGER_ARRAY: T.INTEGER, T.DOUBLE_ARRAY: T.DOUBLE, T.STRING_ARRAY: T.STRING}
+    want = kind.name.lower().replace("_array", "[]")
+    if kind in arrays:
+        if not isinstance(value, list | tuple) or not value:
+            raise ValueError(f"{where} takes a non-empty list ({want}), got {value!r}")
+        return [typed_parameter_value(v, arrays[kind], f"{where}[{i}]") for i, v in enumerate(value)]
+    if kind not in scalar:
+        raise ValueError(f"{where} cannot be set this way ({want})")
+    if kind is T.DOUBLE and isinstance(value, int) and not isinstance(value, bool):
+        value = float(value)
+    if type(value) is not scalar[kind]:
+        raise ValueError(f"{where} is a {want}, got {value!r}")
+    if kind is T.DOUBLE and not math.isfinite(value):
+        raise ValueError(f"{where} must be finite, got {value!r}")
+    return value
+
+
 def declare(node, name: str, default, description: str):
     """Declare a parameter with its description; return its value."""
     from rcl_interfaces.msg import ParameterDescriptor

@@ -1,0 +1,59 @@
+"""`irb1200 up`: the whole graph, kept running for goals until SIGINT or SIGTERM.
+
+The mission's nodes (and the 3-D view's), the bag recorder with --bag, the Foxglove server
+with --foxglove; then it waits: goals come on /task_goal (`irb1200 goal`, `ros2 topic pub`,
+Foxglove's Publish panel), their statuses are printed as they come. SIGINT or SIGTERM stops
+every node, the recorder last (the bag finalized). Between goals the plant pauses: sim time
+stands still and nothing is spent.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+import threading
+from pathlib import Path
+
+from irb1200_description.load import LoadError
+
+from . import mission, overrides
+
+
+def run(args) -> int:
+    args.controller, args.payload_model = "torque", None  # what the mission's goal would say: no goal here
+    try:
+        mission.true_load(args)
+        args.overrides = overrides.check(args.set, [node.name for node in mission.graph_nodes(args)],
+                                         mission.RESERVED)
+    except (LoadError, overrides.OverrideError) as err:
+        print(f"irb1200 up: {err}", file=sys.stderr)
+        return 2
+    bag = Path(args.bag) if args.bag else None
+    if bag is not None:
+        if bag.exists():
+            print(f"irb1200 up: bag directory {bag} already exists", file=sys.stderr)
+            return 2
+        bag.parent.mkdir(parents=True, exist_ok=True)
+    if args.log_dir:
+        Path(args.log_dir).mkdir(parents=True, exist_ok=True)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    mode = "one process" if args.inprocess else "separate processes"
+    recording = f", recording to {bag}" if bag else ""
+    print(f"irb1200 up: the cell in {mode}{recording}; goals on /task_goal (irb1200 goal mission), "
+          "Ctrl-C stops it", flush=True)
+    if args.foxglove is not None:
+        print(mission.foxglove_hint(args.foxglove), flush=True)
+    progress = mission.Progress(stop, task=None)  # statuses printed, none ends it
+    runner = mission.run_inprocess if args.inprocess else mission.run_separate
+    runner(args, bag, progress, stop, None)
+    print("irb1200 up: stopped" + (f"; bag: {bag}" if bag else ""), flush=True)
+    return 0
+
+
+def add_commands(commands) -> None:
+    parser = commands.add_parser("up", help="start the whole graph and keep it running for goals (until Ctrl-C)")
+    parser.add_argument("--bag", help="record everything to this bag directory (must not exist)")
+    mission.add_graph_options(parser, real_time_factor=1.0)
+    parser.set_defaults(func=run)
