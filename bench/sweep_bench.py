@@ -37,7 +37,8 @@ def mission_alone(scratch: Path, k: int) -> float:
         out = scratch / f"alone{k}"
         start = time.monotonic()
         subprocess.run([IRB1200, "mission", "--inprocess", "--no-plots", "--bag", str(out / "bag"),
-                        "--report", str(out / "report")], env=env, check=True, stdout=subprocess.DEVNULL)
+                        "--report", str(out / "report")], env=env, check=True, stdout=subprocess.DEVNULL,
+                       stderr=subprocess.DEVNULL)
         return time.monotonic() - start
 
 

@@ -101,9 +101,10 @@ def graph(view: bool = True, recorder: bool = True, server: bool = False) -> lis
 
 def start_gate(nodes: list[GraphNode]) -> dict[str, int]:
     """The plant's `wait_for_subscribers` (as TOPIC=N entries): every topic the nodes write,
-    with as many readers as the nodes have on it (a recorder among them reads each), so no
-    reader the graph has misses what it publishes from its first tick on."""
+    with as many readers as the nodes have on it (a recorder and a live view's server among
+    them read each), so no reader the graph has misses what it publishes from its first tick
+    on — and a reader of everything is never taken for one the gate waits for."""
     readers = Counter(topic for node in nodes for topic in node.reads)
-    recorders = sum(node.role == RECORDER for node in nodes)
+    everything = sum(node.role in (RECORDER, SERVER) for node in nodes)
     written = dict.fromkeys(topic for node in nodes for topic in node.writes)  # in order, once each
-    return {topic: n for topic in written if (n := readers[topic] + recorders)}
+    return {topic: n for topic in written if (n := readers[topic] + everything)}
