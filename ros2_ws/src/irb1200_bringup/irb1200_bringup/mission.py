@@ -383,6 +383,19 @@ def summary_table(data: dict) -> str:
     return "\n".join(lines)
 
 
+def output_directories(args, command: str) -> bool:
+    """Make the bag's parent and the log directory; False, said on stderr, when the bag
+    directory exists already (a bag is never written over)."""
+    if args.bag is not None and Path(args.bag).exists():
+        print(f"{command}: bag directory {args.bag} already exists", file=sys.stderr)
+        return False
+    if args.bag is not None:
+        Path(args.bag).parent.mkdir(parents=True, exist_ok=True)
+    if args.log_dir:
+        Path(args.log_dir).mkdir(parents=True, exist_ok=True)
+    return True
+
+
 def run(args) -> int:
     if args.bag is None:
         # the demo's layout: runs/<timestamp>/{bag,report,logs}
@@ -400,13 +413,9 @@ def run(args) -> int:
     except overrides.OverrideError as err:
         print(f"irb1200 mission: {err}", file=sys.stderr)
         return 2
-    bag = Path(args.bag)
-    if bag.exists():
-        print(f"irb1200 mission: bag directory {bag} already exists", file=sys.stderr)
+    if not output_directories(args, "irb1200 mission"):
         return 2
-    bag.parent.mkdir(parents=True, exist_ok=True)
-    if args.log_dir:
-        Path(args.log_dir).mkdir(parents=True, exist_ok=True)
+    bag = Path(args.bag)
     stop = threading.Event()  # set by the final status, a dying node, or a signal
     progress = Progress(stop)
     interrupted = threading.Event()

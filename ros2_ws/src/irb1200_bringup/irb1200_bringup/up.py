@@ -28,14 +28,9 @@ def run(args) -> int:
     except (LoadError, overrides.OverrideError) as err:
         print(f"irb1200 up: {err}", file=sys.stderr)
         return 2
+    if not mission.output_directories(args, "irb1200 up"):
+        return 2
     bag = Path(args.bag) if args.bag else None
-    if bag is not None:
-        if bag.exists():
-            print(f"irb1200 up: bag directory {bag} already exists", file=sys.stderr)
-            return 2
-        bag.parent.mkdir(parents=True, exist_ok=True)
-    if args.log_dir:
-        Path(args.log_dir).mkdir(parents=True, exist_ok=True)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
