@@ -20,7 +20,6 @@ from . import mission, overrides
 
 
 def run(args) -> int:
-    args.controller, args.payload_model = "torque", None  # what the mission's goal would say: no goal here
     try:
         mission.true_load(args)
         args.overrides = overrides.check(args.set, [node.name for node in mission.graph_nodes(args)],
