@@ -82,8 +82,6 @@ def graph_nodes(args) -> list[GraphNode]:
 WORKPIECE = "workpiece"  # --load's name for the config's own cylinder
 
 
-def load_names() -> tuple[str, ...]:
-    return (WORKPIECE, *params_mod.load().payload.example_loads)
 
 
 def true_load(args) -> Load:
@@ -92,6 +90,8 @@ def true_load(args) -> Load:
     with a given mass); LoadError if no body has it."""
     payload = params_mod.load().payload
     name = getattr(args, "load", None) or WORKPIECE
+    if name != WORKPIECE and name not in payload.example_loads:
+        raise LoadError(f"no load {name!r} in the config (loads: {', '.join([WORKPIECE, *payload.example_loads])})")
     if name == WORKPIECE:
         base = payload.load(args.payload_mass)
     else:
@@ -123,18 +123,16 @@ def node_parameters(args, bag: Path) -> dict[str, dict]:
 
 
 def _yaml(value) -> str:
-    """A parameter value as `-p NAME:=VALUE` reads it (YAML): every digit of a float kept, a
-    string quoted when YAML would read it as something else."""
-    import yaml
-
+    """A parameter value as `-p NAME:=VALUE` takes it (YAML): every digit of a float kept, a
+    list's strings quoted (rcl reads a list of unquoted strings as one string); a string
+    outside a list goes as it is: it is YAML text already."""
     if isinstance(value, list):
-        return "[" + ",".join(_yaml(v) for v in value) + "]"
+        return "[" + ",".join("'" + v.replace("'", "''") + "'" if isinstance(v, str) else _yaml(v)
+                              for v in value) + "]"
     if isinstance(value, bool):
         return str(value).lower()
     if isinstance(value, float):
         return repr(value)
-    if isinstance(value, str) and yaml.safe_load(value) != value:
-        return "'" + value.replace("'", "''") + "'"
     return str(value)
 
 
@@ -465,9 +463,12 @@ def add_commands(commands) -> None:
 
 def add_graph_options(parser, real_time_factor: float) -> None:
     """The options of the graph itself, shared by `irb1200 mission` and `irb1200 up`."""
-    parser.add_argument("--load", choices=load_names(), default=WORKPIECE,
-                        help="the workpiece the plant carries: the config's cylinder or one of its example loads "
-                             "(--payload-mass/--payload-com/--payload-inertia change it further)")
+    # the names are checked with the load (true_load): reading the config here would cost
+    # every sub-command of the CLI its start-up and its warnings
+    parser.add_argument("--load", default=WORKPIECE, metavar="NAME",
+                        help=f"the workpiece the plant carries: {WORKPIECE} (the config's cylinder) or one of the "
+                             "config's payload.example_loads (--payload-mass/--payload-com/--payload-inertia change "
+                             "it further)")
     parser.add_argument("--payload-mass", type=float, help="true workpiece mass on the plant, kg (default: config)")
     parser.add_argument("--payload-com", type=float, nargs=3, metavar=("X", "Y", "Z"),
                         help="true workpiece COM in tool0, m (default: config)")
