@@ -27,6 +27,15 @@ def next_domain() -> int:
     return next(_domains)
 
 
+def free_port() -> int:
+    """A TCP port nothing listens on now, on 127.0.0.1."""
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
 # every process this session starts inherits the marker, orphans included
 SESSION_MARKER = f"IRB1200_TEST_SESSION={os.getpid()}"
 os.environ["IRB1200_TEST_SESSION"] = str(os.getpid())

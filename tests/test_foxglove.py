@@ -10,14 +10,13 @@ import asyncio
 import json
 import os
 import signal
-import socket
 import struct
 import subprocess
 import sys
 import time
 
 import pytest
-from conftest import IRB1200, next_domain
+from conftest import IRB1200, free_port, next_domain
 from irb1200_foxglove import bridge
 
 SUBPROTOCOL = "foxglove.sdk.v1"
@@ -69,12 +68,6 @@ def test_parameter_names_are_node_dot_param():
     for bad in ("kp", "encoder_quantizer.resolution_deg", "joint_controller."):
         with pytest.raises(bridge.BridgeError):
             bridge.split_parameter(bad, ["joint_controller"])
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 class FoxgloveClient:

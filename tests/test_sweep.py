@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from conftest import IRB1200, next_domain
+from conftest import IRB1200, free_port, next_domain
 from irb1200_bringup import study
 
 OPTIONS = study.mission_options()
@@ -226,12 +226,8 @@ def test_sweep_on_a_two_worker_cluster_survives_a_killed_worker(tmp_path):
     worker joins after the kill, so the rest of the sweep still runs two at a time), and the
     sweep still ends with 12 rows. Each row's identified mass within 0.5 % of its axis value,
     and one row's metrics are those of the same mission run alone, to the last digit."""
-    import socket
-
     dask_bin = str(Path(sys.executable).parent / "dask")
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
+    port = free_port()
     address = f"tcp://127.0.0.1:{port}"
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     procs = [subprocess.Popen([dask_bin, "scheduler", "--host", "127.0.0.1", "--port", str(port),

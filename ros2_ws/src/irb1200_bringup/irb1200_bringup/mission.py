@@ -75,13 +75,10 @@ def executable(name: str) -> str:
 
 
 def graph_nodes(args) -> list[GraphNode]:
-    return graph(view=args.view, recorder=getattr(args, "bag", None) is not None,
-                 server=getattr(args, "foxglove", None) is not None)
+    return graph(view=args.view, recorder=args.bag is not None, server=args.foxglove is not None)
 
 
 WORKPIECE = "workpiece"  # --load's name for the config's own cylinder
-
-
 
 
 def true_load(args) -> Load:
@@ -89,7 +86,7 @@ def true_load(args) -> Load:
     then --payload-mass/--payload-com/--payload-inertia over it (the cylinder's inertia scaled
     with a given mass); LoadError if no body has it."""
     payload = params_mod.load().payload
-    name = getattr(args, "load", None) or WORKPIECE
+    name = args.load or WORKPIECE
     if name != WORKPIECE and name not in payload.example_loads:
         raise LoadError(f"no load {name!r} in the config (loads: {', '.join([WORKPIECE, *payload.example_loads])})")
     if name == WORKPIECE:
@@ -115,7 +112,7 @@ def node_parameters(args, bag: Path) -> dict[str, dict]:
     params["plant_simulator"] = plant
     if bag is not None:
         params["bag_recorder"] = {"output": str(bag), "use_sim_time": True}
-    if getattr(args, "foxglove", None) is not None:
+    if args.foxglove is not None:
         params["foxglove_server"] = {"port": int(args.foxglove)}
     for node, values in args.overrides.items():
         params[node].update(values)
@@ -158,7 +155,7 @@ def goal_readers(args) -> int:
     return start_gate([*graph_nodes(args), MISSION_CLIENT])[TASK_GOAL]
 
 
-def goal_text(args) -> str | None:
+def goal_text(args) -> str:
     goal = {"task": "mission", "controller": args.controller}
     model = args.payload_model
     if model is not None:

@@ -115,7 +115,8 @@ class FoxgloveServer(Node):
         self.skipped: set[str] = set()
         self.log_clock = LogClock(self.get_parameter("use_sim_time").value, lambda: self.get_clock().now().nanoseconds)
         self.todo: queue.SimpleQueue = queue.SimpleQueue()  # what the SDK's threads leave for the executor's
-        self.client_channels: dict[tuple[int, int], tuple[object, object]] = {}  # (client, id) -> (publisher, class)
+        # (client, its channel id) -> (publisher, message class, encoding, topic)
+        self.client_channels: dict[tuple[int, int], tuple[object, type, str, str]] = {}
         self.client_publishers: dict[str, object] = {}
         self.parameter_clients = {name: AsyncParameterClient(self, name) for name in self.parameter_nodes}
         self.context_fg = foxglove.Context()
