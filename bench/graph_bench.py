@@ -129,12 +129,16 @@ def process_name(pid: int) -> str:
     return next((Path(a.decode()).name for a in argv[:2] if not a.endswith(b"python")), "")
 
 
-def foxglove_viewer(port: int, stop: threading.Event, seen: dict) -> None:
+def foxglove_viewer(port: int, stop: threading.Event, seen: dict, cpus: set[int] | None) -> None:
     """A Foxglove client (the protocol's own frames over `websockets`): subscribes to every
-    channel the server advertises, as it advertises it, and reads every frame until `stop`."""
+    channel the server advertises, as it advertises it, and reads every frame until `stop`;
+    on `cpus` (where a pinned mission puts all but its chain), else anywhere."""
     import asyncio
 
     import websockets
+
+    if cpus:
+        os.sched_setaffinity(0, cpus)  # this thread only
 
     async def watch() -> None:
         while not stop.is_set():
@@ -190,7 +194,8 @@ def mission(inprocess: bool, pin: bool, domain: int, view: bool = True, foxglove
         if foxglove:
             port = free_port()
             args += ["--foxglove", str(port)]
-            viewer = threading.Thread(target=foxglove_viewer, args=(port, stop, seen), daemon=True)
+            off_chain = set(sorted(os.sched_getaffinity(0))[1:]) if pin else None
+            viewer = threading.Thread(target=foxglove_viewer, args=(port, stop, seen, off_chain), daemon=True)
             viewer.start()
         start, spawned = time.monotonic(), time.time()
         with open(f"{tmp}/stderr.log", "w") as stderr:

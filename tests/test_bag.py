@@ -236,12 +236,14 @@ def test_log_times_are_header_stamps_on_sim_time_and_never_go_back_per_channel()
 
 
 class FakeClock:
-    """A monotonic clock that only a sleep moves; `late` adds one sleep's overshoot (ns) by index."""
+    """A monotonic clock that a sleep moves, and each read by `per_read` ns (the code's own time);
+    `late` adds one sleep's overshoot (ns) by index."""
 
-    def __init__(self, late: dict[int, int] | None = None):
-        self.ns, self.sleeps, self.late = 1_000_000_000_000, 0, late or {}
+    def __init__(self, late: dict[int, int] | None = None, per_read: int = 0):
+        self.ns, self.sleeps, self.late, self.per_read = 1_000_000_000_000, 0, late or {}, per_read
 
     def now(self) -> int:
+        self.ns += self.per_read
         return self.ns
 
     def sleep(self, seconds: float) -> None:
@@ -268,6 +270,21 @@ def test_pacing_is_the_bags_time_over_rate_from_one_start_and_lateness_does_not_
         assert idle == sorted(idle) and idle[-1] <= log_times[-1]
         gaps = [b - a for a, b in zip(idle, idle[1:], strict=False)]
         assert max(gaps) <= period * rate + (max(late.values()) * rate if late else 0)
+
+
+def test_the_clock_between_messages_stays_short_of_the_next_message():
+    """The idle /clock never reaches the time of the message still waited for, however long
+    the code takes between reading the clock and publishing: that message carries its own time."""
+    log_times = [k * 10_000_000 for k in range(1, 40)]
+    clock, events = FakeClock(per_read=3_000_000), []
+    for _, t, _ in bagcore.paced([("/t", t, b"") for t in log_times], 0, 1.0, lambda: False,
+                                 lambda bag_ns: events.append(("idle", bag_ns)), 4_000_000, clock.now, clock.sleep):
+        events.append(("message", t))
+    idle = [(i, t) for i, (kind, t) in enumerate(events) if kind == "idle"]
+    assert len(idle) >= len(log_times)
+    for i, t in idle:
+        next_message = next(m for kind, m in events[i:] if kind == "message")
+        assert t < next_message
 
 
 def test_pacing_stops_waiting_when_stopped():

@@ -12,6 +12,7 @@ from irb1200_control.laws import Gains, JointController, Reference
 from irb1200_control.loop import run_closed_loop
 from irb1200_control.plant import EFFORT, POSITION, VELOCITY, Command, CommandError, Gripper, Plant, PulleyContact
 from irb1200_control.state_estimation import LowPassDifferentiator, VelocityObserver
+from irb1200_control.watchdog import Watchdog
 from irb1200_description import trajectory as tr
 from irb1200_description.model import Robot
 
@@ -454,3 +455,20 @@ def test_gains_refuse_what_the_laws_do_not_have():
         Gains(law="pid").validated()
     with pytest.raises(ValueError, match="kp must be a positive finite number"):
         Gains(kp=-1.0).validated()
+
+
+def test_a_watchdog_trips_on_silence_but_not_on_its_own_process_being_held_up():
+    period = 0.02
+    watch = Watchdog(0.5, period, 0.0, "command_timeout")
+    checks = [k * period for k in range(1, 40)]
+    tripped = [t for t in checks if watch.check(t)]
+    assert tripped and math.isclose(tripped[0], 0.52)  # the first check past the time-out
+    watch.progress(checks[-1])  # progress restarts the window
+    assert not any(watch.check(checks[-1] + k * period) for k in range(1, 26))
+    assert watch.check(checks[-1] + 26 * period)
+    # the process held up for 2 s: what it waits for may be in its inbox, unread: start over
+    assert not watch.check(3.52)
+    assert not any(watch.check(3.52 + k * period) for k in range(1, 26))
+    assert watch.check(3.52 + 26 * period)
+    with pytest.raises(ValueError, match="command_timeout must be > 0"):
+        Watchdog(0.0, period, 0.0, "command_timeout")

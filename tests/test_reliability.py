@@ -98,6 +98,7 @@ class Probe(Spinning):
             stamp_tick,
         )
         from irb1200_control.nodes.rclpy_internals import events_executor
+        from rclpy.qos import HistoryPolicy, QoSProfile
         from sensor_msgs.msg import JointState
         from std_msgs.msg import String
         from trajectory_msgs.msg import JointTrajectory
@@ -124,7 +125,10 @@ class Probe(Spinning):
             self.plant.append(msg.message)
             self.plant_ticks.append(int(next(kv.value for kv in msg.values if kv.key == "tick")))
 
-        self.node.create_subscription(DiagnosticStatus, PLANT_STATUS, on_plant_status, LATCHED_QOS)
+        # every transition, not only the latest (the latched writer keeps one for late joiners)
+        every_status = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=LATCHED_QOS.reliability,
+                                  durability=LATCHED_QOS.durability)
+        self.node.create_subscription(DiagnosticStatus, PLANT_STATUS, on_plant_status, every_status)
         self.node.create_subscription(JointTrajectory, TRAJECTORY, on_trajectory, EVENT_QOS)
         self.executor = events_executor(context=context)
         self.executor.add_node(self.node)
@@ -371,6 +375,9 @@ def test_killed_node_brakes_the_arm_and_a_restart_resumes(graph, victim):
     assert np.abs(probe.states[t_kill][1]).max() > 0.1, "the arm was not moving"
     pick = probe.wait_final("pick", start, 10)
     assert pick["state"] == "failed" and "braking" in pick["reason"], pick
+    # the plant's status reaches this probe on its own topic: no order against /task_status
+    probe.spin_until(lambda: any(m.startswith("braking") for m in probe.plant[plant_start:]), 10,
+                     "the plant's braking status")
     t_brake = next(t for m, t in zip(probe.plant[plant_start:], probe.plant_ticks[plant_start:], strict=True)
                    if m.startswith("braking"))
     assert t_brake >= t_kill, "braked before the kill"

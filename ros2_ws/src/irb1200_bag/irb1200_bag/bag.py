@@ -797,11 +797,12 @@ def paced(messages: Iterable[tuple[str, int, bytes]], start_ns: int, rate: float
     started = now_ns()
     for topic, log_time, data in messages:
         due = started + (log_time - start_ns) / rate
-        while (wait := due - now_ns()) > 0:
+        while (wait := due - (now := now_ns())) > 0:
             if stopped():
                 return
             if idle is not None:
-                idle(start_ns + round((now_ns() - started) * rate))
+                # the bag time reached, short of this message's own (it carries that one)
+                idle(min(start_ns + round((now - started) * rate), log_time - 1))
             sleep(min(wait, period_ns) / 1e9)
         yield topic, log_time, data
 

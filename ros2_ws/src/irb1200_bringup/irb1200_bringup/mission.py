@@ -47,6 +47,9 @@ RESERVED = {
     ("foxglove_server", "port"): "--foxglove PORT",
 }
 FOXGLOVE_PORT = 8765  # Foxglove's own default
+# in one process on a pinned executor: the option that puts a node's own threads or process
+# (the bag's writing, the WebSocket server's) on the other CPUs
+OFF_CHAIN_CPUS = {RECORDER: "writer_cpus", SERVER: "server_cpus"}
 
 
 @dataclass
@@ -300,8 +303,8 @@ def run_inprocess(args, bag: Path | None, progress: Progress, stop: threading.Ev
         for spec in graph_nodes(args):
             overrides = [Parameter(k, value=v) for k, v in params[spec.name].items()]
             options = {"intra_process": bus} if spec.bus else {}
-            if spec.role == RECORDER and pinning:
-                options["writer_cpus"] = pinning[1]  # the bag's writing off the executor's core
+            if spec.role in OFF_CHAIN_CPUS and pinning:
+                options[OFF_CHAIN_CPUS[spec.role]] = pinning[1]
             nodes.append(spec.load()(parameter_overrides=overrides, **options))
             if spec.role == RECORDER:
                 recorders.append(nodes[-1])

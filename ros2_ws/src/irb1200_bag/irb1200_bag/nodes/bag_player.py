@@ -77,7 +77,9 @@ class BagPlayer(Node):
                 raise BagError(f"{self.bag.path}: message type {topic.type} of {topic.name} is not installed") from None
             self.pubs[topic.name] = self.create_publisher(msg_type, topic.name,
                                                           replay_profile(topic.offered_qos_profiles))
-        self.clock_pub = self.create_publisher(Clock, CLOCK_TOPIC, 10) if publish_clock else None
+        # /clock is played like the bag's topics: a slow reliable reader slows it, loses none
+        clock_qos = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+        self.clock_pub = self.create_publisher(Clock, CLOCK_TOPIC, clock_qos) if publish_clock else None
         self.clock_ns = -1  # last bag time published on /clock, and when (wall)
         self.clock_wall_ns = 0
 

@@ -58,6 +58,7 @@ from irb1200_control.nodes.common import (
 )
 from irb1200_control.nodes.intra import IntraProcess
 from irb1200_control.plant import Command, CommandError, Gripper, Plant, PulleyContact
+from irb1200_control.watchdog import Watchdog
 
 STARTING, RUNNING, PAUSED, BRAKING = "starting", "running", "paused", "braking"
 
@@ -141,12 +142,14 @@ class PlantSimulator(Node):
         self.brake_tick = 0  # where the last brake began
         self.problem = ""
         self.limits = ""
-        self.last_publish_wall = self.waiting_since = time.monotonic()
+        self.last_publish_wall = time.monotonic()
         self.pace_origin = (time.monotonic(), 0)
         self.publish_status()
-        self.supervise_period = 0.02
-        self.last_supervise = time.monotonic()
-        self.create_timer(self.supervise_period, self.supervise)
+        supervise_period = 0.02
+        # a late supervision means this process was busy (e.g. a node sharing the executor was
+        # planning): the controller may be fine, its answer just not dispatched yet
+        self.command_watch = Watchdog(self.timeout, supervise_period, self.last_publish_wall, "command_timeout")
+        self.create_timer(supervise_period, self.supervise)
 
     # -- lockstep ------------------------------------------------------------------
     def publish_state(self) -> None:
@@ -158,7 +161,8 @@ class PlantSimulator(Node):
         # the wrench before the state: the controller needs both
         self.wrench_pub.publish(write_wrench_stamped(stamp_ns, self.wrench_head, wrench))
         self.state_pub.publish(write_joint_state(stamp_ns, self.state_head, pl.q, pl.v, pl.tau))
-        self.last_publish_wall = self.waiting_since = time.monotonic()
+        self.last_publish_wall = time.monotonic()
+        self.command_watch.progress(self.last_publish_wall)
 
     def publish_clock(self) -> None:
         """/clock for the current tick, once: every clock_period ticks and where it pauses or brakes."""
@@ -230,10 +234,7 @@ class PlantSimulator(Node):
 
     def supervise(self) -> None:
         now = time.monotonic()
-        # a late timer means this process was busy (e.g. a node sharing the executor was
-        # planning): the controller may be fine, its answer just not dispatched yet
-        on_time = now - self.last_supervise < 3 * self.supervise_period
-        self.last_supervise = now
+        no_command = self.command_watch.check(now)
         if self.phase == STARTING:
             ready = all(self.bus.count_subscribers(self, topic) >= n for topic, n in self.start_gate)
             ready = ready and (self.count_publishers(JOINT_COMMANDS) >= 1 or self.bus.carries(JOINT_COMMANDS))
@@ -248,9 +249,7 @@ class PlantSimulator(Node):
                 self.publish_status()
                 self.publish_state()
             return
-        if self.phase == RUNNING and not on_time:
-            self.waiting_since = now  # restart the time-out once the process is free again
-        if self.phase == RUNNING and now - self.waiting_since > self.timeout:
+        if self.phase == RUNNING and no_command:
             self.last_publish_wall = now  # the held ticks start now: the arm stops at the next tick
             self.set_phase(BRAKING, f"no command for {self.timeout:.2f} s")
         if self.phase == BRAKING:

@@ -18,9 +18,11 @@ who reaches the port can do all of that: the default address is 127.0.0.1.
 from __future__ import annotations
 
 import functools
+import os
 import queue
 import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import foxglove
@@ -93,10 +95,14 @@ class Listener(ServerListener):
 
 
 class FoxgloveServer(Node):
-    def __init__(self, intra_process: IntraProcess | None = None, **node_options):
+    def __init__(self, intra_process: IntraProcess | None = None, server_cpus: set[int] | None = None,
+                 **node_options):
+        """intra_process: the bus of the graph whose executor this node shares; server_cpus:
+        the CPUs of the SDK's own threads (encoding, sending), off that executor's core."""
         super().__init__("foxglove_server", **node_options)
         default_to_sim_time(self)
         self.bus = intra_process
+        self.server_cpus = server_cpus
         port = declare(self, "port", 8765, "WebSocket port (0: any free one; the log says which)")
         address = declare(self, "address", "127.0.0.1", "address to listen on: whoever reaches it can publish "
                           "goals and set parameters")
@@ -128,11 +134,15 @@ class FoxgloveServer(Node):
 
     def start(self) -> None:
         self.start_timer.cancel()
+        # started from a thread on server_cpus: the threads the SDK starts inherit them
+        pin = functools.partial(os.sched_setaffinity, 0, self.server_cpus) if self.server_cpus else None
         try:
-            self.server = foxglove.start_server(
-                name="irb1200_cell", host=self.address, port=self.port, context=self.context_fg,
-                capabilities=[Capability.ClientPublish, Capability.Parameters, Capability.Time],
-                supported_encodings=["cdr", "json"], server_listener=Listener(self))
+            with ThreadPoolExecutor(max_workers=1, initializer=pin) as starter:
+                self.server = starter.submit(
+                    foxglove.start_server, name="irb1200_cell", host=self.address, port=self.port,
+                    context=self.context_fg, capabilities=[Capability.ClientPublish, Capability.Parameters,
+                                                           Capability.Time],
+                    supported_encodings=["cdr", "json"], server_listener=Listener(self)).result()
         except (RuntimeError, OSError, ValueError) as err:  # the port taken, an address not this machine's
             self.get_logger().error(f"cannot serve on {self.address}:{self.port}: {err}")
             return

@@ -45,6 +45,7 @@ from irb1200_control.nodes.common import (
     wall_timer,
 )
 from irb1200_control.nodes.intra import IntraProcess
+from irb1200_control.watchdog import Watchdog
 from irb1200_description import params as params_mod
 from irb1200_description.load import LOAD_KEYS, Load
 from irb1200_description.model import Robot
@@ -93,6 +94,7 @@ def guarded(callback):
     return wrapper
 
 
+WATCHDOG_PERIOD = 0.2  # wall seconds between the stall and gains checks
 GAINS_RETRY_S = 1.0  # wall seconds before an unanswered parameter request is sent again
 
 
@@ -125,7 +127,7 @@ class TaskSequencer(Node):
         self.create_subscription(DiagnosticStatus, PLANT_STATUS, self.on_plant_status, LATCHED_QOS)
         self.create_subscription(DiagnosticStatus, PAYLOAD_STATUS, self.on_payload_status, LATCHED_QOS)
         self.params = AsyncParameterClient(self, self.controller_name)
-        wall_timer(self, 0.2, self.watchdog)
+        wall_timer(self, WATCHDOG_PERIOD, self.watchdog)
 
         self.state: bytes | None = None  # the latest joint state, as it came
         self.tick = -1
@@ -143,7 +145,8 @@ class TaskSequencer(Node):
         self.pending_goals: list[str] = []
         self.unsent_gains: Move | None = None  # a move whose gains the controller has not confirmed yet
         self.gains_request = None  # (future, wall time sent) of the request in flight
-        self.progress_wall = time.monotonic()
+        # a late check means this process did not run its timers: the graph may be fine
+        self.stall = Watchdog(self.stall_timeout, WATCHDOG_PERIOD, time.monotonic(), "stall_timeout")
 
     def destroy_node(self) -> None:
         for inbox in self.inboxes or ():
@@ -167,7 +170,7 @@ class TaskSequencer(Node):
         self.state = data
         self.tick = cdr_tick(data, self.dt_ns)
         if self.waiting and self.waiting[0] == "move":
-            self.progress_wall = time.monotonic()  # ticks towards the segment's end
+            self.stall.progress(time.monotonic())  # ticks towards the segment's end
         if self.pending_goals:
             goals, self.pending_goals = self.pending_goals, []
             for text in goals:
@@ -245,7 +248,7 @@ class TaskSequencer(Node):
         self.publish_status(goal.task, "accepted")
         self.task = run_task(ctx, obs)
         self.waiting = None
-        self.progress_wall = time.monotonic()
+        self.stall.progress(time.monotonic())
         self.step(None)
 
     def observation(self) -> Observation:
@@ -253,7 +256,7 @@ class TaskSequencer(Node):
 
     def advance(self) -> None:
         self.waiting = None
-        self.progress_wall = time.monotonic()
+        self.stall.progress(time.monotonic())
         self.step(self.observation())
 
     def step(self, obs: Observation | None) -> None:
@@ -293,7 +296,7 @@ class TaskSequencer(Node):
 
     def start_move(self, move: Move) -> None:
         self.waiting = ("params",)
-        self.progress_wall = time.monotonic()
+        self.stall.progress(time.monotonic())
         self.unsent_gains = move
         self.send_gains()
 
@@ -352,7 +355,7 @@ class TaskSequencer(Node):
         self.traj_pub.publish(write_joint_trajectory(start * self.dt_ns, self.joint_names, self.dt_ns, traj.q, traj.qd,
                                                      traj.qdd))
         self.waiting = ("move", start + len(move.traj.t) - 1)
-        self.progress_wall = time.monotonic()
+        self.stall.progress(time.monotonic())
 
     def finish(self, error: str = "", reported: bool = False) -> None:
         """The goal's end: exactly one final status for it."""
@@ -379,7 +382,9 @@ class TaskSequencer(Node):
 
     def watchdog(self) -> None:
         self.send_gains()
-        if self.task is not None and self.waiting and time.monotonic() - self.progress_wall > self.stall_timeout:
+        self.poll()  # progress is judged on the states that came
+        stalled = self.stall.check(time.monotonic())
+        if self.task is not None and self.waiting and stalled:
             self.get_logger().error(f"stalled waiting for {self.waiting}")
             self.finish(f"no progress for {self.stall_timeout:.1f} s while waiting for {self.waiting[0]}")
 
