@@ -32,6 +32,8 @@ C = "irb1200_control/irb1200_control/"
 T = "irb1200_tasks/irb1200_tasks/"
 B = "irb1200_bag/irb1200_bag/"
 R = "irb1200_report/irb1200_report/"
+G = "irb1200_bringup/irb1200_bringup/"
+F = "irb1200_foxglove/irb1200_foxglove/"
 
 # (package/module path, the original text, the fault)
 FAULTS = [
@@ -208,6 +210,28 @@ FAULTS = [
     (R + "page.py", '"i": ("g m²", 1000.0)', '"i": ("g m²", 1.0)'),
     (R + "page.py", "row += [_num(rms[i - 1], 4) if rms else", "row += [_num(rms[i], 4) if rms else"),
     (R + "page.py", "f'<td class=\"{a}\">{esc(c)}</td>'", "f'<td class=\"{a}\">{c}</td>'"),
+    # study.py (the sweep's page)
+    (R + "study.py", 'if row.get("state") == "succeeded" and x is not None', "if x is not None"),
+    (R + "study.py", "if len(values) > 1 and all(", "if all("),
+    (R + "study.py", "html.escape(str(row.get(c, '')))", "str(row.get(c, ''))"),
+    # -- irb1200_control: watchdog.py ------------------------------------------------------
+    (C + "watchdog.py", "if now - self.last_check >= self.late:", "if False:"),
+    (C + "watchdog.py", "    def progress(self, now: float) -> None:\n        self.since = now",
+     "    def progress(self, now: float) -> None:\n        pass"),
+    (C + "watchdog.py", "return now - self.since > self.timeout", "return now - self.since >= self.timeout"),
+    (C + "watchdog.py", "if not timeout > 0:", "if timeout < 0:"),
+    # -- irb1200_bringup: study.py (a sweep's spec and rows) -------------------------------------
+    (G + "study.py", "or runs < 1:", "or runs < 0:"),
+    (G + "study.py", "or not args[0] < args[1]):", "or not args[0] <= args[1]):"),
+    (G + "study.py", 'out["clearance_min_mm"] = min(clearances)', 'out["clearance_min_mm"] = max(clearances)'),
+    (G + "study.py", '"com_error_z_mm": ("load", "com_error_mm", 2)', '"com_error_z_mm": ("load", "com_error_mm", 1)'),
+    # -- irb1200_foxglove: bridge.py -------------------------------------------------------------
+    (F + "bridge.py", "return {topic: hz for topic, hz in rates.items() if hz > 0.0}", "return rates"),
+    (F + "bridge.py", "if last is not None and now - last < period:",
+     "if last is not None and now - last < period / 2:"),
+    (F + "bridge.py", "return isinstance(value, int | float) and not isinstance(value, bool)",
+     "return isinstance(value, int | float)"),
+    (F + "bridge.py", "if not dot or not name or node not in nodes:", "if not dot or node not in nodes:"),
 ]
 
 

@@ -58,6 +58,8 @@ def test_client_messages_become_ros_messages():
         bridge.client_message(String, "json", b"pick")
     with pytest.raises(bridge.BridgeError, match="does not fit"):
         bridge.client_message(String, "json", b'{"data": 3}')
+    with pytest.raises(bridge.BridgeError, match="does not fit"):  # JSON's true is no number here
+        bridge.client_message(PoseStamped, "json", b'{"pose": {"position": {"x": true}}}')
     with pytest.raises(bridge.BridgeError, match="not served"):
         bridge.client_message(String, "protobuf", b"")
 

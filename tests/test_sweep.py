@@ -114,6 +114,29 @@ def test_figures_of_a_row_come_from_the_mission_metrics():
                                                      "host", "domain", "start", "wall_time_s"}
 
 
+def test_the_study_page_plots_each_figure_against_each_numeric_axis_without_the_failed_runs(tmp_path):
+    from irb1200_report.study import PLOTTED, plot_against, write_study
+
+    axes = ["encoder_quantizer.resolution_deg", "load"]
+    rows = [{"run": f"{i:04d}", "encoder_quantizer.resolution_deg": step, "load": load, "state": "succeeded",
+             "reason": "", "mass_error_pct": step * (2 if load == "heavy" else 1),
+             "com_error_mm": 0.1}
+            for i, (step, load) in enumerate([(s, ld) for s in (0.01, 0.05, 0.1) for ld in ("cylinder", "heavy")])]
+    rows.append({"run": "0006", "encoder_quantizer.resolution_deg": 0.5, "load": "heavy", "state": "failed",
+                 "reason": "tool <away> from the pick pose", "mass_error_pct": "", "com_error_mm": ""})
+    page = write_study(tmp_path, axes, rows).read_text(encoding="utf-8")
+    plots = sorted(path.name for path in (tmp_path / "plots").iterdir())
+    # the numeric axis only (load names are not one); the figures some succeeded row has
+    assert plots == ["com_error_mm-vs-encoder_quantizer.resolution_deg.png",
+                     "mass_error_pct-vs-encoder_quantizer.resolution_deg.png"]
+    assert "7 runs, 6 succeeded, 1 failed" in page and page.count("<tr>") == 8
+    assert "tool &lt;away&gt; from the pick pose" in page  # the table escapes what it shows
+    failed_only = [r for r in rows if r["state"] == "failed"]
+    assert not plot_against("encoder_quantizer.resolution_deg", "mass_error_pct", axes, failed_only,
+                            tmp_path / "none.png")
+    assert set(PLOTTED) >= {"mass_error_pct", "com_error_mm"}
+
+
 def run_cli(*args, timeout=120, env=None) -> subprocess.CompletedProcess:
     env = dict(os.environ, ROS_DOMAIN_ID=str(next_domain()), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                **(env or {}))
