@@ -87,6 +87,7 @@ def test_random_axes_are_drawn_from_the_seed_at_every_grid_point():
     ({"base": {"set": {"kp": 1.0}}}, "base.set.kp: a NODE.PARAM key"),
     ({"random": {"runs": 0, "axes": {"payload_mass": {"uniform": [1, 2]}}}}, "random.runs: a positive"),
     ({"random": {"runs": 2, "axes": {"payload_mass": {"uniform": [2, 1]}}}}, "low < high"),
+    ({"random": {"runs": 2, "axes": {"payload_mass": {"uniform": [2, 2]}}}}, "low < high"),
     ({"random": {"runs": 2, "axes": {"payload_mass": {"normal": [2, 1]}}}}, "one of {uniform"),
     ({"grid": {"payload_mass": [1.0]}, "random": {"runs": 2, "axes": {"payload_mass": {"uniform": [1, 2]}}}},
      "both in grid and in random"),
@@ -106,7 +107,7 @@ def test_figures_of_a_row_come_from_the_mission_metrics():
                "mission": {"sim_time_s": 25.8, "real_time_factor": 2.0}}
     row = study.figures(metrics)
     assert row["mass_kg"] == 2.001 and row["true_mass_kg"] == 2.0 and row["com_error_mm"] == 5.0
-    assert row["com_error_y_mm"] == 4.0 and row["moment_error_3_pct"] == 3.0
+    assert [row[f"com_error_{c}_mm"] for c in "xyz"] == [3.0, 4.0, 0.0] and row["moment_error_3_pct"] == 3.0
     assert row["clearance_min_mm"] == 2.5 and row["force_peak_n"] == 5.1
     empty = study.figures({})
     assert set(empty) == set(row) and all(v is None for v in empty.values())
@@ -117,16 +118,19 @@ def test_figures_of_a_row_come_from_the_mission_metrics():
 def test_the_study_page_plots_each_figure_against_each_numeric_axis_without_the_failed_runs(tmp_path):
     from irb1200_report.study import PLOTTED, plot_against, write_study
 
-    axes = ["encoder_quantizer.resolution_deg", "load"]
-    rows = [{"run": f"{i:04d}", "encoder_quantizer.resolution_deg": step, "load": load, "state": "succeeded",
+    axes = ["encoder_quantizer.resolution_deg", "load", "belt_friction"]
+    rows = [{"run": f"{i:04d}", "encoder_quantizer.resolution_deg": step, "load": load, "belt_friction": 0.3,
+             "state": "succeeded",
              "reason": "", "mass_error_pct": step * (2 if load == "heavy" else 1),
              "com_error_mm": 0.1}
             for i, (step, load) in enumerate([(s, ld) for s in (0.01, 0.05, 0.1) for ld in ("cylinder", "heavy")])]
-    rows.append({"run": "0006", "encoder_quantizer.resolution_deg": 0.5, "load": "heavy", "state": "failed",
-                 "reason": "tool <away> from the pick pose", "mass_error_pct": "", "com_error_mm": ""})
+    rows.append({"run": "0006", "encoder_quantizer.resolution_deg": 0.5, "load": "heavy", "belt_friction": 0.3,
+                 "state": "failed", "reason": "tool <away> from the pick pose", "mass_error_pct": 9.9,
+                 "com_error_mm": ""})
     page = write_study(tmp_path, axes, rows).read_text(encoding="utf-8")
     plots = sorted(path.name for path in (tmp_path / "plots").iterdir())
-    # the numeric axis only (load names are not one); the figures some succeeded row has
+    # the numeric axis with several values only (load names are not one, one friction is no
+    # axis to plot against); the figures some succeeded row has
     assert plots == ["com_error_mm-vs-encoder_quantizer.resolution_deg.png",
                      "mass_error_pct-vs-encoder_quantizer.resolution_deg.png"]
     assert "7 runs, 6 succeeded, 1 failed" in page and page.count("<tr>") == 8
