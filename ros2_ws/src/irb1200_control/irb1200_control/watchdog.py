@@ -24,4 +24,3 @@ class Watchdog:
             self.since = now
         self.last_check = now
         return now - self.since > self.timeout
-
