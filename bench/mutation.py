@@ -132,6 +132,8 @@ FAULTS = [
     (C + "laws.py", "if self.torque_joints not in (3, 6):", "if self.torque_joints not in (3, 4, 6):"),
     (C + "laws.py", "return x * x * (3.0 - 2.0 * x), 6.0 * x * (1.0 - x)",
      "return x * x * (3.0 - 2.0 * x), 3.0 * x * (1.0 - x)"),
+    (C + "laws.py", "span * up_rate / ramp, span * up_accel / (ramp * ramp)", "span * up_rate / ramp, 0.0"),
+    (C + "laws.py", "6.0 * x * (1.0 - x), 6.0 - 12.0 * x", "6.0 * x * (1.0 - x), 6.0 - 6.0 * x"),
     # payload.py
     (C + "payload.py", "b[row] = tau[k, driven] - tau_robot[driven]", "b[row] = tau[k, driven] + tau_robot[driven]"),
     (C + "payload.py", "margin = min(N // 10, settle)", "margin = 0"),
@@ -193,6 +195,8 @@ FAULTS = [
     (B + "bag.py", "if self._chunk_bytes >= self._chunk_size:", "if self._chunk_bytes > self._chunk_size:"),
     (B + "bag.py", "t = max(time_ns, self._last.get(channel, 0))", "t = time_ns"),
     (B + "bag.py", "due = started + (log_time - start_ns) / rate", "due = started + (log_time - start_ns) * rate"),
+    (B + "bag.py", "idle(min(start_ns + round((now - started) * rate), log_time - 1))",
+     "idle(start_ns + round((now_ns() - started) * rate))"),
     (B + "bag.py", "topics[topic.name].message_count += topic.message_count",
      "topics[topic.name].message_count = topic.message_count"),
 
