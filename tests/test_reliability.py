@@ -401,8 +401,9 @@ def test_killed_node_brakes_the_arm_and_a_restart_resumes(graph, victim):
     try:
         probe.spin_until(lambda: probe.plant[-1].startswith("paused"), 30, f"the restarted {victim} to answer")
     except AssertionError as err:
-        raise AssertionError(f"{err}; the plant said {probe.plant[-3:]}\n{nodes.tails(victim, 'plant_simulator')}") \
-            from None
+        # where each node of the chain and the sequencer stood, the one that did not answer among them
+        stood = nodes.tails("plant_simulator", "encoder_quantizer", "joint_controller", "task_sequencer")
+        raise AssertionError(f"{err}; the plant said {probe.plant[-3:]}\n{stood}") from None
     start = len(probe.statuses)
     probe.send("home")
     home = probe.wait_final("home", start, 60)
