@@ -87,7 +87,9 @@ class Probe(Spinning):
         import rclpy
         from diagnostic_msgs.msg import DiagnosticStatus
         from irb1200_control.nodes.common import (
+            ENCODER_STATES,
             EVENT_QOS,
+            JOINT_COMMANDS,
             JOINT_STATES,
             LATCHED_QOS,
             PLANT_STATUS,
@@ -111,6 +113,8 @@ class Probe(Spinning):
         self.plant: list[str] = []  # /plant/status messages
         self.plant_ticks: list[int] = []  # the plant's tick when it sent each of them
         self.trajectories = 0  # non-empty references sent to the controller
+        # each link of the lockstep chain as it last carried something: (count, tick, empty)
+        self.links = {ENCODER_STATES: (0, None, None), JOINT_COMMANDS: (0, None, None)}
 
         def on_state(msg):
             self.states[stamp_tick(msg.header.stamp, 1_000_000)] = (np.array(msg.position), np.array(msg.velocity))
@@ -130,6 +134,11 @@ class Probe(Spinning):
                                   durability=LATCHED_QOS.durability)
         self.node.create_subscription(DiagnosticStatus, PLANT_STATUS, on_plant_status, every_status)
         self.node.create_subscription(JointTrajectory, TRAJECTORY, on_trajectory, EVENT_QOS)
+        for topic in self.links:
+            def on_link(msg, topic=topic):
+                count = self.links[topic][0]
+                self.links[topic] = (count + 1, stamp_tick(msg.header.stamp, 1_000_000), not msg.position)
+            self.node.create_subscription(JointState, topic, on_link, STATE_QOS)
         self.executor = events_executor(context=context)
         self.executor.add_node(self.node)
 
@@ -397,13 +406,16 @@ def test_killed_node_brakes_the_arm_and_a_restart_resumes(graph, victim):
         assert np.array_equal(probe.states[t_brake][0], q[0])
     assert nodes.procs["plant_simulator"].poll() is None
 
+    links_before = dict(probe.links)
     nodes.start(victim)  # the graph comes back without restarting the plant
     try:
         probe.spin_until(lambda: probe.plant[-1].startswith("paused"), 30, f"the restarted {victim} to answer")
     except AssertionError as err:
         # where each node of the chain and the sequencer stood, the one that did not answer among them
+        links = {topic: (count - links_before[topic][0], *last)
+                 for topic, (count, *last) in probe.links.items()}  # (messages since the restart, last tick, empty)
         stood = nodes.tails("plant_simulator", "encoder_quantizer", "joint_controller", "task_sequencer")
-        raise AssertionError(f"{err}; the plant said {probe.plant[-3:]}\n{stood}") from None
+        raise AssertionError(f"{err}; the plant said {probe.plant[-3:]}; since the restart {links}\n{stood}") from None
     start = len(probe.statuses)
     probe.send("home")
     home = probe.wait_final("home", start, 60)

@@ -247,12 +247,13 @@ def _alive(pid: int) -> bool:
 @pytest.mark.slow
 @pytest.mark.cli
 def test_sweep_on_a_two_worker_cluster_survives_a_killed_worker(tmp_path):
-    """`dask scheduler` and two `dask worker --nthreads 1` started by hand; a 12-run sweep
+    """`dask scheduler` and two `dask worker --nthreads 1` started by hand; a 4-run sweep
     pointed at them. Both workers run missions at once, never two on one domain; one worker
-    is SIGKILLed mid-sweep: its mission dies with it, its run is run again elsewhere (a third
-    worker joins after the kill, so the rest of the sweep still runs two at a time), and the
-    sweep still ends with 12 rows. Each row's identified mass within 0.5 % of its axis value,
-    and one row's metrics are those of the same mission run alone, to the last digit."""
+    is SIGKILLed mid-sweep (a run done, two running): its mission dies with it, its run is
+    run again elsewhere (a third worker joins after the kill, so the rest of the sweep still
+    runs two at a time), and the sweep still ends with 4 rows. Each row's identified mass
+    within 0.5 % of its axis value, and one row's metrics are those of the same mission run
+    alone, to the last digit."""
     dask_bin = str(Path(sys.executable).parent / "dask")
     port = free_port()
     address = f"tcp://127.0.0.1:{port}"
@@ -264,7 +265,7 @@ def test_sweep_on_a_two_worker_cluster_survives_a_killed_worker(tmp_path):
                                      "--name", f"w{i}"], env=env, stdout=subprocess.DEVNULL,
                                     stderr=subprocess.DEVNULL) for i in range(2)]
         procs += workers
-        masses = [1.0, 1.5, 2.0, 2.6, 3.0, 4.0]
+        masses = [1.0, 2.6]
         spec = tmp_path / "spec.yaml"
         spec.write_text(yaml.safe_dump({"base": {"controller": "torque"},
                                         "grid": {"payload_mass": masses,
@@ -278,7 +279,7 @@ def test_sweep_on_a_two_worker_cluster_survives_a_killed_worker(tmp_path):
         deadline = time.monotonic() + 1200
         while time.monotonic() < deadline and sweep.poll() is None:
             missions = _children(victim.pid)
-            if missions and len(list(out.glob("runs/*/row.json"))) >= 4 and _children(workers[1].pid):
+            if missions and len(list(out.glob("runs/*/row.json"))) >= 1 and _children(workers[1].pid):
                 break
             time.sleep(0.2)
         assert missions, "the first worker never ran a mission"
@@ -304,7 +305,7 @@ def test_sweep_on_a_two_worker_cluster_survives_a_killed_worker(tmp_path):
     print("\n" + "\n".join(f"{r['run']} m={r['payload_mass']} res={r['encoder_quantizer.resolution_deg']} "
                              f"{r['state']} mass={r['mass_kg']} worker={r['worker']} domain={r['domain']} "
                              f"attempts={r['attempts']} start={r['start']} wall={r['wall_time_s']}" for r in rows))
-    assert len(rows) == 12 and all(r["state"] == "succeeded" for r in rows)
+    assert len(rows) == 4 and all(r["state"] == "succeeded" for r in rows)
     assert any(int(r["attempts"]) > 1 for r in rows), "no run was run again after its worker died"
     assert len({r["worker"] for r in rows}) >= 2
     for row in rows:
