@@ -214,6 +214,13 @@ FAULTS = [
     (R + "page.py", '"i": ("g m²", 1000.0)', '"i": ("g m²", 1.0)'),
     (R + "page.py", "row += [_num(rms[i - 1], 4) if rms else", "row += [_num(rms[i], 4) if rms else"),
     (R + "page.py", "f'<td class=\"{a}\">{esc(c)}</td>'", "f'<td class=\"{a}\">{c}</td>'"),
+    # plots.py (the hull of the cell's outlines, a task's stretch of segments)
+    (R + "plots.py", "while len(out) >= 2 and turn(out[-2], out[-1], p) <= 0:",
+     "while len(out) >= 2 and turn(out[-2], out[-1], p) < 0:"),
+    (R + "plots.py", "        return out[:-1]\n", "        return out\n"),
+    (R + "plots.py", "if out and out[-1].name == name:", "if out and any(r.name == name for r in out):"),
+    (R + "plots.py", "return list(dict.fromkeys(s.law for s in self.segments if s.law))",
+     "return [s.law for s in self.segments if s.law]"),
     # study.py (the sweep's page)
     (R + "study.py", 'if row.get("state") == "succeeded" and x is not None', "if x is not None"),
     (R + "study.py", "if len(values) > 1 and all(", "if all("),
@@ -229,6 +236,24 @@ FAULTS = [
     (G + "study.py", "or not args[0] < args[1]):", "or not args[0] <= args[1]):"),
     (G + "study.py", 'out["clearance_min_mm"] = min(clearances)', 'out["clearance_min_mm"] = max(clearances)'),
     (G + "study.py", '"com_error_z_mm": ("load", "com_error_mm", 2)', '"com_error_z_mm": ("load", "com_error_mm", 1)'),
+    # sweep.py (leases, the ledger, the progress line)
+    (G + "sweep.py", "self.cpu = cpus[(domain - DOMAINS.start) % len(cpus)]", "self.cpu = cpus[0]"),
+    (G + "sweep.py", "fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)",
+     "fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)"),
+    (G + "sweep.py", "    def __exit__(self, *_) -> None:\n        os.close(self.fd)",
+     "    def __exit__(self, *_) -> None:\n        pass"),
+    (G + "sweep.py", "for line in reversed(lines):", "for line in lines:"),
+    (G + "sweep.py", "if held.digest != spec.digest:", "if held.digest == spec.digest:"),
+    (G + "sweep.py", "for run_id in sorted(self.rows):", "for run_id in self.rows:"),
+    (G + "sweep.py", '"attempts": attempts,', '"attempts": 1,'),
+    (G + "sweep.py", "seconds = per_run * (n - self.done)", "seconds = per_run * n"),
+    (G + "sweep.py", "running = sum(self.workers is None or w in self.workers for w in self.running.values())",
+     "running = len(self.running)"),
+    # registry.py (the graph, the plant's start gate)
+    (G + "registry.py", "everything = sum(node.role in (RECORDER, SERVER) for node in nodes)",
+     "everything = sum(node.role == RECORDER for node in nodes)"),
+    (G + "registry.py", "(view or n.role != VIEW)", "(True or n.role != VIEW)"),
+    (G + "registry.py", "if (n := readers[topic] + everything)", "if (n := readers[topic])"),
     # -- irb1200_foxglove: bridge.py -------------------------------------------------------------
     (F + "bridge.py", "return {topic: hz for topic, hz in rates.items() if hz > 0.0}", "return rates"),
     (F + "bridge.py", "if last is not None and now - last < period:",

@@ -13,7 +13,8 @@ from pathlib import Path
 import pytest
 import rclpy
 from conftest import start_node
-from irb1200_bringup.registry import NODES
+from irb1200_bringup.registry import NODES, RECORDER, SERVER, VIEW, graph, start_gate
+from irb1200_control.nodes.common import CELL_MARKERS, JOINT_STATES
 
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / "ros2_ws" / "src"
@@ -34,6 +35,20 @@ def test_every_node_of_the_registry_is_an_executable_of_its_package():
         found = distribution(node.package).entry_points.select(group="console_scripts", name=node.name)
         assert [ep.value for ep in found] == [f"{node.module}:main"], f"ros2 run {node.package} {node.name}"
     assert {exe for _, exe in console_scripts()} == {n.name for n in NODES} | COMMANDS | {"bag_player"}
+
+
+def test_the_graph_and_the_plants_start_gate_follow_the_nodes_roles():
+    """graph() leaves out what is not asked for; the start gate waits on every topic the
+    graph writes for each of its readers, a recorder and a live view's server reading all."""
+    assert [n.name for n in graph()] == [n.name for n in NODES if n.role != SERVER]
+    assert [n.role for n in graph(server=True)] == [n.role for n in NODES]
+    assert {VIEW, RECORDER} & {n.role for n in graph(view=False, recorder=False)} == set()
+    # /joint_states: the encoder, the sequencer, the state publisher, then the recorder and the server
+    assert start_gate(graph(recorder=False))[JOINT_STATES] == 3
+    assert start_gate(graph())[JOINT_STATES] == 4
+    assert start_gate(graph(server=True))[JOINT_STATES] == 5
+    # the markers are the recorder's alone to read; without it no one waits for them
+    assert start_gate(graph())[CELL_MARKERS] == 1 and CELL_MARKERS not in start_gate(graph(recorder=False))
 
 
 def test_package_manifests_are_ament_python():

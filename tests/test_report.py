@@ -292,6 +292,27 @@ def test_payload_figure_with_true_mass(tmp_path):
     assert lo < 2.0 < 2.05 + 0.02 < hi
 
 
+def test_the_convex_hull_is_counter_clockwise_without_inner_or_edge_points():
+    from irb1200_report.plots import hull
+
+    points = np.array([[2.0, 2.0], [0.0, 0.0], [1.0, 1.0], [2.0, 0.0], [1.0, 0.0], [0.0, 2.0], [0.5, 1.5]])
+    assert hull(points).tolist() == [[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]]
+
+
+def test_segments_make_a_task_run_per_stretch_of_one_task_in_mission_order():
+    from irb1200_report.plots import group_tasks
+    from irb1200_report.run import Segment
+
+    q = np.zeros((10, 6))
+    segments = [Segment(label, law, start, q) for label, law, start in (
+        ("pick/approach", "torque", 0), ("pick/descend", "torque", 10), ("laser/approach", "torque", 20),
+        ("laser/stroke", "rate", 30), ("pick/place", "torque", 40))]
+    runs = group_tasks(segments)
+    assert [(r.name, r.start, r.end, r.laws) for r in runs] == [
+        ("pick", 0, segments[1].end, ["torque"]), ("laser", 20, segments[3].end, ["torque", "rate"]),
+        ("pick", 40, segments[4].end, ["torque"])]
+
+
 def test_batch_kinematics_matches_fkine():
     from irb1200_description import params
     from irb1200_description.kinematics import Kinematics

@@ -5,6 +5,8 @@ with a worker killed mid-sweep (slow)."""
 from __future__ import annotations
 
 import csv
+import fcntl
+import io
 import json
 import os
 import signal
@@ -145,6 +147,79 @@ def run_cli(*args, timeout=120, env=None) -> subprocess.CompletedProcess:
     env = dict(os.environ, ROS_DOMAIN_ID=str(next_domain()), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                **(env or {}))
     return subprocess.run([IRB1200, *args], capture_output=True, text=True, timeout=timeout, env=env)
+
+
+def test_a_domain_lease_lasts_while_any_holder_keeps_it_open(tmp_path, monkeypatch):
+    """Leases are flock()s: a domain another holder has is passed over, each lease takes the
+    CPU that goes with its domain, and a lease lives on in whoever inherited its descriptor
+    (the mission's process) and ends with the last of them."""
+    from irb1200_bringup import sweep
+
+    monkeypatch.setattr(sweep, "LEASE_DIR", tmp_path)
+    monkeypatch.setattr(sweep, "DOMAINS", range(100, 104))
+    cpus = sorted(os.sched_getaffinity(0))
+    other = os.open(tmp_path / "100.lock", os.O_RDWR | os.O_CREAT)  # another sweep's run on this host
+    fcntl.flock(other, fcntl.LOCK_EX)
+    with sweep.DomainLease() as first:
+        assert (first.domain, first.cpu) == (101, cpus[1 % len(cpus)])
+        inherited = os.dup(first.fd)  # as the mission's process holds it
+    with sweep.DomainLease() as second, sweep.DomainLease() as third:
+        assert (second.domain, third.domain) == (102, 103) and second.cpu == cpus[2 % len(cpus)]
+        with pytest.raises(RuntimeError, match="every ROS domain 100-103 is leased on this host"):
+            sweep.DomainLease().__enter__()
+    os.close(inherited)
+    with sweep.DomainLease() as again:
+        assert again.domain == 101
+    os.close(other)
+    with sweep.DomainLease() as freed:
+        assert freed.domain == 100
+
+
+def test_a_failed_runs_reason_is_the_missions_last_word():
+    from irb1200_bringup.sweep import _last_words
+
+    log = ("irb1200 mission: pick running\n[INFO] a node\n"
+           "irb1200 mission: failed: grip 1.11 mm from the pick pose\n[INFO] shutting down\n\n")
+    assert _last_words(log) == "failed: grip 1.11 mm from the pick pose"
+    assert _last_words("starting\nKilled\n") == "Killed"
+    assert _last_words(" \n") == "no output"
+
+
+def test_the_ledger_keeps_a_row_per_run_in_run_order_and_refuses_another_sweeps_dir(tmp_path):
+    from irb1200_bringup.sweep import Ledger
+
+    doc = {"grid": {"payload_mass": [1.0, 2.0]}}
+    text = yaml.safe_dump(doc)
+    ledger = Ledger(tmp_path, study.parse_spec(doc, OPTIONS), text)
+    common = {"reason": "", "metrics": {}, "log": "the log", "worker": "tcp://w", "host": "h", "start": 1.8e9}
+    ledger.record({**common, "run": "0001", "state": "failed", "reason": "timed out", "domain": 101,
+                   "wall_time_s": 900.0}, attempts=2)
+    ledger.record({**common, "run": "0000", "state": "succeeded", "domain": 100, "wall_time_s": 40.5}, attempts=1)
+    rows = rows_of(tmp_path)
+    assert [(r["run"], r["payload_mass"], r["state"], r["reason"], r["attempts"], r["domain"]) for r in rows] == [
+        ("0000", "1.0", "succeeded", "", "1", "100"), ("0001", "2.0", "failed", "timed out", "2", "101")]
+    assert (tmp_path / "runs" / "0001" / "mission.log").read_text() == "the log"
+    assert Ledger(tmp_path, study.parse_spec(doc, OPTIONS), text).rows == ledger.rows  # continued, not redone
+    other = {"grid": {"payload_mass": [1.0, 3.0]}}
+    with pytest.raises(study.SpecError, match="holds another sweep's runs"):
+        Ledger(tmp_path, study.parse_spec(other, OPTIONS), yaml.safe_dump(other))
+
+
+def test_the_progress_line_counts_runs_on_live_workers_and_the_time_left():
+    from irb1200_bringup.sweep import ProgressBar
+
+    stream = io.StringIO()
+    bar = ProgressBar(10, 2, stream)  # two runs done before this sweep started
+    for run, worker in (("0002", "w1"), ("0003", "w2"), ("0004", "w1"), ("0005", "w2")):
+        bar.start(run, worker)
+    bar.finish("0002", failed=False)
+    bar.finish("0003", failed=True)
+    bar.started -= 60.0  # two runs in 60 s here: 30 s a run, six to go
+    assert bar.line() == f"[{'#' * 12}{'.' * 18}] 4/10 done, 1 failed, 2 running, ~3.0 min left"
+    bar.live({"w1"})  # w2 died: its run is queued again, not running
+    assert bar.line().endswith("4/10 done, 1 failed, 1 running, ~3.0 min left")
+    lines = stream.getvalue().splitlines()  # not a terminal: a line per change
+    assert len(lines) == len(set(lines)) and lines[-1] == bar.line()
 
 
 @pytest.mark.cli
