@@ -205,16 +205,20 @@ def test_the_ledger_keeps_a_row_per_run_in_run_order_and_refuses_another_sweeps_
         Ledger(tmp_path, study.parse_spec(other, OPTIONS), yaml.safe_dump(other))
 
 
-def test_the_progress_line_counts_runs_on_live_workers_and_the_time_left():
-    from irb1200_bringup.sweep import ProgressBar
+def test_the_progress_line_counts_runs_on_live_workers_and_the_time_left(monkeypatch):
+    from types import SimpleNamespace
 
+    from irb1200_bringup import sweep
+
+    now = [1000.0]  # the bar's clock, not the machine's: the time left is the same anywhere
+    monkeypatch.setattr(sweep, "time", SimpleNamespace(monotonic=lambda: now[0]))
     stream = io.StringIO()
-    bar = ProgressBar(10, 2, stream)  # two runs done before this sweep started
+    bar = sweep.ProgressBar(10, 2, stream)  # two runs done before this sweep started
     for run, worker in (("0002", "w1"), ("0003", "w2"), ("0004", "w1"), ("0005", "w2")):
         bar.start(run, worker)
     bar.finish("0002", failed=False)
     bar.finish("0003", failed=True)
-    bar.started -= 60.0  # two runs in 60 s here: 30 s a run, six to go
+    now[0] += 60.0  # two runs in 60 s here: 30 s a run, six to go
     assert bar.line() == f"[{'#' * 12}{'.' * 18}] 4/10 done, 1 failed, 2 running, ~3.0 min left"
     bar.live({"w1"})  # w2 died: its run is queued again, not running
     assert bar.line().endswith("4/10 done, 1 failed, 1 running, ~3.0 min left")
