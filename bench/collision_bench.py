@@ -71,7 +71,7 @@ def timed(method, spent: list[float], after=None):
 def closed_loop_mission(actions, guarded: bool, payload_mass: float) -> dict:
     """The mission's moves in a closed loop; the plant's step time per tick and the checks."""
     from irb1200_control.encoder import Quantizer
-    from irb1200_control.laws import JointController, Reference
+    from irb1200_control.laws import JointController, Reference, default_gains
     from irb1200_control.loop import run_closed_loop
     from irb1200_control.plant import Gripper, Plant, PulleyContact
     from irb1200_description.model import Robot
@@ -90,6 +90,7 @@ def closed_loop_mission(actions, guarded: bool, payload_mass: float) -> dict:
     gripper = Gripper(robot_plant, payload_mass)
     quantize = Quantizer(math.radians(ENCODER_STEP_DEG))
     ctrl = JointController(robot_ctrl, 1e-3)
+    gains = default_gains(robot_ctrl.params)  # the controller's parameters, as the node declares them
     ticks = 0
     for action in actions:
         if not isinstance(action, Move):
@@ -98,7 +99,8 @@ def closed_loop_mission(actions, guarded: bool, payload_mass: float) -> dict:
             continue
         # the model carries what the mission's segment carries (the estimate: the true mass here)
         robot_ctrl.attach_payload(payload_mass if plant.holding and action.label != "pick/lift" else 0.0)
-        ctrl.set_reference(Reference(plant.tick, action.traj.q, action.traj.qd, action.traj.qdd, action.gains))
+        ctrl.set_reference(Reference(plant.tick, action.traj.q, action.traj.qd, action.traj.qdd,
+                                      gains.with_(**action.gains)))
         ticks += run_closed_loop(plant, quantize, ctrl)
     return {
         "ticks": ticks,

@@ -130,6 +130,7 @@ FAULTS = [
     (C + "laws.py", "self.push = f_d + g.force_kp * err + g.force_ki * self.integral",
      "self.push = f_d + g.force_kp * err - g.force_ki * self.integral"),
     (C + "laws.py", "if self.torque_joints not in (3, 6):", "if self.torque_joints not in (3, 4, 6):"),
+    (C + "laws.py", "fits = isinstance(value, kind) or (kind is float and isinstance(value, int))", "fits = True"),
     (C + "laws.py", "return x * x * (3.0 - 2.0 * x), 6.0 * x * (1.0 - x)",
      "return x * x * (3.0 - 2.0 * x), 3.0 * x * (1.0 - x)"),
     (C + "laws.py", "span * up_rate / ramp, span * up_accel / (ramp * ramp)", "span * up_rate / ramp, 0.0"),
@@ -174,6 +175,8 @@ FAULTS = [
     # tasks.py
     (T + "tasks.py", 'allowed=[("gripper", "workpiece")]', "allowed=[]"),
     (T + "tasks.py", 'law="torque", torque_joints=6)', 'law="torque")'),
+    (T + "tasks.py", 'if law == "rate" and "rate_gain" not in named and task in self.rate_gains:', "if False:"),
+    (T + "tasks.py", "named.update((k, v) for k, v in self.goal.options.items() if k in GOAL_GAINS)", "pass"),
     (T + "tasks.py", "if not lo <= value <= hi:", "if not lo < value < hi:"),
     (T + "tasks.py", "if not 0.0 <= value <= MAX_PAYLOAD:", "if not 0.0 <= value <= 10 * MAX_PAYLOAD:"),
     (T + "tasks.py", "if abs(norm - 1.0) > 1e-3:", "if abs(norm - 1.0) > 0.1:"),

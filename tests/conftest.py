@@ -220,13 +220,16 @@ MISSIONS = {
     "known_payload": ("--payload-model", "2.0", "--inprocess"),
     "no_payload_model": ("--payload-model", "none", "--inprocess"),
     "no_friction": ("--belt-friction", "0.0", "--inprocess"),
+    # gains set on the controller: a fifth of the stiffness, and a quarter of the force loop's gain
+    "soft_gains": ("--set", "joint_controller.kp=400", "--set", "joint_controller.kd=40", "--inprocess"),
+    "soft_force": ("--set", "joint_controller.force_kp=0.5", "--inprocess"),
 }
 EXAMPLE_LOADS = ("off_axis", "heavy", "products")  # the parameter file's payload.example_loads
 
 
 MISSIONS.update({name: ("--load", name, "--inprocess") for name in EXAMPLE_LOADS})
 ROUNDS = [["torque"], ["torque_inprocess", "torque_twin"], ["angle", "rate"], ["known_payload", "no_payload_model"],
-          ["off_axis", "heavy"], ["no_friction", "products"]]
+          ["off_axis", "heavy"], ["no_friction", "products"], ["soft_gains", "soft_force"]]
 
 
 @pytest.fixture(scope="session")

@@ -472,3 +472,19 @@ def test_a_watchdog_trips_on_silence_but_not_on_its_own_process_being_held_up():
     assert watch.check(3.52 + 26 * period)
     with pytest.raises(ValueError, match="command_timeout must be > 0"):
         Watchdog(0.0, period, 0.0, "command_timeout")
+
+
+def test_a_segment_names_gains_of_their_own_type_only():
+    """`segment_gains`: a JSON object of gain names; an integer does for a float gain, a bool
+    for nothing but a bool gain; anything else is refused by name."""
+    from irb1200_control.laws import named_gains
+
+    assert named_gains('{"law": "hybrid", "kp": 400, "torque_joints": 6, "rate_feedforward": true}') == {
+        "law": "hybrid", "kp": 400.0, "torque_joints": 6, "rate_feedforward": True}
+    assert isinstance(named_gains('{"kp": 400}')["kp"], float)
+    for bad, reason in (('{"kq": 1}', "'kq' is no gain"), ('{"kp": "stiff"}', "kp must be of type float"),
+                        ('{"kp": true}', "kp must be of type float"), ('{"torque_joints": 6.0}', "must be of type int"),
+                        ('{"rate_feedforward": 1}', "must be of type bool"), ('["kp"]', "JSON object"),
+                        ("{", "not JSON")):
+        with pytest.raises(ValueError, match=reason):
+            named_gains(bad)

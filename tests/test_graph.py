@@ -168,6 +168,25 @@ def test_tracking_table(missions):
             assert max(seg["tracking_after_50ms"]["max_deg"]) <= 0.2, seg
 
 
+def test_gains_set_on_the_controller_are_the_gains_the_mission_runs_with(missions):
+    """`--set joint_controller.kp=400 --set joint_controller.kd=40` (the defaults: 2500, 100):
+    where the model lacks the load it carries (the lift right after the grip, the mass
+    excitation) the stiffness alone rejects the load's torque, and the error grows as 1/kp
+    (6.25x in steady state; these short segments reach part of it). A quarter of the force
+    loop's proportional gain (`force_kp=0.5`) rejects the belt's friction and the encoders'
+    distance steps less: the polishing force's error grows."""
+    def worst_joint_3(name: str) -> dict[str, float]:
+        segments = run_metrics(read_run(missions[name]))["segments"]
+        return {seg["label"]: seg["tracking_after_50ms"]["max_deg"][2] for seg in segments}
+
+    default, soft = worst_joint_3("torque_inprocess"), worst_joint_3("soft_gains")
+    for label in ("pick/lift", "identify_load/mass"):
+        assert soft[label] >= 2.0 * default[label], (label, soft[label], default[label])
+    polish = {name: run_metrics(read_run(missions[name]))["polish"]["force_rms_error_n"]
+              for name in ("torque_inprocess", "soft_force")}
+    assert polish["soft_force"] >= 2.0 * polish["torque_inprocess"], polish
+
+
 def test_angle_law_tracks_exactly_and_the_rate_law_lags_by_speed_over_gain(missions):
     """Angle law: each tick's state is the position sent for it (the plant's position interface
     meets it), so the error is rounding once the segment's start is behind it: its first state
@@ -328,6 +347,62 @@ def test_controller_feedback_is_encoder_and_ft_only(ros_context):
     assert feedback == {"/encoder/joint_states", "/ft_sensor/wrench"}
     node.destroy_node()
     probe.destroy_node()
+
+
+def test_the_controllers_gains_are_its_parameters_and_a_segment_names_its_own_for_itself(ros_context):
+    """A gain set on the joint controller is the one it runs with, at once, the running
+    segment too: the torque it answers a state with moves by M(q) times the change of
+    kp times the error. What a segment names (`segment_gains`, set before it is sent) is
+    for that segment alone, and a set of a named gain while it runs is refused with the
+    reason; a bad `segment_gains` is refused and changes nothing."""
+    import pinocchio as pin
+    from irb1200_control.cdr import joint_state_head, read_joint_state, write_joint_state, write_joint_trajectory
+    from irb1200_control.laws import SEGMENT_GAINS
+    from irb1200_control.nodes.joint_controller import JointControllerNode
+    from rclpy.parameter import Parameter
+
+    node = JointControllerNode(context=ros_context,
+                               parameter_overrides=[Parameter("kp", value=400.0), Parameter("law", value="torque")])
+    sent = []
+    node.cmd_pub = type("Commands", (), {"publish": staticmethod(sent.append)})()
+
+    def set_(**values):
+        return node.set_parameters_atomically([Parameter(k, value=v) for k, v in values.items()])
+
+    head = joint_state_head(node.joint_names)
+    rest = np.zeros((50, 6))
+    segment = write_joint_trajectory(0, node.joint_names, node.dt_ns, rest, rest, rest)
+    try:
+        node.on_trajectory(segment)
+        assert (node.core.reference.gains.law, node.core.reference.gains.kp) == ("torque", 400.0)
+        assert set_(segment_gains='{"kd": 60, "law": "torque"}').successful
+        node.on_trajectory(segment)
+        assert (node.core.reference.gains.kp, node.core.reference.gains.kd) == (400.0, 60.0)
+        assert node.get_parameter(SEGMENT_GAINS).value == "{}"  # taken by the segment
+
+        error = 0.01  # rad on joint 2, the others on the reference, at rest
+        state = write_joint_state(0, head, [0.0, error, 0.0, 0.0, 0.0, 0.0])
+        node.on_state(state)
+        assert set_(kp=1600.0).successful
+        node.on_state(state)  # the same tick answered again, with the new kp
+        before, after = (np.array(read_joint_state(cmd, head)[4][:3]) for cmd in sent)
+        model, data = node.robot.model, node.robot.data
+        M = pin.crba(model, data, np.array([0.0, error, 0.0, 0.0, 0.0, 0.0]))
+        np.testing.assert_allclose(after - before, M[:3, 1] * -(1600.0 - 400.0) * error, rtol=1e-9, atol=1e-12)
+
+        refused = set_(kd=80.0)
+        assert not refused.successful and "names kd" in refused.reason
+        assert node.get_parameter("kd").value == 100.0
+        for bad, reason in (('{"kq": 1}', "'kq' is no gain"), ('{"kp": "stiff"}', "kp must be of type float"),
+                            ('{"kp": -1}', "kp must be a positive"), ("[1]", "JSON object"), ("{", "not JSON")):
+            result = set_(segment_gains=bad)
+            assert not result.successful and reason in result.reason, (bad, result.reason)
+        node.on_state(write_joint_state(60 * node.dt_ns, head, [0.0] * 6))  # past the segment's end
+        assert set_(kd=80.0).successful
+        node.on_trajectory(segment)  # names nothing: the node's own gains
+        assert (node.core.reference.gains.kp, node.core.reference.gains.kd) == (1600.0, 80.0)
+    finally:
+        node.destroy_node()
 
 
 def test_plant_integrates_only_the_command_for_its_tick(ros_context):

@@ -30,5 +30,65 @@ def test_the_registry_names_the_topics_each_node_reads_and_writes(ros_context, s
 
 def test_every_parameter_has_a_description(ros_context):
     for spec in (*NODES, interfaces.PLAYER):
-        for name, _, _, description in interfaces.describe(spec, ros_context)["params"]:
+        for name, _, _, _, description in interfaces.describe(spec, ros_context)["params"]:
             assert description.strip(), f"{spec.name}: parameter {name} has no description"
+
+
+def another_value(value):
+    """A value of the same parameter type, different from `value`."""
+    if isinstance(value, bool):
+        return not value
+    if isinstance(value, int | float):
+        return value + 1
+    if isinstance(value, str):
+        return value + "x"
+    return [*value, value[0] if len(value) else "/x"]
+
+
+@pytest.mark.parametrize("spec", [*NODES, interfaces.PLAYER], ids=lambda n: n.name)
+def test_a_parameter_read_only_at_start_refuses_a_set_at_run_time_and_keeps_its_value(ros_context, spec):
+    """No parameter silently does nothing: one the node reads only at start is read-only,
+    and a run-time set (ros2 param set, Foxglove, a sweep's client) gets the reason back."""
+    from rclpy.parameter import Parameter
+
+    with interfaces.standalone(spec, ros_context) as (node, _):
+        for name, kind, value, when, _ in interfaces.parameters(node):
+            if when != "at start":
+                continue
+            if value == "(unset)":  # declared by type only (a topic list): any value of it
+                assert kind == "string[]", name
+                attempt = Parameter(name, Parameter.Type.STRING_ARRAY, ["/elsewhere"])
+            else:
+                before = node.get_parameter(name)
+                attempt = Parameter(name, before.type_, another_value(before.value))
+            result = node.set_parameters([attempt])[0]
+            assert not result.successful and "read-only" in result.reason, (name, result)
+            if value != "(unset)":
+                assert node.get_parameter(name).value == before.value
+
+
+def test_every_gain_the_controller_applies_at_once_reaches_the_running_segment(ros_context):
+    """Each of the joint controller's at-once gains, set while a segment that names none
+    runs, is the segment's gain from that tick on."""
+    import numpy as np
+    from irb1200_control.cdr import joint_state_head, write_joint_state, write_joint_trajectory
+    from irb1200_control.laws import GAIN_NAMES
+    from irb1200_control.nodes.joint_controller import JointControllerNode
+    from rclpy.parameter import Parameter
+
+    changed = {"law": "torque", "rate_gain": 61.0, "rate_feedforward": True, "kp": 2401.0, "kd": 98.0,
+               "torque_joints": 6, "force_reference": 4.5, "force_ramp": 0.25, "force_kp": 1.5, "force_ki": 25.0,
+               "normal_damping": 35.0, "approach_speed": 0.004, "contact_threshold": 0.3}
+    assert set(changed) == set(GAIN_NAMES)
+    node = JointControllerNode(context=ros_context)
+    node.cmd_pub = type("Commands", (), {"publish": staticmethod(lambda data: None)})()
+    try:
+        rest = np.zeros((50, 6))
+        node.on_trajectory(write_joint_trajectory(0, node.joint_names, node.dt_ns, rest, rest, rest))
+        node.on_state(write_joint_state(0, joint_state_head(node.joint_names), [0.0] * 6))
+        for name, value in changed.items():
+            assert getattr(node.core.reference.gains, name) != value
+            assert node.set_parameters([Parameter(name, value=value)])[0].successful, name
+            assert getattr(node.core.reference.gains, name) == value, name
+    finally:
+        node.destroy_node()

@@ -308,8 +308,8 @@ def test_identify_load_measures_the_mass_first_then_drives_all_six_joints_carryi
     labels = [m.label for m in moves]
     assert labels == ["identify_load/mass", "identify_load/approach", "identify_load/excitation"]
     mass_move, _, excitation = moves
-    assert mass_move.gains.law == "torque" and mass_move.gains.torque_joints == 3  # the wrist position-driven
-    assert excitation.gains.law == "torque" and excitation.gains.torque_joints == 6
+    assert mass_move.gains == {"law": "torque", "torque_joints": 3}  # the wrist position-driven
+    assert excitation.gains == {"law": "torque", "torque_joints": 6}
     # the excitation carries the mass just found, on the grip's nominal COM and shape, whatever the choice
     assert excitation.payload.mass == 2.1 and np.array_equal(excitation.payload.com, robot.params.payload.com_in_tool)
     # afterwards: the whole load, nothing, or the mass named

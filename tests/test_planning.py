@@ -75,3 +75,32 @@ def test_velocities_and_accelerations_are_the_derivatives_of_the_positions(plann
         np.testing.assert_allclose(fd_v, qd[1:-1], rtol=0, atol=jerk * DT**2 / 2 + 1e-9, err_msg=name)
         fd_a = (q[2:] - 2 * q[1:-1] + q[:-2]) / DT**2
         np.testing.assert_allclose(fd_a, qdd[1:-1], rtol=0, atol=jerk * DT + 1e-6, err_msg=name)
+
+
+def test_a_segment_names_its_law_and_what_its_goal_or_task_names_and_nothing_else(planner):
+    """The controller's parameters are the gains: a mission's segments name their law (the
+    goal's controller, hybrid for the sweep), torque_joints where the task needs it, the
+    gains the goal names, and under the rate law the task's configured rate gain; nothing
+    else, so a gain set on the controller is the one its segments run with."""
+    from irb1200_tasks.tasks import Context, Move, Observation, dry_run, parse_goal
+
+    def named(goal: str) -> dict[str, dict]:
+        actions = dry_run(Context(planner, parse_goal(goal), np.zeros(6)), Observation(0, np.zeros(6)))
+        return {a.label: a.gains for a in actions if isinstance(a, Move)}
+
+    torque = named("mission")
+    assert torque["polish/sweep"] == {"law": "hybrid"}
+    assert torque["identify_load/mass"] == {"law": "torque", "torque_joints": 3}
+    assert torque["identify_load/excitation"] == {"law": "torque", "torque_joints": 6}
+    assert torque["laser/stroke"] == torque["home"] == {"law": "torque"}
+    stiff = named('{"task": "mission", "kp": 900, "kd": 60}')
+    assert all(gains == {**torque[label], "kp": 900.0, "kd": 60.0} for label, gains in stiff.items())
+    rate_gains = planner.robot.params.tasks["rate_gain"]
+    rate = named('{"task": "mission", "controller": "rate"}')
+    assert rate["laser/stroke"] == {"law": "rate", "rate_gain": float(rate_gains["laser"])}
+    assert rate["pick"] == {"law": "rate", "rate_gain": float(rate_gains["pick"])}
+    assert rate["polish/sweep"] == {"law": "hybrid"}  # no rate law: no rate gain named
+    assert named('{"task": "home", "controller": "rate", "rate_gain": 7}')["home"] == {"law": "rate", "rate_gain": 7.0}
+    # a task without a configured rate gain leaves it to the controller
+    move = named('{"task": "move", "controller": "rate", "joints": [0.1, 0, 0, 0, 0, 0]}')
+    assert move["move"] == {"law": "rate"}

@@ -234,6 +234,10 @@ def test_the_progress_line_counts_runs_on_live_workers_and_the_time_left(monkeyp
     ("joint_controller.kp=.nan", "must be finite"),
     ("encoder_quantizer.resolution_deg", "is not NODE.PARAM=VALUE"),
     ("plant_simulator.belt_friction=0.2", "use --belt-friction for it"),
+    # what every segment of a mission names, or the sequencer sets at every segment
+    ("joint_controller.law=rate", "use --controller for it"),
+    ("joint_controller.payload_mass=2.0", "use --payload-model for it"),
+    ("joint_controller.rate_gain=80", "tasks.rate_gain in the config"),
 ])
 def test_mission_set_is_checked_before_anything_starts(tmp_path, setting, reason):
     result = run_cli("mission", "--inprocess", "--bag", str(tmp_path / "bag"), "--set", setting)

@@ -27,13 +27,23 @@ RCLPY_PARAMETERS = {"start_type_description_service"}  # rclpy's own, on every n
 HEADER = """# Interfaces
 
 Every node of the graph: the topics it reads and writes (type, QoS) and its parameters
-(type, default, description), then the goals `/task_goal` takes. Written by
+(type, default, when a set applies, description), then the goals `/task_goal` takes. Written by
 `irb1200 interfaces > docs/interfaces.md` from the nodes themselves; `tests/test_interfaces.py`
 fails when this page and the nodes differ. The design behind them is [design.md](design.md).
 
 All nodes but the plant (and the player) run on sim time by default (`use_sim_time` true).
 QoS: *reliable*/*best effort*, *volatile*/*transient local* (latched: a late joiner gets the
 last message). Streams at 1 kHz keep up to 1000 messages per reader, events 100.
+
+Parameters: *at start* ones are read when the node starts (`ros2 run ... -p NAME:=VALUE`,
+`irb1200 mission --set NODE.NAME=VALUE`) and are read-only after: a set at run time (`ros2
+param set`, Foxglove, a parameter client) is refused with the reason. *At once* ones apply
+when they are set, to what is running. The joint controller's gains are its own: a segment
+the task sequencer sends names its law, and only the gains its goal or task names
+(`segment_gains`: for that segment alone; a set of one of those while it runs is refused);
+every other gain is the controller's parameter. In a mission the sequencer sets the
+controller's payload model at every segment, so `irb1200 mission` refuses a `--set` of it
+(and of `law`, `rate_gain` and `segment_gains`) and names the option to use.
 """
 
 
@@ -78,9 +88,9 @@ def endpoints(probe, name: str) -> dict[str, list[tuple[str, str, str]]]:
     return {kind: sorted(entries) for kind, entries in found.items()}
 
 
-def parameters(node, required: tuple[str, ...] = ()) -> list[tuple[str, str, str, str]]:
-    """(name, type, value at start, description) of every parameter the node declared; the
-    `required` ones, which the node was given to be made at all, show as such."""
+def parameters(node, required: tuple[str, ...] = ()) -> list[tuple[str, str, str, str, str]]:
+    """(name, type, value at start, when a set applies, description) of every parameter the
+    node declared; the `required` ones, which the node was given to be made at all, show as such."""
     from rclpy.exceptions import ParameterUninitializedException
     from rclpy.parameter import Parameter
 
@@ -95,7 +105,7 @@ def parameters(node, required: tuple[str, ...] = ()) -> list[tuple[str, str, str
             value = "(unset)"
         description = descriptor.description or ("run on the /clock's time" if name == "use_sim_time" else "")
         kind = Parameter.Type(descriptor.type).name.lower().replace("_array", "[]")
-        out.append((name, kind, value, description))
+        out.append((name, kind, value, "at start" if descriptor.read_only else "at once", description))
     return out
 
 
@@ -181,8 +191,8 @@ def markdown(context) -> str:
                 lines += [f"| {kind} | type | QoS |", "|---|---|---|"]
                 lines += [f"| `{t}` | {ty} | {q} |" for t, ty, q in d[kind]]
                 lines.append("")
-        lines += ["| parameter | type | default | description |", "|---|---|---|---|"]
-        lines += [f"| `{n}` | {k} | `{_cell(v)}` | {_cell(desc)} |" for n, k, v, desc in d["params"]]
+        lines += ["| parameter | type | default | set | description |", "|---|---|---|---|---|"]
+        lines += [f"| `{n}` | {k} | `{_cell(v)}` | {when} | {_cell(desc)} |" for n, k, v, when, desc in d["params"]]
         lines.append("")
     lines += goals_section()
     return "\n".join(lines).rstrip() + "\n"

@@ -43,6 +43,12 @@ RESERVED = {
     ("plant_simulator", "belt_friction"): "--belt-friction",
     ("plant_simulator", "real_time_factor"): "--real-time-factor",
     ("plant_simulator", "wait_for_subscribers"): "nothing (the mission's start gate)",
+    ("joint_controller", "law"): "--controller",
+    ("joint_controller", "rate_gain"): "nothing (a mission's tasks name it: tasks.rate_gain in the config)",
+    ("joint_controller", "segment_gains"): "nothing (the task sequencer names each segment's gains)",
+    ("joint_controller", "payload_mass"): "--payload-model",
+    ("joint_controller", "payload_com"): "--payload-model",
+    ("joint_controller", "payload_inertia"): "--payload-model",
     ("bag_recorder", "output"): "--bag",
     ("foxglove_server", "port"): "--foxglove PORT",
 }

@@ -25,6 +25,7 @@ Feedback is the quantized angle only (and the F/T wrench for hybrid); velocity c
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, fields, replace
 
 import numpy as np
@@ -72,7 +73,36 @@ class Gains:
         return replace(self, **changes).validated()
 
 
-GAIN_NAMES = tuple(f.name for f in fields(Gains))  # the controller's per-segment parameters
+def default_gains(params) -> Gains:
+    """The joint controller's gains before any is set: the class defaults, pressing with the
+    config's polishing force."""
+    return Gains(force_reference=float(params.tasks["polish"]["force"]))
+
+
+GAIN_NAMES = tuple(f.name for f in fields(Gains))  # the controller's parameters
+SEGMENT_GAINS = "segment_gains"  # the controller's parameter in which a segment names its own gains
+
+
+def named_gains(text: str) -> dict:
+    """The gains a segment names, from their JSON text (the controller's `segment_gains`):
+    an object of gain names and values of the gain's own type; ValueError naming what is not."""
+    try:
+        named = json.loads(text)
+    except ValueError as err:
+        raise ValueError(f"{SEGMENT_GAINS} is not JSON: {err}") from None
+    if not isinstance(named, dict):
+        raise ValueError(f"{SEGMENT_GAINS} must be a JSON object of gains, got {text[:40]!r}")
+    kinds = {f.name: type(f.default) for f in fields(Gains)}
+    for name, value in named.items():
+        kind = kinds.get(name)
+        if kind is None:
+            raise ValueError(f"{SEGMENT_GAINS}: {name!r} is no gain (gains: {', '.join(GAIN_NAMES)})")
+        fits = isinstance(value, kind) or (kind is float and isinstance(value, int))
+        if not fits or (kind is not bool and isinstance(value, bool)):
+            raise ValueError(f"{SEGMENT_GAINS}: {name} must be of type {kind.__name__}, got {value!r}")
+        if kind is float:
+            named[name] = float(value)
+    return named
 
 
 @dataclass

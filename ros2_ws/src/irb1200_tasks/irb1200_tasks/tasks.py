@@ -33,6 +33,7 @@ NUMBER_OPTIONS = {
     "kd": (1.0, 1e4),
 }
 BOOL_OPTIONS = ("rate_feedforward",)
+GOAL_GAINS = ("rate_gain", "kp", "kd", "rate_feedforward")  # options a goal may name for its own segments
 MOVE_PATHS = ("joint", "line")  # a pose goal: jtraj to the nearest IK solution, or ctraj
 PAYLOAD_CHOICES = ("estimate", "none")  # or a known mass in kg
 MAX_PAYLOAD = 20.0
@@ -177,7 +178,7 @@ class Observation:
 class Move:
     label: str  # task segment name, e.g. "pick", "laser/stroke"
     traj: tr.JointTrajectory
-    gains: Gains
+    gains: dict  # the gains this segment names (its law always) over the controller's own parameters
     payload: Load | None  # what the controller's model carries during the segment (None: nothing)
     clearance: float = math.inf  # m: the planned path's smallest distance outside the planned contacts
     closest: tuple[str, str] | None = None  # the pair at that distance
@@ -235,7 +236,6 @@ class Context:
         self.identification_condition = math.nan  # of the load identification's motion, once planned
         p = planner.robot.params
         self.rate_gains = p.tasks["rate_gain"]
-        self.polish_force = float(p.tasks["polish"]["force"])
         tol = p.tasks["grip_tolerance"]
         self.grip_position = float(tol["position"])
         self.grip_angle = math.radians(float(tol["angle_deg"]))
@@ -265,10 +265,8 @@ class Context:
                 raise PlanError(f"{label}: {err}") from None
         check = self._checks[key]
         self.q_ref = traj.q[-1].copy()
-        gains = self.gains(task) if law is None else self.gains(task).with_(law=law)
-        if torque_joints is not None:
-            gains = gains.with_(torque_joints=torque_joints)
-        return Move(label, traj, gains, self.payload, check.clearance, check.closest, tuple(map(tuple, allowed)))
+        return Move(label, traj, self.gains(task, law, torque_joints), self.payload, check.clearance, check.closest,
+                    tuple(map(tuple, allowed)))
 
     def carry(self, estimate: Load) -> None:
         """What later segments carry, by the goal's payload choice: the estimate, nothing, or
@@ -287,16 +285,20 @@ class Context:
         self.holding = close
         return Grip(close)
 
-    def gains(self, task: str) -> Gains:
-        o = self.goal.options
-        return Gains(
-            law=self.goal.controller,
-            rate_gain=o.get("rate_gain", float(self.rate_gains.get(task, 60.0))),
-            rate_feedforward=o.get("rate_feedforward", False),
-            kp=o.get("kp", Gains.kp),
-            kd=o.get("kd", Gains.kd),
-            force_reference=self.polish_force,
-        ).validated()
+    def gains(self, task: str, law: str | None = None, torque_joints: int | None = None) -> dict:
+        """The gains a segment of `task` names; every other gain is the controller's parameter.
+        Its law always (the task's, else the goal's controller), `torque_joints` where the task
+        needs it, the gains the goal names, and under the rate law the task's rate gain from
+        the config (the report's k per task, where it has one) unless the goal names one."""
+        law = law or self.goal.controller
+        named = {"law": law}
+        if torque_joints is not None:
+            named["torque_joints"] = torque_joints
+        named.update((k, v) for k, v in self.goal.options.items() if k in GOAL_GAINS)
+        if law == "rate" and "rate_gain" not in named and task in self.rate_gains:
+            named["rate_gain"] = float(self.rate_gains[task])
+        Gains().with_(**named)  # a bad value fails the plan, not the segment
+        return named
 
 
 def pick(ctx: Context, obs: Observation) -> Task:
@@ -320,7 +322,9 @@ def estimate_payload(ctx: Context, obs: Observation, label: str = "estimate_payl
     """Identification motion under computed torque (the controller's model as it stands),
     then the estimator's mass (on the grip's COM and shape); later segments carry it."""
     excitation = ctx.plan("excitation")
-    obs = yield ctx.move(label, excitation, "estimate_payload", law="torque")
+    # the wrist position-driven: computed torque on its light bodies would let the load the
+    # model lacks throw it about
+    obs = yield ctx.move(label, excitation, "estimate_payload", law="torque", torque_joints=3)
     obs = yield AwaitEstimate(obs.tick - 1)
     ctx.carry(ctx.payload_params.load(obs.payload[0]))
     return obs

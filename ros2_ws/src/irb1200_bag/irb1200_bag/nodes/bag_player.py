@@ -45,18 +45,20 @@ def clock_message(ns: int) -> Clock:
 class BagPlayer(Node):
     def __init__(self, **node_options):
         super().__init__("bag_player", **node_options)
-        path = self.declare_parameter("bag", "", ParameterDescriptor(description="bag directory to play")).value
-        self.rate = self.declare_parameter("rate", 1.0, ParameterDescriptor(
+        path = self.declare_parameter("bag", "", ParameterDescriptor(read_only=True,
+            description="bag directory to play")).value
+        self.rate = self.declare_parameter("rate", 1.0, ParameterDescriptor(read_only=True,
             description="playback speed factor (> 0): 2.0 plays twice as fast")).value
-        self.loop = self.declare_parameter("loop", False, ParameterDescriptor(
+        self.loop = self.declare_parameter("loop", False, ParameterDescriptor(read_only=True,
             description="start over when the bag ends")).value
-        topics = self.declare_parameter("topics", Parameter.Type.STRING_ARRAY, ParameterDescriptor(
+        topics = self.declare_parameter("topics", Parameter.Type.STRING_ARRAY, ParameterDescriptor(read_only=True,
             description="topics to play; empty: all")).value
-        start_offset = self.declare_parameter("start_offset", 0.0, ParameterDescriptor(
+        start_offset = self.declare_parameter("start_offset", 0.0, ParameterDescriptor(read_only=True,
             description="seconds into the bag to start playing from")).value
-        publish_clock = self.declare_parameter("clock", False, ParameterDescriptor(
+        publish_clock = self.declare_parameter("clock", False, ParameterDescriptor(read_only=True,
             description="publish /clock from the bag's time (the recorded /clock is then not replayed)")).value
         self.wait_for_subscribers = self.declare_parameter("wait_for_subscribers", 0, ParameterDescriptor(
+            read_only=True,
             description="before playing, wait until every played topic has this many subscribers")).value
         if not path:
             raise BagError("no bag given (-p bag:=DIR)")

@@ -77,11 +77,11 @@ class BagRecorder(Node):
         time, and a child process (bag.BagWriterProcess, on `writer_cpus`) does the writing."""
         super().__init__("bag_recorder", **node_options)
         self.bus = intra_process
-        output = self.declare_parameter("output", "", ParameterDescriptor(
+        output = self.declare_parameter("output", "", ParameterDescriptor(read_only=True,
             description="bag directory to create (refused if it exists); empty: rosbag2_<date>-<time>")).value
-        topics = self.declare_parameter("topics", Parameter.Type.STRING_ARRAY, ParameterDescriptor(
+        topics = self.declare_parameter("topics", Parameter.Type.STRING_ARRAY, ParameterDescriptor(read_only=True,
             description="topics to record; empty: every topic discovered, also those that appear later")).value
-        compression = self.declare_parameter("compression", "zstd", ParameterDescriptor(
+        compression = self.declare_parameter("compression", "zstd", ParameterDescriptor(read_only=True,
             description="MCAP chunk compression: zstd or none")).value
         self.wanted = {self.resolve_topic_name(t) for t in topics or []}
         path = output or datetime.datetime.now().strftime("rosbag2_%Y_%m_%d-%H_%M_%S")

@@ -273,11 +273,14 @@ def typed_parameter_value(value, kind, where: str):
     return value
 
 
-def declare(node, name: str, default, description: str):
-    """Declare a parameter with its description; return its value."""
+def declare(node, name: str, default, description: str, dynamic: bool = False):
+    """Declare a parameter with its description; return its value. One the node reads only at
+    start is read-only: a set at run time is refused (rclpy says why) instead of changing
+    nothing; `dynamic` ones the node applies when they are set."""
     from rcl_interfaces.msg import ParameterDescriptor
 
-    return node.declare_parameter(name, default, ParameterDescriptor(description=description)).value
+    descriptor = ParameterDescriptor(description=description, read_only=not dynamic)
+    return node.declare_parameter(name, default, descriptor).value
 
 
 def stream_inputs(node, intra_process, period: float, poll, streams) -> tuple | None:

@@ -1,9 +1,11 @@
 """joint_controller: answers every encoder state with the command for that tick.
 
 Feedback is /encoder/joint_states only. References arrive as JointTrajectory segments
-(header.stamp = sim time of the first point, one point per tick); the law and gains are
-this node's parameters, bound to each segment when it arrives (the sequencer sets them
-between segments). With no segment covering a tick it sends an empty command: hold.
+(header.stamp = sim time of the first point, one point per tick). The law and gains are this
+node's parameters, and a set one applies at once, to the running segment too. A segment may
+name gains of its own (`segment_gains`, set before it is sent: the task sequencer names the
+law, and what the goal or task names): they apply to that segment alone and, while it runs,
+a set of one of them is refused. With no segment covering a tick it sends an empty command: hold.
 An empty JointTrajectory stops the running segment, as joint_trajectory_controller reads
 one: the reference decelerates to rest under the same law from the tick being answered,
 then holds for `settle_time`. A stamped stop (the sequencer's abort) is at rest
@@ -36,7 +38,15 @@ from irb1200_control.cdr import (
     wrench_stamped_values,
     write_joint_state,
 )
-from irb1200_control.laws import GAIN_NAMES, Gains, JointController, Reference
+from irb1200_control.laws import (
+    GAIN_NAMES,
+    SEGMENT_GAINS,
+    Gains,
+    JointController,
+    Reference,
+    default_gains,
+    named_gains,
+)
 from irb1200_control.nodes.common import (
     DDS,
     ENCODER_STATES,
@@ -88,17 +98,23 @@ class JointControllerNode(Node):
         default_to_sim_time(self)
         p = params_mod.load()
         rate = float(p.tasks["rate"])
-        defaults = Gains(force_reference=float(p.tasks["polish"]["force"]))
+        defaults = default_gains(p)
         for name in GAIN_NAMES:
-            declare(self, name, getattr(defaults, name), GAIN_DESCRIPTIONS[name])
+            declare(self, name, getattr(defaults, name), GAIN_DESCRIPTIONS[name], dynamic=True)
+        named = declare(self, SEGMENT_GAINS, "{}", "gains the next trajectory segment names over this node's own, "
+                        "as a JSON object (the task sequencer sets it before each segment); for that segment alone",
+                        dynamic=True)
+        self.running_named: dict = {}  # what the current reference named
         workpiece = p.payload.load()
-        declare(self, "payload_mass", 0.0, "model payload, kg (0: none; also set by /payload/inertia)")
-        declare(self, "payload_com", workpiece.com.tolist(), "the model's payload COM in tool0, m")
+        declare(self, "payload_mass", 0.0, "model payload, kg (0: none; also set by /payload/inertia)", dynamic=True)
+        declare(self, "payload_com", workpiece.com.tolist(), "the model's payload COM in tool0, m", dynamic=True)
         declare(self, "payload_inertia", workpiece.inertia_values(),
-                "the model's payload inertia about its COM, tool0 axes: ixx iyy izz ixy ixz iyz, kg m^2")
+                "the model's payload inertia about its COM, tool0 axes: ixx iyy izz ixy ixz iyz, kg m^2", dynamic=True)
         estimator = declare(self, "velocity_estimator", "observer", "observer | lowpass (report eq. 27)")
         bandwidth = declare(self, "estimator_bandwidth", 150.0, "observer omega or low-pass 1/tau, rad/s")
         self.gains = self.read_gains()
+        self.pending_named = named_gains(named)  # what the next segment names
+        self.gains.with_(**self.pending_named)
         self.robot = Robot(p)
         self.add_on_set_parameters_callback(self.on_set_parameters)
 
@@ -148,12 +164,22 @@ class JointControllerNode(Node):
     def on_set_parameters(self, parameters) -> SetParametersResult:
         """Validate everything first: a refused change changes nothing."""
         values = {p.name: p.value for p in parameters}
-        gains = self.gains
-        if any(name in GAIN_NAMES for name in values):
-            try:
+        gains, pending, running = self.gains, self.pending_named, None
+        try:
+            if SEGMENT_GAINS in values:
+                pending = named_gains(values[SEGMENT_GAINS])
+            if any(name in GAIN_NAMES for name in values):
+                ref = self.core.reference
+                if ref is not None and self.latest_tick is not None and ref.covers(self.latest_tick):
+                    if named := sorted(set(values) & set(self.running_named)):
+                        return SetParametersResult(successful=False, reason=(
+                            f"the running segment names {', '.join(named)} itself; set it when no segment runs"))
                 gains = self.read_gains({k: v for k, v in values.items() if k in GAIN_NAMES})
-            except (TypeError, ValueError) as err:
-                return SetParametersResult(successful=False, reason=str(err))
+            gains.with_(**pending)
+            if self.core.reference is not None:
+                running = gains.with_(**self.running_named)
+        except (TypeError, ValueError) as err:
+            return SetParametersResult(successful=False, reason=str(err))
         mass = float(values.get("payload_mass", self.robot.payload_mass))
         if not (np.isfinite(mass) and 0.0 <= mass <= 50.0):
             return SetParametersResult(successful=False, reason=f"payload_mass {mass} is not in [0, 50] kg")
@@ -165,7 +191,9 @@ class JointControllerNode(Node):
                 load = Load.from_values(mass, com, inertia).checked()
             except (TypeError, ValueError) as err:  # LoadError is a ValueError
                 return SetParametersResult(successful=False, reason=f"payload: {err}")
-        self.gains = gains
+        self.gains, self.pending_named = gains, pending
+        if running is not None:
+            self.core.reference.gains = running
         if load is not None:
             self.robot.attach_load(load)
         else:
@@ -233,7 +261,12 @@ class JointControllerNode(Node):
             # a stop: from its stamp's tick (0: unstamped, stop from now)
             self.core.stop(self.stop_time, self.hold_time, start if start > 0 else None)
             return
-        ref = Reference(start, *arrays, self.gains)
+        # the segment takes what was named for it; the parameter says so once it is taken
+        named, self.pending_named = self.pending_named, {}
+        if named:
+            self.set_parameters([Parameter(SEGMENT_GAINS, Parameter.Type.STRING, "{}")])
+        ref = Reference(start, *arrays, self.gains.with_(**named))
+        self.running_named = named
         self.core.set_reference(ref)
         if self.held_latest and ref.covers(self.latest_tick):
             self.answer()  # the plant is paused at the latest tick, waiting for this

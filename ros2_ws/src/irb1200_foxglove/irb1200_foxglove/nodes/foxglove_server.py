@@ -106,10 +106,10 @@ class FoxgloveServer(Node):
         port = declare(self, "port", 8765, "WebSocket port (0: any free one; the log says which)")
         address = declare(self, "address", "127.0.0.1", "address to listen on: whoever reaches it can publish "
                           "goals and set parameters")
-        topics = self.declare_parameter("topics", Parameter.Type.STRING_ARRAY, ParameterDescriptor(
+        topics = self.declare_parameter("topics", Parameter.Type.STRING_ARRAY, ParameterDescriptor(read_only=True,
             description="topics to serve; empty: every topic discovered, also those that appear later")).value
         stream_rate = declare(self, "stream_rate", 50.0, "Hz of wall time the 1 kHz streams are served at (0: all)")
-        max_rate = self.declare_parameter("max_rate", Parameter.Type.STRING_ARRAY, ParameterDescriptor(
+        max_rate = self.declare_parameter("max_rate", Parameter.Type.STRING_ARRAY, ParameterDescriptor(read_only=True,
             description="TOPIC=HZ: serve a topic at most this often (0: as published)")).value
         self.client_topics = set(declare(self, "client_topics", ["/task_goal"], "topics clients may publish on"))
         self.parameter_nodes = list(declare(self, "parameter_nodes", ["joint_controller", "plant_simulator"],

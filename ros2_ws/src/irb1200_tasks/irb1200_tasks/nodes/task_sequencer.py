@@ -1,6 +1,7 @@
 """task_sequencer: turns goals on /task_goal into controller references, one segment at a time.
 
-Each Move sets the controller's law and gains (its parameter service), then publishes the
+Each Move names its gains to the controller (its law, and what the goal or task names: the
+controller's `segment_gains`) and its payload model (its parameter service), then publishes the
 segment stamped with the tick the plant is paused at; the segment is done when a state
 past its last point arrives (the plant pauses again there). Grips wait for the plant's
 status to confirm. /task_status gets one JSON object per change of a goal's life.
@@ -25,7 +26,7 @@ import time
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
 from irb1200_control.cdr import joint_state_head, read_joint_state, write_joint_trajectory
-from irb1200_control.laws import GAIN_NAMES
+from irb1200_control.laws import SEGMENT_GAINS
 from irb1200_control.nodes.common import (
     EVENT_QOS,
     GRIPPER_COMMAND,
@@ -104,7 +105,7 @@ class TaskSequencer(Node):
         default_to_sim_time(self)
         p = params_mod.load()
         self.controller_name = declare(
-            self, "controller_node", "joint_controller", "node whose gains are set per segment"
+            self, "controller_node", "joint_controller", "node whose gains and payload model each segment names"
         )
         self.stall_timeout = declare(self, "stall_timeout", 5.0, "wall seconds without progress before a task fails")
         # off the lockstep chain: /joint_states taken in batches, and whenever a goal or the
@@ -301,7 +302,7 @@ class TaskSequencer(Node):
         self.send_gains()
 
     def send_gains(self) -> None:
-        """Set the move's gains on the controller. A request sent before the service is matched
+        """Name the move's gains and payload model to the controller. A request sent before the service is matched
         (a restarted controller) is lost, and a killed controller's service stays in the
         graph until its lease ends, so an unanswered request is sent again (setting the same
         gains twice is harmless)."""
@@ -316,14 +317,14 @@ class TaskSequencer(Node):
             future.cancel()
         if not self.params.services_are_ready():
             return  # the watchdog tries again
-        values = [Parameter(name, value=getattr(move.gains, name)) for name in GAIN_NAMES]
+        values = [Parameter(SEGMENT_GAINS, value=json.dumps(move.gains))]
         load = move.payload
         values.append(Parameter("payload_mass", value=0.0 if load is None else float(load.mass)))
         if load is not None:
             values.append(Parameter("payload_com", value=[float(c) for c in load.com]))
             values.append(Parameter("payload_inertia", value=load.inertia_values()))
         # atomically: one request, validated as a whole by the controller (set_parameters
-        # would call its callback once per parameter, ~16 times, and could leave half a change)
+        # would call its callback once per parameter, and could leave half a change)
         future = self.params.set_parameters_atomically(values)
         self.gains_request = (future, time.monotonic())
         future.add_done_callback(lambda f: self.on_gains_set(f, move))
@@ -347,7 +348,7 @@ class TaskSequencer(Node):
             move.label.split("/")[0],
             "running",
             segment=move.label,
-            law=move.gains.law,
+            law=move.gains["law"],
             samples=len(move.traj.t),
             **clearance,
         )
