@@ -70,19 +70,33 @@ def test_gravity_compensation_holds_the_arm(robot):
     assert np.abs(plant.q - q).max() < 1e-9
 
 
-def test_plant_limits(robot):
+def test_each_plant_limit_acts_just_past_it_and_not_just_inside(robot):
+    """Speed, torque and joint range, asked a hair past each limit and a hair inside it:
+    past, the plant holds the limit and reports it; inside, it does what it was asked."""
     plant = Plant(robot, DT)
     p = robot.params.robot
-    report = plant.step(Command(np.full(6, VELOCITY), p.v_max * 2))
-    np.testing.assert_allclose(plant.v, p.v_max)
-    assert any(item.startswith("speed") for item in report.limited)
-    plant.reset(p.q_max - 1e-4)
-    report = plant.step(Command(np.full(6, VELOCITY), p.v_max * 0.5))
-    assert np.all(plant.q <= p.q_max)
-    assert any(item.startswith("position") for item in report.limited)
-    report = plant.step(Command(np.full(6, EFFORT), np.full(6, 1e6)))
-    assert any(item.startswith("torque") for item in report.limited)
-    np.testing.assert_array_less(np.abs(plant.tau[:3]), p.tau_max[:3] * 10)
+    hair = 1e-9
+    for scale, past in ((1.0 - hair, False), (1.0 + hair, True)):
+        plant.reset(np.zeros(6))
+        report = plant.step(Command(np.full(6, VELOCITY), -p.v_max * scale))
+        np.testing.assert_allclose(plant.v, -p.v_max * min(scale, 1.0), rtol=1e-15)
+        assert ("speed:1,2,3,4,5,6" in report.limited) == past, report.limited
+        plant.reset(np.zeros(6))
+        report = plant.step(Command(np.full(6, EFFORT), p.tau_max * scale))
+        np.testing.assert_allclose(plant.tau, p.tau_max * min(scale, 1.0), rtol=1e-12)
+        assert ("torque:1,2,3,4,5,6" in report.limited) == past, report.limited
+    # a joint whose tick ends a hair inside its range gets there; a hair past, it stops at the limit
+    v = 0.25 * p.v_max
+    for limit, sign in ((p.q_max, 1.0), (p.q_min, -1.0)):
+        for offset, past in ((-hair, False), (hair, True)):
+            plant.reset(limit - sign * (v * DT - offset))
+            report = plant.step(Command(np.full(6, VELOCITY), sign * v))
+            assert ("position:1,2,3,4,5,6" in report.limited) == past, (limit, offset, report.limited)
+            if past:
+                np.testing.assert_array_equal(plant.q, limit)
+                np.testing.assert_array_equal(plant.v, np.zeros(6))
+            else:
+                assert np.all(np.abs(plant.q - limit) > 0.5 * hair) and np.all(plant.v == sign * v)
 
 
 def test_gripper_closes_only_on_the_workpiece(robot):
@@ -312,7 +326,7 @@ def test_plant_saturates_at_exactly_the_limits(robot):
     p = robot.params.robot
     plant = Plant(robot, DT)
     plant.reset(np.array([0.2, -0.3, -0.4, 0.1, -0.6, 0.2]))
-    asked = np.array([1e6, -1e6, 1e6, 0.0, 0.0, 0.0])
+    asked = np.array([1.0, -1.0, 1.0, 0.0, 0.0, 0.0]) * p.tau_max * (1.0 + 1e-9)
     interface = np.array([EFFORT] * 3 + [POSITION] * 3)
     report = plant.step(Command(interface, np.where(interface == EFFORT, asked, plant.q)))
     np.testing.assert_allclose(plant.tau[:3], np.sign(asked[:3]) * p.tau_max[:3], rtol=1e-12)

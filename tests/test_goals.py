@@ -22,7 +22,7 @@ from irb1200_tasks.tasks import TASKS, Goal, GoalError, parse_goal
         ('{"task": "pick", "duration": NaN}', "not a number"),
         ('{"task": "pick", "duration": Infinity}', "not a number"),
         ('{"task": "pick", "duration": -1}', "outside"),
-        ('{"task": "pick", "kp": 1e300}', "outside"),
+        ('{"task": "pick", "kp": 100000.1}', "outside"),
         ('{"task": "pick", "duration": "1"}', "must be a number"),
         ('{"task": "pick", "rate_feedforward": 1}', "true or false"),
         ('{"task": "pick", "payload": -2}', "outside"),

@@ -321,6 +321,27 @@ def test_polishing_first_contact_stays_within_the_force_band(missions, name):
     assert polish["force_peak_n"] <= target + 0.5
 
 
+HEAVY_PEAK = pytest.mark.xfail(strict=True, reason=(
+    "issue 36, open: the 5 kg load reaches the belt faster and its first contact peaks at 6.2-6.7 N"))
+
+
+@pytest.mark.parametrize("name", ["torque", "off_axis", pytest.param("heavy", marks=HEAVY_PEAK), "products"])
+def test_every_example_load_polishes_within_the_band_and_leaves_the_belt_for_good(missions, name):
+    """Every load of the config polishes as the workpiece does: the peak within the 0.5 N
+    band above the 5 N target (the first contact included), the force's RMS error within a
+    fifth of it, and once the sweep has let go, no touch on the retract (the F/T sensor reads
+    nothing)."""
+    run = load_run(missions[name])
+    polish = metrics(run)["polish"]
+    target, band = float(P.tasks["polish"]["force"]), 0.5
+    print(f"\n{name}: peak {polish['force_peak_n']} N, RMS error {polish['force_rms_error_n']} N")
+    assert polish["force_rms_error_n"] <= band / 5
+    retract = next(seg for seg in run.segments if seg.label == "polish/retract")
+    touching = [t for t in range(retract.start, retract.end + 1) if np.any(run.wrench.get(t, np.zeros(6))[:3])]
+    assert not touching, f"touches the belt on the retract at ticks {touching[:5]}"
+    assert polish["force_peak_n"] <= target + band
+
+
 def test_controller_feedback_is_encoder_and_ft_only(ros_context):
     """The joint controller's inputs: references and parameters aside, only the quantized
     angles and the F/T wrench; never the plant's true /joint_states. Its inboxes (hidden
