@@ -1,0 +1,195 @@
+"""Kill a lockstep node and restart it, over and over, on each of Fast DDS's transports: how
+often the restarted node brings the graph back, and how long that takes.
+
+The graph (plant, encoder, controller, estimator, sequencer) runs as separate processes on a
+private domain; a probe in this process sends `move` goals back and forth. Each cycle: the
+arm moving, the victim gets SIGKILL, the plant brakes and the goal fails, the victim is
+started again, and the cycle has resumed once the plant says `paused` (the restarted chain
+answered its held ticks with a hold), within --timeout wall seconds. A cycle that does not
+resume is counted, and the victim is killed and started again until the graph answers. The
+transports: Fast DDS's default (shared memory and UDPv4) and UDPv4 alone
+(FASTDDS_BUILTIN_TRANSPORTS=UDPv4, the Fast DDS maintainers' workaround for shared-memory
+ports that do not recover after a SIGKILL). With --busy N, N busy loops keep the cores
+loaded all along. Prints a table, then one JSON line.
+
+    .venv/bin/python bench/restart_bench.py [--cycles 100] [--busy 2] [--transports default,udp]
+        [--victims joint_controller,encoder_quantizer] [--timeout 30]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from irb1200_bringup.mission import executable, ros_args
+from irb1200_bringup.registry import CLIENT, GraphNode, graph, start_gate
+from irb1200_control.nodes.common import EVENT_QOS, LATCHED_QOS, PLANT_STATUS, TASK_GOAL, TASK_STATUS
+
+TRANSPORTS = {"default": None, "udp": "UDPv4"}  # FASTDDS_BUILTIN_TRANSPORTS
+NODES = graph(view=False, recorder=False)
+PROBE = GraphNode("restart_probe", "", CLIENT, reads=(TASK_STATUS, PLANT_STATUS), writes=(TASK_GOAL,))
+GATE = [f"{topic}={n}" for topic, n in start_gate([*NODES, PROBE]).items()]
+TARGETS = ([0.3, -0.1, 0.1, 0.0, 0.2, 0.0], [0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+
+
+class Probe:
+    """Sends goals; keeps every /task_status and /plant/status message."""
+
+    def __init__(self, domain: int):
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticStatus
+        from irb1200_control.nodes.rclpy_internals import events_executor
+        from rclpy.qos import HistoryPolicy, QoSProfile
+        from std_msgs.msg import String
+
+        self.String = String
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain)
+        self.node = rclpy.create_node(PROBE.name, context=self.context)
+        self.goals = self.node.create_publisher(String, TASK_GOAL, EVENT_QOS)
+        self.statuses: list[dict] = []
+        self.plant: list[str] = []
+        self.node.create_subscription(String, TASK_STATUS, lambda m: self.statuses.append(json.loads(m.data)),
+                                      EVENT_QOS)
+        every = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=LATCHED_QOS.reliability,
+                           durability=LATCHED_QOS.durability)
+        self.node.create_subscription(DiagnosticStatus, PLANT_STATUS, lambda m: self.plant.append(m.message), every)
+        self.executor = events_executor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def until(self, condition, timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        while not condition():
+            if time.monotonic() > deadline:
+                return False
+            self.executor.spin_once(timeout_sec=0.01)
+        return True
+
+    def plant_says(self, prefix: str, since: int, timeout: float) -> bool:
+        """Whether a /plant/status from the `since`-th on starts with `prefix` within `timeout`."""
+        return self.until(lambda: any(m.startswith(prefix) for m in self.plant[since:]), timeout)
+
+    def task_says(self, since: int, timeout: float, **fields) -> bool:
+        """Whether a /task_status from the `since`-th on has these fields within `timeout`."""
+        return self.until(lambda: any(all(s.get(k) == v for k, v in fields.items()) for s in self.statuses[since:]),
+                          timeout)
+
+    def close(self) -> None:
+        import rclpy
+
+        self.executor.remove_node(self.node)
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.context)
+
+
+class Graph:
+    def __init__(self, env: dict, log_dir: Path):
+        self.env, self.log_dir, self.procs, self.starts = env, log_dir, {}, 0
+        for spec in NODES:
+            self.start(spec.name)
+
+    def start(self, name: str) -> None:
+        self.starts += 1
+        params = {"wait_for_subscribers": GATE} if name == "plant_simulator" else {}
+        with open(self.log_dir / f"{name}.{self.starts}.log", "w") as log:
+            self.procs[name] = subprocess.Popen([executable(name), *ros_args(params)], env=self.env,
+                                                stdout=log, stderr=log)
+
+    def kill(self, name: str) -> None:
+        self.procs[name].kill()
+        self.procs[name].wait()
+
+    def stop(self) -> None:
+        for proc in self.procs.values():
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+        for proc in self.procs.values():
+            try:
+                proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+
+
+def cycles(transport: str, victim: str, count: int, timeout: float, domain: int) -> dict:
+    # the probe's participant (this process) is made with the same discovery and transport
+    os.environ.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    os.environ.pop("FASTDDS_BUILTIN_TRANSPORTS", None)
+    if TRANSPORTS[transport]:
+        os.environ["FASTDDS_BUILTIN_TRANSPORTS"] = TRANSPORTS[transport]
+    env = dict(os.environ)
+    resumed, failed, retries = [], [], 0
+    with tempfile.TemporaryDirectory() as logs:
+        nodes, probe = Graph(env, Path(logs)), Probe(domain)
+        try:
+            if not probe.plant_says("paused", 0, 60) or not probe.until(
+                    lambda: probe.goals.get_subscription_count() >= 1, 30):
+                raise RuntimeError(f"{transport}: the graph never started")
+            for k in range(count):
+                start = len(probe.statuses)
+                probe.goals.publish(probe.String(data=json.dumps(
+                    {"task": "move", "joints": TARGETS[k % 2], "duration": 4.0})))
+                if not probe.task_says(start, 60, task="move", segment="move"):
+                    raise RuntimeError(f"{transport}/{victim} cycle {k}: the move never ran")
+                time.sleep(0.3)  # well into the segment
+                plant = len(probe.plant)
+                nodes.kill(victim)
+                probe.plant_says("braking", plant, 20)
+                plant = len(probe.plant)
+                t0 = time.monotonic()
+                nodes.start(victim)
+                while not probe.plant_says("paused", plant, timeout):
+                    failed.append(k)
+                    retries += 1
+                    nodes.kill(victim)
+                    plant = len(probe.plant)
+                    nodes.start(victim)
+                    if retries > count:
+                        raise RuntimeError(f"{transport}/{victim}: the graph does not come back")
+                resumed.append(time.monotonic() - t0)
+                # the goal is over before the next (it failed on the brake)
+                probe.task_says(start, 20, task="move", state="failed")
+                print(f"  {transport:7s} {victim:17s} cycle {k + 1:3d}: resumed in {resumed[-1]:.2f} s"
+                      f"{' after ' + str(failed.count(k)) + ' failed restart(s)' if k in failed else ''}", flush=True)
+        finally:
+            probe.close()
+            nodes.stop()
+    return {"transport": transport, "victim": victim, "cycles": count, "resumed_first_time": count - len(set(failed)),
+            "failed_cycles": sorted(set(failed)), "resume_s_median": round(statistics.median(resumed), 3),
+            "resume_s_max": round(max(resumed), 3)}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--cycles", type=int, default=100)
+    parser.add_argument("--busy", type=int, default=2, help="busy loops beside it")
+    parser.add_argument("--transports", default="default,udp")
+    parser.add_argument("--victims", default="joint_controller,encoder_quantizer")
+    parser.add_argument("--timeout", type=float, default=30.0, help="wall seconds for a restart to resume")
+    parser.add_argument("--domain", type=int, default=120)
+    args = parser.parse_args()
+    busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(args.busy)]
+    try:
+        rows = [cycles(transport, victim, args.cycles, args.timeout, args.domain)
+                for transport in args.transports.split(",") for victim in args.victims.split(",")]
+    finally:
+        for proc in busy:
+            proc.kill()
+    print(f"\n{'transport':9s} {'victim':17s} {'cycles':>6s} {'resumed':>8s} {'median s':>9s} {'max s':>6s}")
+    for r in rows:
+        print(f"{r['transport']:9s} {r['victim']:17s} {r['cycles']:6d} {r['resumed_first_time']:8d} "
+              f"{r['resume_s_median']:9.2f} {r['resume_s_max']:6.2f}")
+    print(json.dumps({"busy": args.busy, "rows": rows}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
