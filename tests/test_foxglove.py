@@ -240,6 +240,13 @@ def test_a_foxglove_client_watches_and_drives_irb1200_up(tmp_path):
         await c.until(lambda: c.reply("parameterValues", "s2"), 10, "parameterValues s2")
         refused = [r for r in c.replies if r["op"] == "status" and "kp is a double" in r["message"]]
         assert refused and refused[0]["level"] == 2
+        # a parameter the plant reads only at start: refused with the reason, unchanged
+        await c.send("setParameters", id="s3", parameters=[{"name": "plant_simulator.command_timeout", "value": 2.0,
+                                                            "type": "float64"}])
+        kept = await c.until(lambda: c.reply("parameterValues", "s3"), 10, "parameterValues s3")
+        assert kept["parameters"][0]["value"] == 0.5
+        assert [r for r in c.replies if r["op"] == "status" and "command_timeout" in r["message"]
+                and "read-only" in r["message"]]
         # a topic clients may not publish on
         await c.send("advertise", channels=[{"id": 2, "topic": "/joint_commands", "encoding": "cdr",
                                              "schemaName": "sensor_msgs/msg/JointState"}])

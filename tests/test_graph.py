@@ -322,7 +322,7 @@ def test_polishing_first_contact_stays_within_the_force_band(missions, name):
 
 
 HEAVY_PEAK = pytest.mark.xfail(strict=True, reason=(
-    "issue 36, open: the 5 kg load reaches the belt faster and its first contact peaks at 6.2-6.7 N"))
+    "issue 36, open: the 5 kg load reaches the belt faster and its first contact peaks at 6.18-6.69 N"))
 
 
 @pytest.mark.parametrize("name", ["torque", "off_axis", pytest.param("heavy", marks=HEAVY_PEAK), "products"])
