@@ -131,6 +131,8 @@ FAULTS = [
      "self.push = f_d + g.force_kp * err - g.force_ki * self.integral"),
     (C + "laws.py", "if self.torque_joints not in (3, 6):", "if self.torque_joints not in (3, 4, 6):"),
     (C + "laws.py", "fits = isinstance(value, kind) or (kind is float and isinstance(value, int))", "fits = True"),
+    (C + "laws.py", "self.approach_effort += self.dt / g.force_ramp * (feedback - self.approach_effort)",
+     "self.approach_effort += g.normal_damping * self.dt * (feedback - self.approach_effort)"),
     (C + "laws.py", "return x * x * (3.0 - 2.0 * x), 6.0 * x * (1.0 - x)",
      "return x * x * (3.0 - 2.0 * x), 3.0 * x * (1.0 - x)"),
     (C + "laws.py", "span * up_rate / ramp, span * up_accel / (ramp * ramp)", "span * up_rate / ramp, 0.0"),

@@ -502,3 +502,41 @@ def test_a_segment_names_gains_of_their_own_type_only():
                         ("{", "not JSON")):
         with pytest.raises(ValueError, match=reason):
             named_gains(bad)
+
+
+def test_the_heaviest_load_polishes_within_the_band_from_the_missions_own_approach():
+    """The config's 5 kg load (the arm's payload limit) through the mission's own polish
+    segments (approach, sweep, retract), the controller carrying it, in closed loop through
+    the 0.1 deg encoders, started a hair off the plan (0.08 deg on joint 2, where the encoder
+    steps fall differently): the first contact stays within the 0.5 N band above the 5 N
+    target. The approach's effort goes on into the contact averaged over the force ramp:
+    averaged over the damping's 25 ms, the last kick an encoder step gave the distance
+    feedback went on pressing it in (5.8 N here)."""
+    from irb1200_control.laws import default_gains
+    from irb1200_tasks.planning import Planner
+    from irb1200_tasks.tasks import Context, Move, Observation, dry_run, parse_goal
+
+    planner = Planner(Robot())
+    moves = [a for a in dry_run(Context(planner, parse_goal("mission"), np.zeros(6)), Observation(0, np.zeros(6)))
+             if isinstance(a, Move) and a.label.startswith("polish/")]
+    assert [m.label for m in moves] == ["polish/approach", "polish/sweep", "polish/retract"]
+    heavy = planner.robot.params.payload.example_load("heavy")
+    plant_robot, ctrl_robot = Robot(), Robot()
+    plant_robot.attach_load(heavy)
+    ctrl_robot.attach_load(heavy)
+    plant = Plant(plant_robot, DT)
+    plant.contact = PulleyContact(plant_robot)
+    plant.reset(moves[0].traj.q[0] + np.radians([0.0, 0.08, 0.0, 0.0, 0.0, 0.0]))
+    plant.holding = True
+    ctrl = JointController(ctrl_robot, DT)
+    gains = default_gains(ctrl_robot.params)
+    forces = {}
+    for move in moves:
+        ctrl.set_reference(Reference(plant.tick, move.traj.q, move.traj.qd, move.traj.qdd, gains.with_(**move.gains)))
+        forces[move.label] = []
+        run_closed_loop(plant, Quantizer(STEP), ctrl, lambda p, y, c, f=forces[move.label]: f.append(
+            p.contact.normal_force))
+    target = float(planner.robot.params.tasks["polish"]["force"])
+    print(f"\n5 kg: first-contact peak {max(forces['polish/sweep']):.3f} N")
+    assert max(forces["polish/sweep"]) <= target + 0.5
+    assert not any(forces["polish/approach"]) and not any(forces["polish/retract"])

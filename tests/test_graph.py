@@ -321,11 +321,7 @@ def test_polishing_first_contact_stays_within_the_force_band(missions, name):
     assert polish["force_peak_n"] <= target + 0.5
 
 
-HEAVY_PEAK = pytest.mark.xfail(strict=True, reason=(
-    "issue 36, open: the 5 kg load reaches the belt faster and its first contact peaks at 6.18-6.69 N"))
-
-
-@pytest.mark.parametrize("name", ["torque", "off_axis", pytest.param("heavy", marks=HEAVY_PEAK), "products"])
+@pytest.mark.parametrize("name", ["torque", *EXAMPLE_LOADS])
 def test_every_example_load_polishes_within_the_band_and_leaves_the_belt_for_good(missions, name):
     """Every load of the config polishes as the workpiece does: the peak within the 0.5 N
     band above the 5 N target (the first contact included), the force's RMS error within a

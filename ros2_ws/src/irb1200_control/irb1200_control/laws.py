@@ -335,9 +335,11 @@ class HybridForceLaw:
             self.approach_distance = distance if self.approach_distance is None else (
                 self.approach_distance - g.approach_speed * self.dt)
             feedback = g.kp * (self.approach_distance - distance) + g.kd * (-g.approach_speed - v_n)
-            # what holding the ramp takes (averaged over the damping's time constant) carries
-            # on once in contact: the force loop then starts from the load it was balancing
-            self.approach_effort += g.normal_damping * self.dt * (feedback - self.approach_effort)
+            # what holding the ramp takes carries on once in contact: the force loop then starts
+            # from the load it was balancing. Averaged over the force ramp's time, not shorter:
+            # each encoder step kicks the distance feedback, and the last kick before the
+            # touch, carried on, pressed a heavy load in past the force band
+            self.approach_effort += self.dt / g.force_ramp * (feedback - self.approach_effort)
             normal = feedback + centripetal
             self.push = 0.0
         else:
