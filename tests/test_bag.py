@@ -388,6 +388,32 @@ def test_uncompressed_bags_read_back_and_unknown_compression_is_refused(tmp_path
     assert not (tmp_path / "other").exists()
 
 
+@pytest.mark.parametrize("compression", ["zstd", "none"])
+def test_each_topics_messages_read_at_once_are_the_ones_messages_yields(tmp_path, compression):
+    """Bag.topic_messages: every chunk read once, each topic's messages in the order Bag.messages
+    gives them: log-time order, ties in file order, across the chunks (small here: many) and
+    across two channels of one topic whose log times interleave."""
+    writer = bagcore.BagWriter(tmp_path / "bag", compression=compression, chunk_size=4096)
+    numbers = writer.add_topic("/numbers", "std_msgs/msg/Float64", [])
+    words = writer.add_topic("/words", "std_msgs/msg/String", [])
+    other = writer.add_topic("/numbers", "std_msgs/msg/Float64", [])  # a second publisher's channel
+    for i in range(3000):
+        writer.write(numbers, 1_000_000_000 + (i // 3) * MS, serialize_message(Float64(data=float(i))))
+        if i % 7 == 0:
+            writer.write(words, 1_000_000_000 + i * MS, serialize_message(String(data=f"w{i}")))
+        if i % 11 == 0:  # a second channel of /numbers, half a millisecond apart from the first
+            writer.write(other, 1_000_000_000 + (i // 3) * MS + MS // 2, serialize_message(Float64(data=-float(i))))
+    writer.close()
+    bag = bagcore.Bag(tmp_path / "bag")
+    with open(tmp_path / "bag" / "bag_0.mcap", "rb") as stream:
+        assert len(make_reader(stream).get_summary().chunk_indexes) > 10
+    read = bag.topic_messages(["/numbers", "/words", "/absent"])
+    for topic in ("/numbers", "/words"):
+        expected = [(log_time, data) for name, log_time, data in bag.messages([topic])]
+        assert list(zip(read[topic].log_times, read[topic].data, strict=True)) == expected, topic
+    assert len(read["/numbers"].data) == 3000 + 273 and read["/absent"].data == []
+
+
 def test_recover_of_a_finished_bag_reproduces_its_metadata(tmp_path):
     writer = bagcore.BagWriter(tmp_path / "bag")
     write_numbered(writer, 50)

@@ -323,3 +323,80 @@ def test_a_head_with_other_joints_is_told_from_one_with_another_frame_id():
     assert cdr.other_names(cdr.joint_state_head(names, "base_link"), expected) is None
     assert cdr.other_names(cdr.joint_state_head(names[::-1]), expected) == names[::-1]
     assert cdr.other_names(cdr.joint_state_head(names[:5]), expected) == names[:5]
+
+
+# -- a recorded stream read in bulk -------------------------------------------------------------
+def a_stream(count: int) -> list[JointState]:
+    """Full joint states, one a tick, of varied values (NaN among them)."""
+    rng = np.random.default_rng(3)
+    out = []
+    for k in range(count):
+        values = rng.normal(size=18)
+        values[k % 18] = NAN if k % 5 == 0 else values[k % 18]
+        out.append(stamped(JointState(name=NAMES, position=values[:6].tolist(), velocity=values[6:12].tolist(),
+                                      effort=values[12:].tolist()), 10 + k // 1000, (k % 1000) * 1_000_000))
+    return out
+
+
+def test_a_stream_of_joint_states_read_in_bulk_is_read_as_each_message_is():
+    """The bulk reader equals the per-message one on every message: those of the first one's
+    layout (read as one numpy array) and those of another (rmw's bytes, a big-endian writer's,
+    other joint names, another frame_id: read one by one), in their places."""
+    msgs = a_stream(200)
+    records = [written(m) for m in msgs]
+    records[17] = serialize_message(msgs[17])
+    records[50] = big_endian(msgs[50])
+    msgs[90].name = ["a", "b", "c", "d", "e", "f"]
+    records[90] = written(msgs[90])
+    msgs[120].header.frame_id = "base_link"
+    records[120] = written(msgs[120])
+    stamps, position, velocity, effort = cdr.joint_state_arrays(records)
+    assert position.shape == velocity.shape == effort.shape == (200, 6)
+    for k, data in enumerate(records):
+        ns, _, p, v, e = cdr.read_joint_state(data)
+        assert stamps[k] == ns == stamp_ns(msgs[k])
+        for got, want in ((position[k], p), (velocity[k], v), (effort[k], e)):
+            assert np.array_equal(got, want, equal_nan=True), k
+
+
+def test_a_stream_with_a_corrupted_message_is_refused_naming_its_place():
+    msgs = a_stream(30)
+    records = [written(m) for m in msgs]
+    for broken in (records[7][:-8], records[7][:12] + b"\xff\xff\xff\x7f" + records[7][16:]):
+        with pytest.raises(cdr.CDRError, match="message 7: not a serialized sensor_msgs/JointState"):
+            cdr.joint_state_arrays(records[:7] + [broken] + records[8:])
+    positions_only = written(stamped(JointState(name=NAMES, position=[1.0] * 6), 1, 0))
+    with pytest.raises(cdr.CDRError, match=r"message 3: arrays of \(6, 0, 0\) values, the first's of \(6, 6, 6\)"):
+        cdr.joint_state_arrays(records[:3] + [positions_only])
+    assert [a.shape for a in cdr.joint_state_arrays([])] == [(0,), (0, 0), (0, 0), (0, 0)]
+
+
+def test_a_stream_of_wrenches_read_in_bulk_is_read_as_each_message_is():
+    wrenches = [a_wrench("tool0") for _ in range(60)]
+    for k, w in enumerate(wrenches):
+        w.header.stamp.nanosec = k * 1_000_000
+        w.wrench.force.x, w.wrench.torque.z = 0.5 * k, -float(k) ** 2
+    records = [wrench_written(w) for w in wrenches]
+    records[5] = serialize_message(wrenches[5])
+    wrenches[9].header.frame_id = "ft_sensor_link"
+    records[9] = wrench_written(wrenches[9])
+    stamps, values = cdr.wrench_stamped_arrays(records)
+    for k, data in enumerate(records):
+        assert stamps[k] == cdr.leading_stamp_ns(data) == stamp_ns(wrenches[k])
+        assert values[k].tolist() == cdr.wrench_stamped_values(data)
+    with pytest.raises(cdr.CDRError, match="message 4: "):
+        cdr.wrench_stamped_arrays(records[:4] + [records[4][:30]])
+
+
+def test_tf_messages_are_read_as_rmw_reads_them():
+    for frames in (TF_FRAMES, TF_FRAMES[:1], []):
+        msg = tf_message((12, 345), frames)
+        for data in (serialize_message(msg), tf_written(msg)):
+            got = cdr.read_tf_message(data)
+            assert [(ns, parent, child) for ns, parent, child, _, _ in got] == [
+                (12_000_000_345, t.header.frame_id, t.child_frame_id) for t in msg.transforms]
+            for (_, _, _, xyz, quat), t in zip(got, msg.transforms, strict=True):
+                v, r = t.transform.translation, t.transform.rotation
+                assert xyz == (v.x, v.y, v.z) and quat == (r.x, r.y, r.z, r.w)
+    with pytest.raises(cdr.CDRError, match="not a serialized tf2_msgs/TFMessage"):
+        cdr.read_tf_message(tf_written(tf_message((1, 2), TF_FRAMES))[:-9])

@@ -324,3 +324,125 @@ def test_batch_kinematics_matches_fkine():
     for k in range(len(q)):
         np.testing.assert_allclose(batch[k], np.array(kin.fkine_all(q[k])), atol=1e-12)
         np.testing.assert_allclose(batch[k, -1], dh_fkine(q[k]), atol=1e-12)
+
+
+# -- the bag's streams in bulk, the clearance's skip, the decimated lines ------------------------
+@pytest.mark.mission
+def test_the_recorded_streams_read_in_bulk_are_read_as_each_message_is(mission_bag):
+    from irb1200_bag.bag import Bag
+    from irb1200_control import cdr
+
+    messages = Bag(mission_bag).topic_messages(["/joint_states", "/ft_sensor/wrench"])
+    states, wrenches = messages["/joint_states"].data, messages["/ft_sensor/wrench"].data
+    assert len(states) > 10_000 and len(wrenches) > 10_000
+    stamps, position, velocity, effort = cdr.joint_state_arrays(states)
+    for k, data in enumerate(states):
+        ns, _, p, v, e = cdr.read_joint_state(data)
+        assert stamps[k] == ns
+        assert (position[k].tolist(), velocity[k].tolist(), effort[k].tolist()) == (list(p), list(v), list(e))
+    stamps, values = cdr.wrench_stamped_arrays(wrenches)
+    for k, data in enumerate(wrenches):
+        assert stamps[k] == cdr.leading_stamp_ns(data) and values[k].tolist() == cdr.wrench_stamped_values(data)
+
+
+def fresh_queries(scene):
+    """The scene with each distance query started afresh: Pinocchio starts each pair's GJK from
+    its previous answer, which leaves the distances computed ~1 µm apart depending on the
+    queries before; without that, a distance is a function of the joints alone."""
+    import warnings
+
+    view = scene.view
+
+    def fresh(held, allowed=(), resting=frozenset()):
+        v = view(held, allowed, resting)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", DeprecationWarning)
+            for request in v.data.distanceRequests:
+                request.enable_cached_gjk_guess = False
+        return v
+
+    scene.view = fresh
+    return scene
+
+
+def every_sample(scene, qs, held: bool, allowed=()) -> tuple[float, tuple | None]:
+    """The clearance and pair of a path measured at every sample (the report's loop before)."""
+    resting = scene.touching(qs[0], held, allowed)
+    best, closest = math.inf, None
+    for q in qs:
+        view = scene.view(held, allowed, frozenset(resting))
+        d, pair, _ = scene.closest(q, view)
+        floors = dict(resting)
+        pressed = scene.watch_resting(view, resting)
+        if pressed is not None:
+            d, pair = scene.pair_distance(view, pressed) - floors[pressed], scene.pair_names(pressed)
+        if d < best:
+            best, closest = d, pair
+    return best, closest
+
+
+def test_the_clearance_skips_samples_yet_finds_every_samples_minimum_and_pair():
+    """Scene.trace, which skips the samples the joints' travel proves cannot come lowest, against
+    every sample measured, on the mission's planned segments (the grip's resting contact, the
+    slow approach to the pulley, a path out and back): the same clearance to the bit, and the
+    same pair, from a fraction of the samples; with `below` only a clearance under it counts."""
+    from irb1200_description.model import Robot
+    from irb1200_description.scene import Scene
+    from irb1200_tasks.planning import Planner
+    from irb1200_tasks.tasks import Context, Move, Observation, dry_run, parse_goal
+
+    planner = Planner(Robot())
+    actions = dry_run(Context(planner, parse_goal("mission"), np.zeros(6)), Observation(0, np.zeros(6)))
+    moves = {a.label: a for a in actions if isinstance(a, Move)}
+    pick = moves["pick"].traj.q
+    paths = [(pick, False, ()), (moves["pick/lift"].traj.q, True, ()),
+             (moves["polish/approach"].traj.q, True, moves["polish/approach"].allowed),
+             (np.vstack([pick, pick[::-1][: len(pick) // 3]]), False, ())]
+    skipping, measuring = fresh_queries(Scene(planner.robot)), fresh_queries(Scene(planner.robot))
+    samples = measured = 0
+    for qs, held, allowed in paths:
+        check = skipping.trace(qs, held, allowed)
+        best, closest = every_sample(measuring, qs, held, allowed)
+        assert (check.clearance, check.closest) == (best, closest) and closest is not None
+        samples, measured = samples + len(qs), measured + check.checks
+        assert skipping.trace(qs, held, allowed, below=best).closest is None
+        assert skipping.trace(qs, held, allowed, below=best + 1e-3).clearance == best
+    assert measured < samples / 3, (measured, samples)
+    # warm-started, as in the report: the same pair, the clearance within the queries' precision
+    qs, held, allowed = paths[2]
+    check, (best, closest) = Scene(planner.robot).trace(qs, held, allowed), every_sample(
+        Scene(planner.robot), qs, held, allowed)
+    assert check.closest == closest and check.clearance == pytest.approx(best, abs=1e-5)
+
+
+def test_a_decimated_line_draws_the_pixels_the_whole_line_does():
+    """40 samples a pixel column, a random walk with spikes: through each half column's first,
+    lowest, highest and last sample only, the line inks the same pixels (an antialiased edge
+    apart); every tenth sample would lose the spikes."""
+    from irb1200_report.plots import DPI, decimated, pixel_columns
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    rng = np.random.default_rng(5)
+    x = np.linspace(0.0, 10.0, 40_000)
+    y = np.cumsum(rng.normal(size=x.size)) * 0.05 + np.sin(3 * x) + (rng.random(x.size) < 0.001) * 3
+
+    def image(thin) -> tuple[np.ndarray, int]:
+        fig = Figure(figsize=(6, 3), dpi=DPI)
+        FigureCanvasAgg(fig)
+        ax = fig.add_axes((0.1, 0.1, 0.85, 0.8))
+        xs, ys = thin(ax)
+        ax.plot(xs, ys, lw=1.2, color="black")
+        ax.set_xlim(-0.1, 10.1)
+        ax.set_ylim(y.min() - 0.5, y.max() + 0.5)
+        fig.canvas.draw()
+        return np.asarray(fig.canvas.buffer_rgba())[..., 0].astype(int), len(xs)
+
+    whole, _ = image(lambda ax: (x, y))
+    for thin, same in ((lambda ax: decimated(x, y, 2 * pixel_columns(ax)), True),
+                       (lambda ax: (x[::10], y[::10]), False)):
+        picture, samples = image(thin)
+        assert samples < len(x) / 9
+        changed = (np.abs(picture - whole) > 128).mean()
+        ink = (picture < 128).mean() / (whole < 128).mean()
+        assert bool(changed < 0.002 and abs(ink - 1.0) < 0.05) == same, (changed, ink)

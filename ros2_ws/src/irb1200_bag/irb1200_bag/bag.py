@@ -21,6 +21,7 @@ from __future__ import annotations
 import heapq
 import importlib
 import json
+import operator
 import os
 import re
 import signal
@@ -37,10 +38,13 @@ from pathlib import Path
 import yaml
 import zstandard
 from irb1200_control.cdr import leading_stamp_ns
+from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
+from mcap.opcode import Opcode
 from mcap.reader import SeekingReader
-from mcap.records import Channel, Header, Message, Schema
-from mcap.stream_reader import StreamReader
+from mcap.records import Channel, Chunk, Header, Message, Schema
+from mcap.stream_reader import StreamReader, get_chunk_data_stream
+from mcap.summary import Summary
 from mcap.writer import CompressionType, Writer
 
 ROS_DISTRO = "jazzy"
@@ -67,6 +71,8 @@ _PRIMITIVES = frozenset(
     "bool byte char float32 float64 int8 uint8 int16 uint16 int32 uint32 int64 uint64 string".split()
 )
 _DELIMITER = "=" * 80 + "\n"
+# libyaml's safe loader where PyYAML was built with it: the same data, parsed in C
+_YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 # What damage in an MCAP file surfaces as, from the mcap package's readers
 _READ_ERRORS = (McapError, OSError, ValueError, KeyError, IndexError, struct.error, zstandard.ZstdError)
 
@@ -320,7 +326,7 @@ def read_metadata(path: str | os.PathLike) -> BagInfo:
             raise BagError(f"{file}: missing (recorder killed?); rebuild it with `irb1200 bag recover {bag}`")
         raise BagError(f"{file}: missing; not a bag directory")
     try:
-        data = yaml.safe_load(file.read_text())["rosbag2_bagfile_information"]
+        data = yaml.load(file.read_text(), Loader=_YAML_LOADER)["rosbag2_bagfile_information"]
         if data["storage_identifier"] != STORAGE_ID:
             raise BagError(f"{file}: storage {data['storage_identifier']!r} is not supported (only mcap)")
         files = []
@@ -602,6 +608,18 @@ def _topic_from_channel(channel: Channel, schema: Schema | None) -> TopicInfo:
     )
 
 
+@dataclass
+class TopicMessages:
+    """One topic's messages in log-time order: their log times (ns) and serialized (CDR) bytes."""
+
+    log_times: list[int]
+    data: list[bytes]
+
+
+_RECORD = struct.Struct("<BQ")  # a record's opcode and length
+_MESSAGE = struct.Struct("<HIQ")  # a message record's channel, sequence and log time
+
+
 class Bag:
     """An existing, finalized bag: its metadata and its messages in log-time order."""
 
@@ -609,10 +627,9 @@ class Bag:
         self.info = read_metadata(path)
         self.path = self.info.path
         self._files = [self.path / Path(f.path).name for f in self.info.files]
-        for file in self._files:
-            self._check(file)
+        self._summaries = [self._check(file) for file in self._files]
 
-    def _check(self, file: Path) -> None:
+    def _check(self, file: Path) -> Summary:
         if not file.is_file():
             raise BagError(f"{file}: missing (listed in {self.path / METADATA_FILE})")
         try:
@@ -623,6 +640,7 @@ class Bag:
                            f"try `irb1200 bag recover {self.path}`") from None
         if summary is None or summary.statistics is None:
             raise BagError(f"{file}: MCAP file has no summary; try `irb1200 bag recover {self.path}`")
+        return summary
 
     def messages(self, topics: Iterable[str] | None = None, start_ns: int | None = None
                  ) -> Iterator[tuple[str, int, bytes]]:
@@ -639,6 +657,62 @@ class Bag:
                     yield channel.topic, message.log_time, message.data
         except _READ_ERRORS as err:
             raise BagError(f"{file}: unreadable ({_reason(err)})") from None
+
+    def topic_messages(self, topics: Iterable[str]) -> dict[str, TopicMessages]:
+        """Each topic's messages, in the order `messages` yields them, for a reader that takes
+        a topic at a time: every chunk read once, its records split by channel, no merge of the
+        topics into one stream (which costs more than reading the chunks)."""
+        out = {topic: TopicMessages([], []) for topic in topics}
+        for file, summary in zip(self._files, self._summaries, strict=True):
+            if summary.chunk_indexes:
+                self._chunk_messages(file, summary, out)
+            else:  # messages outside chunks: in the data section, as they come
+                for topic, log_time, data in self._file_messages(file, list(out), None):
+                    out[topic].log_times.append(log_time)
+                    out[topic].data.append(data)
+        for messages in out.values():
+            # log-time order, ties in file order: a topic's log times never go back (LogClock) but
+            # files, or channels of one topic, may interleave
+            times = messages.log_times
+            if any(map(operator.gt, times, times[1:])):
+                order = sorted(range(len(times)), key=times.__getitem__)  # a stable sort
+                messages.log_times = [times[i] for i in order]
+                messages.data = [messages.data[i] for i in order]
+        return out
+
+    def _chunk_messages(self, file: Path, summary: Summary, out: dict[str, TopicMessages]) -> None:
+        wanted = {channel_id: out[c.topic] for channel_id, c in summary.channels.items() if c.topic in out}
+        if not wanted:
+            return
+        try:
+            with open(file, "rb") as stream:
+                for index in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
+                    if index.message_index_offsets and wanted.keys().isdisjoint(index.message_index_offsets):
+                        continue  # its message indexes name none of the channels
+                    stream.seek(index.chunk_start_offset + _RECORD.size)
+                    records, size = get_chunk_data_stream(Chunk.read(ReadDataStream(stream)), validate_crc=True)
+                    _split_chunk(records.read(size), wanted)
+        except _READ_ERRORS as err:
+            raise BagError(f"{file}: unreadable ({_reason(err)})") from None
+
+
+def _split_chunk(data: bytes, wanted: dict[int, TopicMessages]) -> None:
+    """Append each message of a chunk's records to its channel's TopicMessages, if wanted."""
+    pos, end = 0, len(data)
+    while pos < end:
+        opcode, length = _RECORD.unpack_from(data, pos)
+        stop = pos + _RECORD.size + length
+        if stop > end:
+            raise McapError(f"a record of {length} bytes runs past its chunk")
+        if opcode == Opcode.MESSAGE:
+            if stop < pos + MESSAGE_RECORD_OVERHEAD:
+                raise McapError(f"a message record of {length} bytes")
+            channel, _, log_time = _MESSAGE.unpack_from(data, pos + _RECORD.size)
+            messages = wanted.get(channel)
+            if messages is not None:
+                messages.log_times.append(log_time)
+                messages.data.append(data[pos + MESSAGE_RECORD_OVERHEAD:stop])
+        pos = stop
 
 
 def _reason(err: Exception) -> str:

@@ -14,8 +14,14 @@ A JointState here is (stamp in ns, head, position, velocity, effort): the head i
 between the stamp and the arrays (frame_id, then the names), the same for every message of a
 publisher, so it is written once (`joint_state_head`) and compared, not decoded, on reading.
 
-A tf2_msgs/TFMessage (the state publisher's /tf, 50 Hz) is only written: publishing its
-bytes costs rclpy a fraction of publishing the message object (docs/performance.md).
+A recorded stream (a bag's JointStates or WrenchStampeds, tens of thousands of one layout)
+is read in bulk (`joint_state_arrays`, `wrench_stamped_arrays`): the messages laid out as the
+first one is, byte for byte outside the stamp and the values, as one numpy record array; any
+other through the per-message reader.
+
+A tf2_msgs/TFMessage (the state publisher's /tf, 50 Hz) is written: publishing its bytes costs
+rclpy a fraction of publishing the message object (docs/performance.md); and read, for a
+report (rclpy builds a message object per transform, and per field of it).
 
 A segment's trajectory_msgs/JointTrajectory (one point a tick, thousands of them) is written
 and read as a numpy record array: past the first point every point starts 4 bytes past an
@@ -81,19 +87,32 @@ def joint_state_head(names, frame_id: str = "") -> bytes:
     return bytes(out[HEAD_OFFSET:])
 
 
+def _arrays_offsets(start: int, counts: tuple[int, int, int]) -> list[tuple[int, int]]:
+    """Where each of a JointState's three float64 arrays has its length and its values, from
+    byte `start` of the message (CDR aligns from the end of the encapsulation header); an empty
+    array's values are not aligned."""
+    out, offset = [], start
+    for n in counts:
+        offset += -(offset - 4) % 4
+        length_at = offset
+        offset += 4
+        if n:
+            offset += -(offset - 4) % 8
+        out.append((length_at, offset))
+        offset += 8 * n
+    return out
+
+
 @functools.lru_cache(maxsize=256)
 def _arrays_layout(start: int, counts: tuple[int, int, int]) -> str:
     """struct format of a JointState's three float64 arrays, each with its length, from byte
-    `start` of the message (CDR aligns from the end of the encapsulation header)."""
+    `start` of the message."""
     fmt, offset = "", start
-    for n in counts:
-        pad = -(offset - 4) % 4
-        fmt += f"{pad}xI"
-        offset += pad + 4
+    for n, (length_at, values_at) in zip(counts, _arrays_offsets(start, counts), strict=True):
+        fmt += f"{length_at - offset}xI"
         if n:
-            pad = -(offset - 4) % 8
-            fmt += f"{pad}x{n}d"
-            offset += pad + 8 * n
+            fmt += f"{values_at - length_at - 4}x{n}d"
+        offset = values_at + 8 * n
     return fmt
 
 
@@ -176,15 +195,7 @@ def _read_joint_state(data: bytes, head: bytes | None) -> tuple[int, bytes, tupl
 def _read_head(data: bytes, endian: str) -> tuple[str, list[str], int]:
     """frame_id, names, and the offset where the arrays begin."""
     u32 = struct.Struct(endian + "I")
-
-    def string(offset: int) -> tuple[str, int]:
-        offset += -(offset - 4) % 4
-        (n,) = u32.unpack_from(data, offset)
-        if n < 1 or offset + 4 + n > len(data):
-            raise CDRError("a string runs past the message")
-        return data[offset + 4:offset + 3 + n].decode(), offset + 4 + n
-
-    frame_id, offset = string(HEAD_OFFSET)
+    frame_id, offset = _read_string(data, HEAD_OFFSET, u32)
     offset += -(offset - 4) % 4
     (count,) = u32.unpack_from(data, offset)
     offset += 4
@@ -192,9 +203,18 @@ def _read_head(data: bytes, endian: str) -> tuple[str, list[str], int]:
         raise CDRError("more names than bytes")
     names = []
     for _ in range(count):
-        name, offset = string(offset)
+        name, offset = _read_string(data, offset, u32)
         names.append(name)
     return frame_id, names, offset
+
+
+def _read_string(data: bytes, offset: int, u32: struct.Struct) -> tuple[str, int]:
+    """The string at offset (aligned to 4 first) and the offset after it."""
+    offset += -(offset - 4) % 4
+    (n,) = u32.unpack_from(data, offset)
+    if n < 1 or offset + 4 + n > len(data):
+        raise CDRError("a string runs past the message")
+    return data[offset + 4:offset + 3 + n].decode(), offset + 4 + n
 
 
 def head_names(head: bytes) -> tuple[str, list[str]]:
@@ -212,6 +232,81 @@ def other_names(head: bytes, expected: bytes) -> list[str] | None:
     return None if names == head_names(expected)[1] else names
 
 
+JOINT_STATE_ARRAYS = ("position", "velocity", "effort")
+
+
+def _joint_state_dtype(head_size: int, counts: tuple[int, int, int]) -> np.dtype:
+    """A little-endian JointState with a head of head_size bytes and these array lengths as a
+    numpy record: the stamp, then each array's length and values where `_arrays_offsets` puts them."""
+    names, formats, offsets = ["sec", "nanosec"], ["<i4", "<u4"], [4, 8]
+    end = HEAD_OFFSET + head_size
+    for field, n, (length_at, values_at) in zip(JOINT_STATE_ARRAYS, counts,
+                                                _arrays_offsets(end, counts), strict=True):
+        names += [field + "_n", field]
+        formats += ["<u4", ("<f8", (n,))]
+        offsets += [length_at, values_at]
+        end = values_at + 8 * n
+    return np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": end})
+
+
+def _laid_out_as(records, first: bytes, head_end: int) -> tuple[np.ndarray, np.ndarray]:
+    """The records laid out as `first` is: as long, with its encapsulation header and its bytes
+    from the stamp's end to head_end. Their indices, and their bytes as rows of a uint8 array."""
+    lengths = np.fromiter(map(len, records), dtype=np.int64, count=len(records))
+    picked = np.flatnonzero(lengths == len(first))
+    joined = b"".join(records) if len(picked) == len(records) else b"".join(records[i] for i in picked.tolist())
+    rows = np.frombuffer(joined, dtype=np.uint8).reshape(len(picked), len(first))
+    model = np.frombuffer(first, dtype=np.uint8)
+    same = ((rows[:, :4] == model[:4]).all(axis=1)
+            & (rows[:, HEAD_OFFSET:head_end] == model[HEAD_OFFSET:head_end]).all(axis=1))
+    return picked[same], rows[same]
+
+
+def _stamps_ns(records: np.ndarray) -> np.ndarray:
+    return records["sec"].astype(np.int64) * 1_000_000_000 + records["nanosec"]
+
+
+def _read_one(reader, records, i: int):
+    """reader(records[i]), a failure named by the message's place in the stream."""
+    try:
+        return reader(records[i])
+    except (struct.error, IndexError, CDRError) as err:
+        raise CDRError(f"message {i}: {err}") from None
+
+
+def joint_state_arrays(records) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Stamps (ns) and position, velocity and effort (a row per message) of a stream of serialized
+    sensor_msgs/JointStates, each as `read_joint_state` reads it. The arrays' lengths are the
+    first message's: CDRError for a message with others, or that is no JointState (naming its place)."""
+    count = len(records)
+    if not count:
+        return np.zeros(0, dtype=np.int64), np.zeros((0, 0)), np.zeros((0, 0)), np.zeros((0, 0))
+    first = records[0]
+    _, head, *arrays = _read_one(read_joint_state, records, 0)
+    counts = tuple(len(a) for a in arrays)
+    stamps = np.empty(count, dtype=np.int64)
+    values = [np.empty((count, n)) for n in counts]
+    done = np.zeros(count, dtype=bool)
+    if first[1:2] == b"\x01":  # little-endian: the numpy record's byte order
+        picked, rows = _laid_out_as(records, first, HEAD_OFFSET + len(head))
+        bulk = rows.view(_joint_state_dtype(len(head), counts))[:, 0]
+        same = np.logical_and.reduce([bulk[field + "_n"] == n for field, n in zip(JOINT_STATE_ARRAYS, counts,
+                                                                                   strict=True)])
+        picked, bulk = picked[same], bulk[same]
+        stamps[picked] = _stamps_ns(bulk)
+        for out, field in zip(values, JOINT_STATE_ARRAYS, strict=True):
+            out[picked] = bulk[field]
+        done[picked] = True
+    for i in np.flatnonzero(~done).tolist():
+        stamp_ns, _, *arrays = _read_one(read_joint_state, records, i)
+        if tuple(len(a) for a in arrays) != counts:
+            raise CDRError(f"message {i}: arrays of {tuple(len(a) for a in arrays)} values, the first's of {counts}")
+        stamps[i] = stamp_ns
+        for out, a in zip(values, arrays, strict=True):
+            out[i] = a
+    return stamps, *values
+
+
 def wrench_stamped_head(frame_id: str) -> bytes:
     """A WrenchStamped's bytes between its stamp and its six numbers: frame_id and padding."""
     out = bytearray(LITTLE) + bytes(8)
@@ -225,15 +320,42 @@ def write_wrench_stamped(stamp_ns: int, head: bytes, values) -> bytes:
     return LITTLE + _stamp(stamp_ns) + head + _WRENCH.pack(*values)
 
 
-def wrench_stamped_values(data: bytes) -> list[float]:
-    """force x, y, z, torque x, y, z of a serialized geometry_msgs/WrenchStamped: after the
-    stamp comes frame_id (uint32 length counting its NUL, then the characters), then the six
-    float64, aligned to 8."""
-    endian = _endian(data)
+def _wrench_values_at(data: bytes, endian: str) -> int:
+    """Where a serialized geometry_msgs/WrenchStamped's six float64 begin: after the stamp comes
+    frame_id (uint32 length counting its NUL, then the characters), then the values, aligned to 8."""
     (length,) = struct.unpack_from(endian + "I", data, 12)
     offset = 16 + length
-    offset += -(offset - 4) % 8
-    return list(struct.unpack_from(endian + "6d", data, offset))
+    return offset + -(offset - 4) % 8
+
+
+def wrench_stamped_values(data: bytes) -> list[float]:
+    """force x, y, z, torque x, y, z of a serialized geometry_msgs/WrenchStamped."""
+    endian = _endian(data)
+    return list(struct.unpack_from(endian + "6d", data, _wrench_values_at(data, endian)))
+
+
+def wrench_stamped_arrays(records) -> tuple[np.ndarray, np.ndarray]:
+    """Stamps (ns) and force x, y, z, torque x, y, z (a row per message) of a stream of serialized
+    WrenchStampeds, each as `leading_stamp_ns` and `wrench_stamped_values` read it. CDRError for
+    a message too short to be one (naming its place)."""
+    count = len(records)
+    stamps, values = np.empty(count, dtype=np.int64), np.empty((count, 6))
+    done = np.zeros(count, dtype=bool)
+    first = records[0] if count else b""
+    if first[1:2] == b"\x01" and len(first) >= HEAD_OFFSET + 4:
+        values_at = _wrench_values_at(first, "<")
+        if len(first) == values_at + _WRENCH.size:  # nothing after the values: the record's layout is all known
+            picked, rows = _laid_out_as(records, first, values_at)
+            dtype = np.dtype({"names": ["sec", "nanosec", "values"], "formats": ["<i4", "<u4", ("<f8", (6,))],
+                              "offsets": [4, 8, values_at], "itemsize": len(first)})
+            bulk = rows.view(dtype)[:, 0]
+            stamps[picked] = _stamps_ns(bulk)
+            values[picked] = bulk["values"]
+            done[picked] = True
+    for i in np.flatnonzero(~done).tolist():
+        stamps[i] = _read_one(leading_stamp_ns, records, i)
+        values[i] = _read_one(wrench_stamped_values, records, i)
+    return stamps, values
 
 
 def write_tf_message(stamp_ns: int, transforms) -> bytes:
@@ -250,6 +372,31 @@ def write_tf_message(stamp_ns: int, transforms) -> bytes:
         _align(out, 8)
         out += _TRANSFORM.pack(*xyz, *quat)
     return bytes(out)
+
+
+def read_tf_message(data: bytes) -> list[tuple[int, str, str, tuple, tuple]]:
+    """(stamp ns, frame_id, child_frame_id, translation x, y, z, rotation x, y, z, w) of each
+    TransformStamped of a serialized tf2_msgs/TFMessage, in either byte order. CDRError if the
+    bytes are no TFMessage."""
+    try:
+        endian = _endian(data)
+        u32, stamp, values = struct.Struct(endian + "I"), struct.Struct(endian + "iI"), struct.Struct(endian + "7d")
+        (count,) = u32.unpack_from(data, 4)
+        if count > len(data):
+            raise CDRError("more transforms than bytes")
+        out, offset = [], 8
+        for _ in range(count):
+            offset += -(offset - 4) % 4
+            sec, nanosec = stamp.unpack_from(data, offset)
+            parent, offset = _read_string(data, offset + stamp.size, u32)
+            child, offset = _read_string(data, offset, u32)
+            offset += -(offset - 4) % 8
+            xyz_quat = values.unpack_from(data, offset)
+            offset += values.size
+            out.append((sec * 1_000_000_000 + nanosec, parent, child, xyz_quat[:3], xyz_quat[3:]))
+    except (struct.error, IndexError, UnicodeDecodeError, CDRError) as err:
+        raise CDRError(f"not a serialized tf2_msgs/TFMessage: {err}") from None
+    return out
 
 
 def _point_struct(n: int) -> struct.Struct:

@@ -20,6 +20,7 @@ the first one that could touch. Nothing between two checks can be missed, howeve
 
 from __future__ import annotations
 
+import heapq
 import math
 from dataclasses import dataclass
 from operator import mul, sub
@@ -273,23 +274,74 @@ class Scene:
             s = max(s, (j - 1) + (here + d - lo) / (hi - lo))
 
 
-    def trace(self, qs: np.ndarray, held: bool, allowed=()) -> PathCheck:
-        """Every sample of a joint path (the states a run recorded): the smallest clearance
-        outside the allowed and the resting contacts, and its pair; <= 0 is a contact (for a
-        resting contact pressed deeper than allowed: by how much)."""
+    def trace(self, qs: np.ndarray, held: bool, allowed=(), below: float = math.inf) -> PathCheck:
+        """The smallest clearance over the samples of a joint path (the states a run recorded)
+        outside the allowed and the resting contacts, and its pair (the first sample's, at a
+        tie); <= 0 is a contact (for a resting contact pressed deeper than allowed: by how much).
+        Only a clearance under `below` counts: (inf, None) if no sample comes under it.
+
+        The same as measuring every sample, without: while a contact rests every sample is
+        measured; after that, between two measured samples the joints' travel (weighted by the
+        levers, as in `check_path`) bounds how far any pair can close, and the samples it proves
+        stay path_tolerance above the smallest clearance found (far beyond the distance
+        queries' precision) are skipped, the stretches that could come lowest searched first.
+        To the bit for distance queries that start afresh; Pinocchio starts each pair's GJK
+        from its previous answer, so that a distance differs by up to ~1 µm with the samples
+        measured before it."""
         qs = np.asarray(qs, dtype=float)
         resting = self.touching(qs[0], held, allowed)
-        best, closest = math.inf, None
-        for q in qs:
+        found: list[tuple[float, int, tuple[str, str] | None]] = []  # (clearance, sample, pair) measured
+        k = 0
+        while resting and k < len(qs):
             view = self.view(held, allowed, frozenset(resting))
-            d, pair, _ = self.closest(q, view)
+            d, pair, _ = self.closest(qs[k], view)
             floors = dict(resting)
             pressed = self.watch_resting(view, resting)
             if pressed is not None:
                 d, pair = self.pair_distance(view, pressed) - floors[pressed], self.pair_names(pressed)
-            if d < best:
-                best, closest = d, pair
-        return PathCheck(best, closest, len(qs))
+            found.append((d, k, pair))
+            k += 1
+        view = self.view(held, allowed)
+        if k < len(qs) and view.pairs:
+            found += self._lowest(qs, k, view, min([below, *(d for d, _, _ in found)]))
+        counted = [f for f in found if f[0] < below]
+        if not counted:
+            return PathCheck(math.inf, None, len(found))
+        d, _, pair = min(counted, key=lambda f: f[:2])
+        return PathCheck(d, pair, len(found))
+
+    def _lowest(self, qs: np.ndarray, first: int, view: View, best: float) -> list:
+        """(clearance, sample, pair) of the samples from `first` on that branch and bound measures
+        to find every one within path_tolerance of the smallest clearance (or of `best`)."""
+        travel = np.concatenate([[0.0], np.cumsum(np.abs(np.diff(qs[first:], axis=0)) @ view.lever)])
+        found, clearance = [], {}
+
+        def measure(i: int) -> float:
+            d, pair, _ = self.closest(qs[first + i], view)
+            found.append((d, first + i, pair))
+            clearance[i] = d
+            return d
+
+        stretches: list[tuple[float, int, int]] = []  # (lowest any sample between could be, ends)
+
+        def between(a: int, b: int) -> None:
+            # every sample m between is no lower than both clearance[a] - (travel[m] - travel[a])
+            # and clearance[b] - (travel[b] - travel[m]): no lower than their mean
+            if b - a > 1:
+                heapq.heappush(stretches, (0.5 * (clearance[a] + clearance[b] - (travel[b] - travel[a])), a, b))
+
+        last = len(travel) - 1
+        best = min(best, measure(0), measure(last) if last else math.inf)
+        between(0, last)
+        while stretches:
+            lowest, a, b = heapq.heappop(stretches)
+            if lowest > best + self.path_tolerance:
+                break
+            mid = (a + b) // 2
+            best = min(best, measure(mid))
+            between(a, mid)
+            between(mid, b)
+        return found
 
 
 class Guard:

@@ -113,9 +113,10 @@ def clearance_metrics(run: Run) -> dict:
         if was_held and not held:
             workpiece = robot.kin.fkine(q[0])  # let go where it was
         scene.set_workpiece(workpiece)
-        check = scene.trace(q, held, seg.allowed)  # the contacts its running status says it planned
         task = seg.label.split("/")[0]
-        if check.closest is not None and check.clearance < out.get(task, {}).get("clearance_mm", math.inf) / 1000:
+        below = out.get(task, {}).get("clearance_mm", math.inf) / 1000  # what the task's earlier segments came to
+        check = scene.trace(q, held, seg.allowed, below)  # the contacts its running status says it planned
+        if check.closest is not None and check.clearance < below:
             out[task] = {"clearance_mm": round(1000 * check.clearance, 3), "closest": pair_name(check.closest)}
     return out
 

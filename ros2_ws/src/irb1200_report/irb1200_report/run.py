@@ -4,11 +4,13 @@ view's topics as arrays indexed by tick (`load_run`)."""
 from __future__ import annotations
 
 import json
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 from irb1200_bag import bag as bag_mod
+from irb1200_control import cdr
 from irb1200_control.nodes.common import (
     CELL_MARKERS,
     FT_WRENCH,
@@ -19,6 +21,7 @@ from irb1200_control.nodes.common import (
     TF,
     TF_STATIC,
     TRAJECTORY,
+    stamp_ns_tick,
     stamp_tick,
 )
 from irb1200_description import params as params_mod
@@ -61,61 +64,69 @@ class Run:
 
 
 def load_run(path: str | Path) -> Run:
+    """The run a bag holds. Each topic is read on its own, in log-time order: the 1 kHz streams
+    (joint states, F/T readings) decoded in bulk, trajectories and transforms by cdr too, the
+    topics of few messages by rclpy."""
     from rclpy.serialization import deserialize_message
 
     p = params_mod.load()
     dt_ns = round(1e9 / float(p.tasks["rate"]))
     bag = bag_mod.Bag(path)
-    types = {t.name: bag_mod.message_class(t.type) for t in bag.info.topics}
-    ticks, qs, trajectories, statuses, segment_info = [], [], [], [], []
+    types = {t.name: t.type for t in bag.info.topics}
+    view = (ROBOT_DESCRIPTION, TF_STATIC, TF, CELL_MARKERS)
+    messages = bag.topic_messages((JOINT_STATES, TRAJECTORY, TASK_STATUS, PLANT_STATUS, FT_WRENCH, *view))
+
+    def decoded(topic: str) -> Iterator[tuple[int, object]]:
+        """(log time, message object) of each message of a topic."""
+        cls = bag_mod.message_class(types[topic]) if messages[topic].data else None
+        for log_time, data in zip(messages[topic].log_times, messages[topic].data, strict=True):
+            yield log_time, deserialize_message(data, cls)
+
+    try:
+        stamps, q, _, _ = cdr.joint_state_arrays(messages[JOINT_STATES].data)
+        wrench_stamps, wrench_values = cdr.wrench_stamped_arrays(messages[FT_WRENCH].data)
+        tf_messages = {topic: [cdr.read_tf_message(data) for data in messages[topic].data] for topic in (TF_STATIC, TF)}
+    except cdr.CDRError as err:
+        raise bag_mod.BagError(f"{bag.path}: {err}") from None
+    ticks = [stamp_ns_tick(stamp, dt_ns) for stamp in stamps.tolist()]
+    wrench = {stamp_ns_tick(stamp, dt_ns): values for stamp, values in zip(wrench_stamps.tolist(), wrench_values,
+                                                                           strict=True)}
+    trajectories = [trajectory(data, types[TRAJECTORY], dt_ns) for data in messages[TRAJECTORY].data]
+    statuses, segment_info = [], []
+    for _, msg in decoded(TASK_STATUS):
+        status = json.loads(msg.data)
+        statuses.append(status)
+        if status.get("segment"):
+            segment_info.append(status)
     grip_tick = None
     holding = []
-    wrench = {}
-    view = (ROBOT_DESCRIPTION, TF_STATIC, TF, CELL_MARKERS)
-    wanted = [t for t in (JOINT_STATES, TRAJECTORY, TASK_STATUS, PLANT_STATUS, FT_WRENCH, *view) if t in types]
+    for _, msg in decoded(PLANT_STATUS):
+        values = {kv.key: kv.value for kv in msg.values}
+        holding.append((int(values["tick"]), values.get("holding") == "true"))
+        if grip_tick is None and holding[-1][1]:
+            grip_tick = holding[-1][0]
     description, tf_static, tf, markers = "", [], {}, []
-    for topic, log_time, data in bag.messages(wanted):
-        msg = deserialize_message(data, types[topic])
-        if topic in view:
-            if topic == ROBOT_DESCRIPTION:
-                description = msg.data
-            elif topic == TF_STATIC:
-                tf_static += transforms_of(msg)
-            elif topic == TF and msg.transforms:
-                tf[stamp_tick(msg.transforms[0].header.stamp, dt_ns)] = transforms_of(msg)
-            else:
-                markers.append((round(log_time / dt_ns), msg))
-            continue
-        if topic == JOINT_STATES:
-            ticks.append(stamp_tick(msg.header.stamp, dt_ns))
-            qs.append(msg.position)
-        elif topic == TRAJECTORY and msg.points:
-            start = stamp_tick(msg.header.stamp, dt_ns)
-            trajectories.append((start, np.array([pt.positions for pt in msg.points])))
-        elif topic == FT_WRENCH:
-            w = msg.wrench
-            tick = stamp_tick(msg.header.stamp, dt_ns)
-            wrench[tick] = np.array([w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z])
-        elif topic == TASK_STATUS:
-            status = json.loads(msg.data)
-            statuses.append(status)
-            if status.get("segment"):
-                segment_info.append(status)
-        elif topic == PLANT_STATUS:
-            values = {kv.key: kv.value for kv in msg.values}
-            holding.append((int(values["tick"]), values.get("holding") == "true"))
-            if grip_tick is None and holding[-1][1]:
-                grip_tick = holding[-1][0]
+    for _, msg in decoded(ROBOT_DESCRIPTION):
+        description = msg.data
+    for transforms in tf_messages[TF_STATIC]:
+        tf_static += [transform[1:] for transform in transforms]
+    for transforms in tf_messages[TF]:
+        if transforms:
+            tf[stamp_ns_tick(transforms[0][0], dt_ns)] = [transform[1:] for transform in transforms]
+    for log_time, msg in decoded(CELL_MARKERS):
+        markers.append((round(log_time / dt_ns), msg))
     segments = []
-    for start, q in trajectories:
+    for start, q_ref in trajectories:
+        if not len(q_ref):
+            continue
         info = next((s for s in segment_info if round(s["stamp"] / (dt_ns * 1e-9)) == start), {})
         allowed = tuple(tuple(pair) for pair in info.get("allowed", ()))
-        segments.append(Segment(info.get("segment", "hold"), info.get("law", ""), start, q, allowed))
+        segments.append(Segment(info.get("segment", "hold"), info.get("law", ""), start, q_ref, allowed))
     order = np.argsort(ticks, kind="stable")
     return Run(
         dt=dt_ns * 1e-9,
         ticks=np.asarray(ticks, dtype=int)[order],
-        q=np.asarray(qs, dtype=float).reshape(-1, 6)[order],
+        q=q.reshape(-1, 6)[order],
         segments=segments,
         statuses=statuses,
         grip_tick=grip_tick,
@@ -126,6 +137,19 @@ def load_run(path: str | Path) -> Run:
         tf=tf,
         markers=markers,
     )
+
+
+def trajectory(data: bytes, type_name: str, dt_ns: int) -> tuple[int, np.ndarray]:
+    """(start tick, positions: points x joints) of a serialized JointTrajectory: read by cdr
+    in the layout this project's nodes write, by rclpy in any other."""
+    try:
+        stamp_ns, _, _, positions, _, _ = cdr.read_joint_trajectory(data)
+    except cdr.CDRError:
+        from rclpy.serialization import deserialize_message
+
+        msg = deserialize_message(data, bag_mod.message_class(type_name))
+        return stamp_tick(msg.header.stamp, dt_ns), np.array([pt.positions for pt in msg.points])
+    return stamp_ns_tick(stamp_ns, dt_ns), np.array(positions)
 
 
 def transforms_of(msg) -> list:
