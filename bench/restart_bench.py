@@ -134,15 +134,19 @@ def cycles(transport: str, victim: str, count: int, timeout: float, domain: int)
                     lambda: probe.goals.get_subscription_count() >= 1, 30):
                 raise RuntimeError(f"{transport}: the graph never started")
             for k in range(count):
-                start = len(probe.statuses)
+                start, plant = len(probe.statuses), len(probe.plant)
                 probe.goals.publish(probe.String(data=json.dumps(
                     {"task": "move", "joints": TARGETS[k % 2], "duration": 4.0})))
-                if not probe.task_says(start, 60, task="move", segment="move"):
-                    raise RuntimeError(f"{transport}/{victim} cycle {k}: the move never ran")
-                time.sleep(0.3)  # well into the segment
+                # killed while the arm moves (killed while the plant is paused, nothing brakes)
+                if not (probe.task_says(start, 60, task="move", segment="move")
+                        and probe.plant_says("running", plant, 60)):
+                    raise RuntimeError(f"{transport}/{victim} cycle {k}: the move never ran: "
+                                       f"{probe.statuses[start:]} {probe.plant[plant:]}")
+                time.sleep(0.2)
                 plant = len(probe.plant)
                 nodes.kill(victim)
-                probe.plant_says("braking", plant, 20)
+                if not probe.plant_says("braking", plant, 20):
+                    raise RuntimeError(f"{transport}/{victim} cycle {k}: the plant did not brake")
                 plant = len(probe.plant)
                 t0 = time.monotonic()
                 nodes.start(victim)
@@ -156,7 +160,9 @@ def cycles(transport: str, victim: str, count: int, timeout: float, domain: int)
                         raise RuntimeError(f"{transport}/{victim}: the graph does not come back")
                 resumed.append(time.monotonic() - t0)
                 # the goal is over before the next (it failed on the brake)
-                probe.task_says(start, 20, task="move", state="failed")
+                if not probe.task_says(start, 60, task="move", state="failed"):
+                    raise RuntimeError(f"{transport}/{victim} cycle {k}: the move did not fail on the brake: "
+                                       f"{probe.statuses[start:]}")
                 print(f"  {transport:7s} {victim:17s} cycle {k + 1:3d}: resumed in {resumed[-1]:.2f} s"
                       f"{' after ' + str(failed.count(k)) + ' failed restart(s)' if k in failed else ''}", flush=True)
         finally:
