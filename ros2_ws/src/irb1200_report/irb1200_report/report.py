@@ -13,7 +13,6 @@ from pathlib import Path
 from irb1200_bag.bag import BagError
 from irb1200_description.load import Load
 
-from . import page, plots
 from .metrics import load_comparison, metrics
 from .run import load_run
 
@@ -40,6 +39,10 @@ def write_report(bag: Path, out_dir: Path, result=None, truth: Load | None = Non
     (out_dir / "metrics.json").write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
     if not with_plots:
         return data
+    # matplotlib only when there is something to draw: a mission's start and a study's runs
+    # (metrics.json alone) do without its import
+    from . import page, plots
+
     figures = plots.write_plots(run_data, data, out_dir, true_mass=None if truth is None else truth.mass)
     page.write_page(run_data, data, figures, out_dir, source=bag)
     return data
