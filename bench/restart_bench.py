@@ -5,8 +5,10 @@ The graph (plant, encoder, controller, estimator, sequencer) runs as separate pr
 private domain; a probe in this process sends `move` goals back and forth. Each cycle: the
 arm moving, the victim gets SIGKILL, the plant brakes and the goal fails, the victim is
 started again, and the cycle has resumed once the plant says `paused` (the restarted chain
-answered its held ticks with a hold), within --timeout wall seconds. A cycle that does not
-resume is counted, and the victim is killed and started again until the graph answers. The
+answered its held ticks with a hold), within --timeout wall seconds, and the next goal
+runs (the restarted node answers everything it serves: the controller's parameters too). A
+cycle passes when both hold the first time; one whose restart does not answer has its victim
+killed and started again until the graph answers, and a goal the graph fails is sent again. The
 transports: Fast DDS's default (shared memory and UDPv4) and UDPv4 alone
 (FASTDDS_BUILTIN_TRANSPORTS=UDPv4, the Fast DDS maintainers' workaround for shared-memory
 ports that do not recover after a SIGKILL). With --busy N, N busy loops keep the cores
@@ -34,6 +36,7 @@ from irb1200_bringup.registry import CLIENT, GraphNode, graph, start_gate
 from irb1200_control.nodes.common import EVENT_QOS, LATCHED_QOS, PLANT_STATUS, TASK_GOAL, TASK_STATUS
 
 TRANSPORTS = {"default": None, "udp": "UDPv4"}  # FASTDDS_BUILTIN_TRANSPORTS
+CHAIN = ("plant_simulator", "encoder_quantizer", "joint_controller")
 NODES = graph(view=False, recorder=False)
 PROBE = GraphNode("restart_probe", "", CLIENT, reads=(TASK_STATUS, PLANT_STATUS), writes=(TASK_GOAL,))
 GATE = [f"{topic}={n}" for topic, n in start_gate([*NODES, PROBE]).items()]
@@ -103,6 +106,16 @@ class Graph:
             self.procs[name] = subprocess.Popen([executable(name), *ros_args(params)], env=self.env,
                                                 stdout=log, stderr=log)
 
+    def stacks(self, names) -> str:
+        """Each node's threads' stacks (SIGUSR1 has a node print them) and the end of its log."""
+        for name in names:
+            if self.procs[name].poll() is None:
+                self.procs[name].send_signal(signal.SIGUSR1)
+        time.sleep(1.0)
+        return "\n".join(f"--- {name}.{self.starts}\n" + max(self.log_dir.glob(f"{name}.*.log"),
+                                                             key=lambda p: int(p.suffixes[0][1:])).read_text(
+            errors="replace")[-2000:] for name in names)
+
     def kill(self, name: str) -> None:
         self.procs[name].kill()
         self.procs[name].wait()
@@ -126,7 +139,7 @@ def cycles(transport: str, victim: str, count: int, timeout: float, domain: int)
     if TRANSPORTS[transport]:
         os.environ["FASTDDS_BUILTIN_TRANSPORTS"] = TRANSPORTS[transport]
     env = dict(os.environ)
-    resumed, failed, retries = [], [], 0
+    resumed, failed, refused, retries = [], [], [], 0
     with tempfile.TemporaryDirectory() as logs:
         nodes, probe = Graph(env, Path(logs)), Probe(domain)
         try:
@@ -134,14 +147,20 @@ def cycles(transport: str, victim: str, count: int, timeout: float, domain: int)
                     lambda: probe.goals.get_subscription_count() >= 1, 30):
                 raise RuntimeError(f"{transport}: the graph never started")
             for k in range(count):
-                start, plant = len(probe.statuses), len(probe.plant)
-                probe.goals.publish(probe.String(data=json.dumps(
-                    {"task": "move", "joints": TARGETS[k % 2], "duration": 4.0})))
-                # killed while the arm moves (killed while the plant is paused, nothing brakes)
-                if not (probe.task_says(start, 60, task="move", segment="move")
-                        and probe.plant_says("running", plant, 60)):
-                    raise RuntimeError(f"{transport}/{victim} cycle {k}: the move never ran: "
-                                       f"{probe.statuses[start:]} {probe.plant[plant:]}")
+                # the graph takes a goal (after a restart: the restarted node answers all it
+                # serves, the controller's parameters too); one it fails is the cycle before's failure
+                for _ in range(3):
+                    start, plant = len(probe.statuses), len(probe.plant)
+                    probe.goals.publish(probe.String(data=json.dumps(
+                        {"task": "move", "joints": TARGETS[k % 2], "duration": 4.0})))
+                    # killed while the arm moves (killed while the plant is paused, nothing brakes)
+                    moving = probe.task_says(start, 60, task="move", segment="move")
+                    if moving and probe.plant_says("running", plant, 60):
+                        break
+                    refused.append((k, [s.get("reason") for s in probe.statuses[start:] if s.get("reason")]))
+                    probe.task_says(start, 30, task="move", state="failed")
+                else:
+                    raise RuntimeError(f"{transport}/{victim} cycle {k}: the graph takes no goal: {refused[-3:]}")
                 time.sleep(0.2)
                 plant = len(probe.plant)
                 nodes.kill(victim)
@@ -151,6 +170,8 @@ def cycles(transport: str, victim: str, count: int, timeout: float, domain: int)
                 t0 = time.monotonic()
                 nodes.start(victim)
                 while not probe.plant_says("paused", plant, timeout):
+                    print(f"  {transport}/{victim} cycle {k + 1}: the restart did not answer; the plant said "
+                          f"{probe.plant[-3:]}\n" + nodes.stacks(CHAIN), flush=True)
                     failed.append(k)
                     retries += 1
                     nodes.kill(victim)
@@ -168,9 +189,10 @@ def cycles(transport: str, victim: str, count: int, timeout: float, domain: int)
         finally:
             probe.close()
             nodes.stop()
-    return {"transport": transport, "victim": victim, "cycles": count, "resumed_first_time": count - len(set(failed)),
-            "failed_cycles": sorted(set(failed)), "resume_s_median": round(statistics.median(resumed), 3),
-            "resume_s_max": round(max(resumed), 3)}
+    bad = set(failed) | {k for k, _ in refused}
+    return {"transport": transport, "victim": victim, "cycles": count, "passed": count - len(bad),
+            "restarts_not_answering": sorted(set(failed)), "goals_refused_after_a_restart": refused,
+            "resume_s_median": round(statistics.median(resumed), 3), "resume_s_max": round(max(resumed), 3)}
 
 
 def main() -> int:
@@ -189,10 +211,12 @@ def main() -> int:
     finally:
         for proc in busy:
             proc.kill()
-    print(f"\n{'transport':9s} {'victim':17s} {'cycles':>6s} {'resumed':>8s} {'median s':>9s} {'max s':>6s}")
+    print(f"\n{'transport':9s} {'victim':17s} {'cycles':>6s} {'passed':>7s} {'restart silent':>15s} "
+          f"{'goal failed':>12s} {'resume median s':>16s} {'max s':>6s}")
     for r in rows:
-        print(f"{r['transport']:9s} {r['victim']:17s} {r['cycles']:6d} {r['resumed_first_time']:8d} "
-              f"{r['resume_s_median']:9.2f} {r['resume_s_max']:6.2f}")
+        print(f"{r['transport']:9s} {r['victim']:17s} {r['cycles']:6d} {r['passed']:7d} "
+              f"{len(r['restarts_not_answering']):15d} {len(r['goals_refused_after_a_restart']):12d} "
+              f"{r['resume_s_median']:16.2f} {r['resume_s_max']:6.2f}")
     print(json.dumps({"busy": args.busy, "rows": rows}))
     return 0
 
