@@ -31,7 +31,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from irb1200_bringup.mission import executable, ros_args
+from irb1200_bringup.mission import executable, ros_args, stop_processes
 from irb1200_bringup.registry import CLIENT, GraphNode, graph, start_gate
 from irb1200_control.nodes.common import EVENT_QOS, LATCHED_QOS, PLANT_STATUS, TASK_GOAL, TASK_STATUS
 
@@ -121,15 +121,7 @@ class Graph:
         self.procs[name].wait()
 
     def stop(self) -> None:
-        for proc in self.procs.values():
-            if proc.poll() is None:
-                proc.send_signal(signal.SIGINT)
-        for proc in self.procs.values():
-            try:
-                proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+        stop_processes(self.procs)
 
 
 def cycles(transport: str, victim: str, count: int, timeout: float, domain: int) -> dict:
