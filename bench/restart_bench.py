@@ -131,13 +131,18 @@ def cycles(transport: str, victim: str, count: int, timeout: float, domain: int)
     if TRANSPORTS[transport]:
         os.environ["FASTDDS_BUILTIN_TRANSPORTS"] = TRANSPORTS[transport]
     env = dict(os.environ)
-    resumed, failed, refused, retries = [], [], [], 0
-    with tempfile.TemporaryDirectory() as logs:
+    resumed, failed, refused, lost, retries = [], [], [], [], 0
+
+    def started(logs: str) -> tuple[Graph, Probe]:
         nodes, probe = Graph(env, Path(logs)), Probe(domain)
+        if not probe.plant_says("paused", 0, 60) or not probe.until(
+                lambda: probe.goals.get_subscription_count() >= 1, 30):
+            raise RuntimeError(f"{transport}: the graph never started")
+        return nodes, probe
+
+    with tempfile.TemporaryDirectory() as logs:
+        nodes, probe = started(logs)
         try:
-            if not probe.plant_says("paused", 0, 60) or not probe.until(
-                    lambda: probe.goals.get_subscription_count() >= 1, 30):
-                raise RuntimeError(f"{transport}: the graph never started")
             for k in range(count):
                 # the graph takes a goal (after a restart: the restarted node answers all it
                 # serves, the controller's parameters too); one it fails is the cycle before's failure
@@ -152,7 +157,13 @@ def cycles(transport: str, victim: str, count: int, timeout: float, domain: int)
                     refused.append((k, [s.get("reason") for s in probe.statuses[start:] if s.get("reason")]))
                     probe.task_says(start, 30, task="move", state="failed")
                 else:
-                    raise RuntimeError(f"{transport}/{victim} cycle {k}: the graph takes no goal: {refused[-3:]}")
+                    # the graph lost for good: counted, and a new one started for the cycles left
+                    print(f"  {transport}/{victim} cycle {k}: the graph takes no goal: {refused[-3:]}", flush=True)
+                    lost.append(k)
+                    probe.close()
+                    nodes.stop()
+                    nodes, probe = started(logs)
+                    continue
                 time.sleep(0.2)
                 plant = len(probe.plant)
                 nodes.kill(victim)
@@ -181,9 +192,10 @@ def cycles(transport: str, victim: str, count: int, timeout: float, domain: int)
         finally:
             probe.close()
             nodes.stop()
-    bad = set(failed) | {k for k, _ in refused}
+    bad = set(failed) | {k for k, _ in refused} | set(lost)
     return {"transport": transport, "victim": victim, "cycles": count, "passed": count - len(bad),
             "restarts_not_answering": sorted(set(failed)), "goals_refused_after_a_restart": refused,
+            "graphs_lost": lost,
             "resume_s_median": round(statistics.median(resumed), 3), "resume_s_max": round(max(resumed), 3)}
 
 
