@@ -15,7 +15,7 @@ from collections.abc import Generator
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from irb1200_control.laws import LAWS, Gains
+from irb1200_control.laws import GAIN_NAMES, LAWS, Gains
 from irb1200_description import trajectory as tr
 from irb1200_description.load import Load
 from irb1200_description.scene import Collision
@@ -33,7 +33,7 @@ NUMBER_OPTIONS = {
     "kd": (1.0, 1e4),
 }
 BOOL_OPTIONS = ("rate_feedforward",)
-GOAL_GAINS = ("rate_gain", "kp", "kd", "rate_feedforward")  # options a goal may name for its own segments
+GOAL_GAINS = tuple(name for name in (*NUMBER_OPTIONS, *BOOL_OPTIONS) if name in GAIN_NAMES)  # for its own segments
 MOVE_PATHS = ("joint", "line")  # a pose goal: jtraj to the nearest IK solution, or ctraj
 PAYLOAD_CHOICES = ("estimate", "none")  # or a known mass in kg
 MAX_PAYLOAD = 20.0
