@@ -55,8 +55,8 @@ from rclpy.experimental import EventsExecutor
 from diagnostic_msgs.msg import DiagnosticStatus
 from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import JointTrajectory
-from irb1200_control.nodes.common import CLOCK, CLOCK_QOS, EVENT_QOS, LATCHED_QOS, PLANT_STATUS, TRAJECTORY
-from irb1200_control.cdr import write_joint_trajectory
+from irb1200_plumbing.common import CLOCK, CLOCK_QOS, EVENT_QOS, LATCHED_QOS, PLANT_STATUS, TRAJECTORY
+from irb1200_plumbing.cdr import write_joint_trajectory
 from irb1200_description.model import Robot
 from irb1200_tasks.planning import Planner
 ticks, pin, BENCH = int(sys.argv[1]), sys.argv[2] == "pin", sys.argv[3]

@@ -33,7 +33,7 @@ from pathlib import Path
 
 from irb1200_bringup.mission import executable, ros_args, stop_processes
 from irb1200_bringup.registry import CLIENT, GraphNode, graph, start_gate
-from irb1200_control.nodes.common import EVENT_QOS, LATCHED_QOS, PLANT_STATUS, TASK_GOAL, TASK_STATUS
+from irb1200_plumbing.common import EVENT_QOS, LATCHED_QOS, PLANT_STATUS, TASK_GOAL, TASK_STATUS
 
 TRANSPORTS = {"default": None, "udp": "UDPv4"}  # FASTDDS_BUILTIN_TRANSPORTS
 CHAIN = ("plant_simulator", "encoder_quantizer", "joint_controller")
@@ -49,7 +49,7 @@ class Probe:
     def __init__(self, domain: int):
         import rclpy
         from diagnostic_msgs.msg import DiagnosticStatus
-        from irb1200_control.nodes.rclpy_internals import events_executor
+        from irb1200_plumbing.rclpy_internals import events_executor
         from rclpy.qos import HistoryPolicy, QoSProfile
         from std_msgs.msg import String
 

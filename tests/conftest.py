@@ -135,7 +135,8 @@ class DrivenPlant(Spinning):
     def __init__(self, context, answer, **parameters):
         import rclpy
         from diagnostic_msgs.msg import DiagnosticStatus
-        from irb1200_control.nodes.common import (
+        from irb1200_control.nodes.plant_simulator import PlantSimulator
+        from irb1200_plumbing.common import (
             JOINT_COMMANDS,
             JOINT_STATES,
             LATCHED_QOS,
@@ -143,8 +144,7 @@ class DrivenPlant(Spinning):
             STATE_QOS,
             stamp_tick,
         )
-        from irb1200_control.nodes.plant_simulator import PlantSimulator
-        from irb1200_control.nodes.rclpy_internals import events_executor
+        from irb1200_plumbing.rclpy_internals import events_executor
         from rclpy.parameter import Parameter
         from sensor_msgs.msg import JointState
 
@@ -167,7 +167,7 @@ class DrivenPlant(Spinning):
         """Until what the driver sent has been handled by the plant, and what the plant sent
         back by the driver: each writer's messages acknowledged by their readers, then the
         executor's queue run to its end (no wall-clock window)."""
-        from irb1200_control.nodes.common import run_queued
+        from irb1200_plumbing.common import run_queued
         from rclpy.duration import Duration
 
         for publisher in (self.pub, self.plant.state_pub, self.plant.status_pub):

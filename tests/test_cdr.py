@@ -1,4 +1,4 @@
-"""irb1200_control/cdr.py: the lockstep streams' (and /tf's) CDR bytes written and read without rclpy
+"""irb1200_plumbing/cdr.py: the lockstep streams' (and /tf's) CDR bytes written and read without rclpy
 messages: the bytes a DDS writer sends, readable by rmw, and rmw's bytes (and big-endian
 ones) readable here."""
 
@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import TransformStamped, WrenchStamped
-from irb1200_control import cdr
+from irb1200_plumbing import cdr
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -150,9 +150,9 @@ def test_trajectories_in_another_layout_are_refused_for_rclpy_to_read():
 
 
 def test_a_trajectory_reaches_the_controller_the_same_whoever_wrote_it():
-    """nodes/common.trajectory_arrays: the sequencer's bytes, rmw's and a message with efforts
+    """irb1200_plumbing/common.trajectory_arrays: the sequencer's bytes, rmw's and a message with efforts
     give the same reference; a stop (no points) its stamp's tick; bad ones a ValueError."""
-    from irb1200_control.nodes.common import trajectory_arrays
+    from irb1200_plumbing.common import trajectory_arrays
 
     msg = trajectory(50)
     expected = trajectory_arrays(trajectory_written(msg), NAMES, 1e-3)
@@ -281,7 +281,7 @@ def test_numpy_and_array_values_are_written_as_lists_are():
 @pytest.mark.ros
 def test_writers_give_the_bytes_a_dds_writer_sends(ros_context):
     import rclpy
-    from irb1200_control.nodes.common import STATE_QOS
+    from irb1200_plumbing.common import STATE_QOS
     from rclpy.executors import SingleThreadedExecutor
 
     context = ros_context

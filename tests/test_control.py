@@ -12,9 +12,9 @@ from irb1200_control.laws import Gains, JointController, Reference
 from irb1200_control.loop import run_closed_loop
 from irb1200_control.plant import EFFORT, POSITION, VELOCITY, Command, CommandError, Gripper, Plant, PulleyContact
 from irb1200_control.state_estimation import LowPassDifferentiator, VelocityObserver
-from irb1200_control.watchdog import Watchdog
 from irb1200_description import trajectory as tr
 from irb1200_description.model import Robot
+from irb1200_plumbing.watchdog import Watchdog
 
 
 def test_quantizer_error_and_grid():

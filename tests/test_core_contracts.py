@@ -16,7 +16,6 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from irb1200_bag import bag as bagcore
-from irb1200_control import cdr
 from irb1200_control.encoder import Quantizer
 from irb1200_control.laws import Gains, JointController, Reference
 from irb1200_control.loop import run_closed_loop
@@ -28,6 +27,7 @@ from irb1200_description.kinematics import rotx, rotz
 from irb1200_description.load import LOAD_KEYS, Load
 from irb1200_description.model import PAYLOAD_JOINT, Robot
 from irb1200_description.params import Primitive
+from irb1200_plumbing import cdr
 from irb1200_report import metrics
 from irb1200_report.page import Table, html_table, load_table, payload_table, segment_table
 from irb1200_tasks import tasks

@@ -118,7 +118,7 @@ def test_runs_are_bit_identical(missions):
 def test_log_times_are_header_stamps_and_clock_follows_every_tenth_tick(missions, name):
     """docs/design.md §5/§7: the bag's log time of a stamped message is its stamp; /clock comes every
     clock_period (10) ticks and on the ticks where the plant pauses, never for a tick twice."""
-    from irb1200_control.cdr import leading_stamp_ns
+    from irb1200_plumbing.cdr import leading_stamp_ns
 
     records = lockstep_records(missions[name])
     for topic, messages in records.items():
@@ -373,9 +373,9 @@ def test_the_controllers_gains_are_its_parameters_and_a_segment_names_its_own_fo
     for that segment alone, and a set of a named gain while it runs is refused with the
     reason; a bad `segment_gains` is refused and changes nothing."""
     import pinocchio as pin
-    from irb1200_control.cdr import joint_state_head, read_joint_state, write_joint_state, write_joint_trajectory
     from irb1200_control.laws import SEGMENT_GAINS
     from irb1200_control.nodes.joint_controller import JointControllerNode
+    from irb1200_plumbing.cdr import joint_state_head, read_joint_state, write_joint_state, write_joint_trajectory
     from rclpy.parameter import Parameter
 
     node = JointControllerNode(context=ros_context,
@@ -429,9 +429,9 @@ def test_plant_integrates_only_the_command_for_its_tick(ros_context):
     import time
 
     import rclpy
-    from irb1200_control.nodes.common import JOINT_COMMANDS, JOINT_STATES, STATE_QOS, stamp_tick, tick_stamp
     from irb1200_control.nodes.plant_simulator import PlantSimulator
-    from irb1200_control.nodes.rclpy_internals import events_executor
+    from irb1200_plumbing.common import JOINT_COMMANDS, JOINT_STATES, STATE_QOS, stamp_tick, tick_stamp
+    from irb1200_plumbing.rclpy_internals import events_executor
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Header
 

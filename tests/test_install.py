@@ -14,7 +14,7 @@ import pytest
 import rclpy
 from conftest import start_node
 from irb1200_bringup.registry import NODES, RECORDER, SERVER, VIEW, graph, start_gate
-from irb1200_control.nodes.common import CELL_MARKERS, JOINT_STATES
+from irb1200_plumbing.common import CELL_MARKERS, JOINT_STATES
 
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / "ros2_ws" / "src"
@@ -104,7 +104,7 @@ def test_nodes_start_and_stop_cleanly(ros_env, ros_context):
         try:
             out, err = proc.communicate(timeout=20)
         except subprocess.TimeoutExpired:
-            proc.send_signal(signal.SIGUSR1)  # the node prints where every thread is (nodes.common.init_ros)
+            proc.send_signal(signal.SIGUSR1)  # the node prints where every thread is (common.init_ros)
             time.sleep(1.0)
             proc.kill()
             pytest.fail(f"{exe} still running 20 s after SIGINT; its threads:\n{proc.communicate()[1][-6000:]}")
@@ -113,7 +113,7 @@ def test_nodes_start_and_stop_cleanly(ros_env, ros_context):
 
 
 def test_discovery_profile_is_the_projects_unless_the_user_brings_one(monkeypatch):
-    from irb1200_control.nodes.common import use_discovery_profile
+    from irb1200_plumbing.common import use_discovery_profile
 
     for var in ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE", "RMW_IMPLEMENTATION"):
         monkeypatch.delenv(var, raising=False)

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 from irb1200_bringup import interfaces
 from irb1200_bringup.registry import NODES, RECORDER
-from irb1200_control.nodes.common import CLOCK
+from irb1200_plumbing.common import CLOCK
 
 pytestmark = pytest.mark.ros
 DOC = Path(__file__).resolve().parents[1] / "docs" / "interfaces.md"
@@ -71,9 +71,9 @@ def test_every_gain_the_controller_applies_at_once_reaches_the_running_segment(r
     """Each of the joint controller's at-once gains, set while a segment that names none
     runs, is the segment's gain from that tick on."""
     import numpy as np
-    from irb1200_control.cdr import joint_state_head, write_joint_state, write_joint_trajectory
     from irb1200_control.laws import GAIN_NAMES
     from irb1200_control.nodes.joint_controller import JointControllerNode
+    from irb1200_plumbing.cdr import joint_state_head, write_joint_state, write_joint_trajectory
     from rclpy.parameter import Parameter
 
     changed = {"law": "torque", "rate_gain": 61.0, "rate_feedforward": True, "kp": 2401.0, "kd": 98.0,

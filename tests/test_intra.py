@@ -1,4 +1,4 @@
-"""The intra-process bus (irb1200_control/nodes/intra.py): order, DDS for outside readers,
+"""The intra-process bus (irb1200_plumbing/intra.py): order, DDS for outside readers,
 reader counts, and the executor still serving its other work during a long chain."""
 
 from __future__ import annotations
@@ -7,10 +7,10 @@ import time
 
 import pytest
 import rclpy
-from irb1200_control.cdr import joint_state_head, leading_stamp_ns, write_joint_state
-from irb1200_control.nodes.common import JOINT_COMMANDS, JOINT_STATES, STATE_QOS, TASK_STATUS
-from irb1200_control.nodes.intra import DELIVERIES_PER_TURN, IntraProcess
-from irb1200_control.nodes.rclpy_internals import events_executor
+from irb1200_plumbing.cdr import joint_state_head, leading_stamp_ns, write_joint_state
+from irb1200_plumbing.common import JOINT_COMMANDS, JOINT_STATES, STATE_QOS, TASK_STATUS
+from irb1200_plumbing.intra import DELIVERIES_PER_TURN, IntraProcess
+from irb1200_plumbing.rclpy_internals import events_executor
 from rclpy.clock import Clock, ClockType
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -162,7 +162,7 @@ def test_an_inbox_keeps_every_message_in_order_as_cdr_until_taken(graph):
     message (its hidden reader is spun by no executor), and a take hands over everything
     received since the last one, oldest first, as the bytes DDS carried (the stamp readable
     from them without decoding the rest)."""
-    from irb1200_control.nodes.common import Inbox
+    from irb1200_plumbing.common import Inbox
     from rclpy.serialization import deserialize_message
 
     _, node, executor = graph
@@ -194,8 +194,8 @@ def test_the_nodes_clocks_follow_the_bus_clock_without_readers_of_their_own(grap
     """share_clock: every sim-time node's clock reads the time of the last /clock published
     on the bus, none of them takes /clock through DDS, a node on wall time is left alone, and
     use_sim_time still switches a node between the two."""
-    from irb1200_control.cdr import write_clock
-    from irb1200_control.nodes.common import CLOCK, CLOCK_QOS
+    from irb1200_plumbing.cdr import write_clock
+    from irb1200_plumbing.common import CLOCK, CLOCK_QOS
     from rclpy.parameter import Parameter
     from rosgraph_msgs.msg import Clock as ClockMsg
 

@@ -131,3 +131,22 @@ def test_nothing_in_the_repository_points_outside_it():
         if "../shared" in text or re.search(r"\bDESIGN\b", text):
             offenders.append(rel)
     assert not offenders, f"these point at a design outside the repository (docs/design.md is ours): {offenders}"
+
+
+def package_dependencies(package: str) -> set[str]:
+    """The project's packages a package's manifest depends on."""
+    manifest = parse_package(str(SRC / package / "package.xml"))
+    return {d.name for d in manifest.exec_depends} & set(PACKAGES)
+
+
+def test_the_plumbing_carries_no_model_and_the_recorder_and_the_live_view_no_control():
+    """The ROS plumbing (topics, QoS, CDR, the bus, the node runner) stands below every model:
+    the bag and the live view reach it without the control package and Pinocchio."""
+    assert package_dependencies("irb1200_plumbing") == set()
+    plumbing_imports = {m.split(".")[0] for name, path in modules("irb1200_plumbing").items()
+                        for m in imports(name, path)}
+    assert not plumbing_imports & {"pinocchio", "coal", "irb1200_description", "irb1200_control"}
+    for package in ("irb1200_bag", "irb1200_foxglove"):
+        assert "irb1200_control" not in package_dependencies(package), package
+    for package in set(PACKAGES) - {"irb1200_plumbing", "irb1200_description"}:
+        assert "irb1200_plumbing" in package_dependencies(package), package

@@ -293,8 +293,8 @@ def test_the_estimator_node_estimates_from_a_window_announced_late(ros_context, 
     import json
 
     from diagnostic_msgs.msg import DiagnosticStatus
-    from irb1200_control.cdr import joint_state_head, write_joint_state
     from irb1200_control.nodes.payload_estimator import RECENT_S, PayloadEstimatorNode
+    from irb1200_plumbing.cdr import joint_state_head, write_joint_state
     from std_msgs.msg import String
 
     batch = batches[2.0]

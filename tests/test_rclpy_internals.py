@@ -7,7 +7,7 @@ from __future__ import annotations
 import time
 
 import pytest
-from irb1200_control.nodes import rclpy_internals as internals
+from irb1200_plumbing import rclpy_internals as internals
 
 pytestmark = pytest.mark.ros
 

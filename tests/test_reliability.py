@@ -22,7 +22,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from irb1200_bringup.mission import executable
 from irb1200_bringup.registry import CLIENT, GraphNode, graph, start_gate
-from irb1200_control.nodes.common import JOINT_STATES, PLANT_STATUS, TASK_GOAL, TASK_STATUS, TRAJECTORY
+from irb1200_plumbing.common import JOINT_STATES, PLANT_STATUS, TASK_GOAL, TASK_STATUS, TRAJECTORY
 from irb1200_tasks.tasks import COMMANDS, TASKS, goal_label
 
 pytestmark = pytest.mark.ros
@@ -86,7 +86,7 @@ class Probe(Spinning):
     def __init__(self, context):
         import rclpy
         from diagnostic_msgs.msg import DiagnosticStatus
-        from irb1200_control.nodes.common import (
+        from irb1200_plumbing.common import (
             ENCODER_STATES,
             EVENT_QOS,
             JOINT_COMMANDS,
@@ -99,7 +99,7 @@ class Probe(Spinning):
             TRAJECTORY,
             stamp_tick,
         )
-        from irb1200_control.nodes.rclpy_internals import events_executor
+        from irb1200_plumbing.rclpy_internals import events_executor
         from rclpy.qos import HistoryPolicy, QoSProfile
         from sensor_msgs.msg import JointState
         from std_msgs.msg import String

@@ -330,7 +330,7 @@ def test_batch_kinematics_matches_fkine():
 @pytest.mark.mission
 def test_the_recorded_streams_read_in_bulk_are_read_as_each_message_is(mission_bag):
     from irb1200_bag.bag import Bag
-    from irb1200_control import cdr
+    from irb1200_plumbing import cdr
 
     messages = Bag(mission_bag).topic_messages(["/joint_states", "/ft_sensor/wrench"])
     states, wrenches = messages["/joint_states"].data, messages["/ft_sensor/wrench"].data

@@ -7,6 +7,7 @@
   <maintainer email="maintainers@irb1200-cell.org">IRB 1200 cell maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>irb1200_plumbing</exec_depend>
   <exec_depend>irb1200_description</exec_depend>
   <exec_depend>irb1200_control</exec_depend>
   <exec_depend>irb1200_tasks</exec_depend>

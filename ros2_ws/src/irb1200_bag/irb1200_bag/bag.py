@@ -37,7 +37,7 @@ from pathlib import Path
 
 import yaml
 import zstandard
-from irb1200_control.cdr import leading_stamp_ns
+from irb1200_plumbing.cdr import leading_stamp_ns
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.opcode import Opcode

@@ -200,7 +200,7 @@ def markdown(context) -> str:
 
 def run(args) -> int:
     import rclpy
-    from irb1200_control.nodes.common import use_discovery_profile
+    from irb1200_plumbing.common import use_discovery_profile
 
     use_discovery_profile()
     context = rclpy.Context()

@@ -26,9 +26,9 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from irb1200_control.nodes.common import TASK_GOAL
 from irb1200_description import params as params_mod
 from irb1200_description.load import Load, LoadError
+from irb1200_plumbing.common import TASK_GOAL
 
 from . import overrides
 from .registry import BY_NAME, CHAIN, MISSION_CLIENT, RECORDER, SERVER, TASKS, VIEW, GraphNode, graph, start_gate
@@ -206,7 +206,7 @@ class Progress:
 def make_client_node(progress: Progress, goal: str | None, goal_readers: int, **node_options):
     """A node that sends the goal (if any) once its `goal_readers` listen (the sequencer, the
     recorder), and follows /task_status."""
-    from irb1200_control.nodes.common import EVENT_QOS, TASK_GOAL, TASK_STATUS
+    from irb1200_plumbing.common import EVENT_QOS, TASK_GOAL, TASK_STATUS
     from rclpy.node import Node
     from std_msgs.msg import String
 
@@ -264,7 +264,7 @@ def stop_processes(procs: dict[str, subprocess.Popen]) -> None:
 
 def run_separate(args, bag: Path | None, progress: Progress, stop: threading.Event, goal: str | None) -> int:
     import rclpy
-    from irb1200_control.nodes.common import spin_nodes, use_discovery_profile
+    from irb1200_plumbing.common import spin_nodes, use_discovery_profile
 
     use_discovery_profile()  # for this process and the node processes it starts
     params = node_parameters(args, bag)
@@ -292,8 +292,8 @@ def run_separate(args, bag: Path | None, progress: Progress, stop: threading.Eve
 
 def run_inprocess(args, bag: Path | None, progress: Progress, stop: threading.Event, goal: str | None) -> int:
     import rclpy
-    from irb1200_control.nodes.common import spin_nodes, use_discovery_profile
-    from irb1200_control.nodes.intra import IntraProcess
+    from irb1200_plumbing.common import spin_nodes, use_discovery_profile
+    from irb1200_plumbing.intra import IntraProcess
     from rclpy.parameter import Parameter
 
     use_discovery_profile()

@@ -34,7 +34,7 @@ def parse(text: str) -> tuple[str, str, object]:
 def declared(nodes) -> dict[str, dict[str, int]]:
     """{node: {parameter: rclpy Parameter.Type value}} for the registry's nodes named."""
     import rclpy
-    from irb1200_control.nodes.common import use_discovery_profile
+    from irb1200_plumbing.common import use_discovery_profile
 
     from .interfaces import standalone
 
@@ -55,7 +55,7 @@ def declared(nodes) -> dict[str, dict[str, int]]:
 def check(texts, nodes, reserved: dict[tuple[str, str], str]) -> dict[str, dict[str, object]]:
     """{node: {parameter: value}} from NODE.PARAM=VALUE texts, for the `nodes` (names) a run
     starts; `reserved` maps (node, parameter) to the option that sets it instead."""
-    from irb1200_control.nodes.common import typed_parameter_value
+    from irb1200_plumbing.common import typed_parameter_value
 
     parsed = [parse(text) for text in texts]
     for node, name, _ in parsed:

@@ -10,8 +10,9 @@ from pathlib import Path
 
 import numpy as np
 from irb1200_bag import bag as bag_mod
-from irb1200_control import cdr
-from irb1200_control.nodes.common import (
+from irb1200_description import params as params_mod
+from irb1200_plumbing import cdr
+from irb1200_plumbing.common import (
     CELL_MARKERS,
     FT_WRENCH,
     JOINT_STATES,
@@ -24,7 +25,6 @@ from irb1200_control.nodes.common import (
     stamp_ns_tick,
     stamp_tick,
 )
-from irb1200_description import params as params_mod
 
 
 @dataclass

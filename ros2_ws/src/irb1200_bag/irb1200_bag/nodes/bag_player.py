@@ -13,7 +13,7 @@ import time
 
 import rclpy
 from builtin_interfaces.msg import Time
-from irb1200_control.nodes.common import init_ros
+from irb1200_plumbing.common import init_ros
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.duration import Duration
 from rclpy.exceptions import NameValidationException, ParameterException

@@ -9,7 +9,7 @@ arrived. SIGINT/SIGTERM finalize the bag; after a SIGKILL, `irb1200 bag recover`
 up to the last closed chunk.
 
 In a graph sharing one process and one executor (`irb1200 mission --inprocess`), the 1 kHz
-streams of the intra-process bus (irb1200_control/nodes/intra.py) come as the CDR bytes their
+streams of the intra-process bus (irb1200_plumbing/intra.py) come as the CDR bytes their
 publishers wrote, the bytes a DDS writer sends, without a DDS delivery per message: those
 that open with their stamp, on sim time, wait in bus inboxes for the batch (their log time
 is that stamp); /clock and the rest come one by one, in the order of arrival, since a
@@ -28,10 +28,10 @@ import time
 from dataclasses import dataclass, field
 
 import rclpy
-from irb1200_control.cdr import leading_stamp_ns
-from irb1200_control.nodes.common import init_ros, wall_timer
-from irb1200_control.nodes.intra import BusInbox, IntraProcess
-from irb1200_control.nodes.rclpy_internals import take_all
+from irb1200_plumbing.cdr import leading_stamp_ns
+from irb1200_plumbing.common import init_ros, wall_timer
+from irb1200_plumbing.intra import BusInbox, IntraProcess
+from irb1200_plumbing.rclpy_internals import take_all
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.exceptions import NameValidationException, ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor

@@ -15,11 +15,10 @@ from geometry_msgs.msg import Point
 from irb1200_description import params as params_mod
 from irb1200_description.frames import quaternion, quaternion_matrix
 from irb1200_description.scene import Scene, cell_objects, workpiece_in_tool
+from irb1200_plumbing.common import CELL_MARKERS, LATCHED_QOS, PLANT_STATUS, declare, run_node
 from rclpy.node import Node
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
-
-from irb1200_control.nodes.common import CELL_MARKERS, LATCHED_QOS, PLANT_STATUS, declare, run_node
 
 ROOT_FRAME = "base_link"  # the URDF's root: the robot base stands at the world origin (docs/design.md §3)
 TOOL_FRAME = "tool0"

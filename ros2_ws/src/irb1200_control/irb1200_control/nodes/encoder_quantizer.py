@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import math
 
+from irb1200_plumbing.cdr import CDRError, read_joint_state, write_joint_state
+from irb1200_plumbing.common import DDS, ENCODER_STATES, JOINT_STATES, STATE_QOS, declare, run_node
+from irb1200_plumbing.intra import IntraProcess
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from irb1200_control.cdr import CDRError, read_joint_state, write_joint_state
 from irb1200_control.encoder import Quantizer
-from irb1200_control.nodes.common import DDS, ENCODER_STATES, JOINT_STATES, STATE_QOS, declare, run_node
-from irb1200_control.nodes.intra import IntraProcess
 
 
 class EncoderQuantizer(Node):

@@ -23,13 +23,7 @@ from geometry_msgs.msg import InertiaStamped, WrenchStamped
 from irb1200_description import params as params_mod
 from irb1200_description.load import Load
 from irb1200_description.model import Robot
-from rcl_interfaces.msg import SetParametersResult
-from rclpy.node import Node
-from rclpy.parameter import Parameter
-from sensor_msgs.msg import JointState
-from trajectory_msgs.msg import JointTrajectory
-
-from irb1200_control.cdr import (
+from irb1200_plumbing.cdr import (
     CDRError,
     head_names,
     joint_state_head,
@@ -38,16 +32,7 @@ from irb1200_control.cdr import (
     wrench_stamped_values,
     write_joint_state,
 )
-from irb1200_control.laws import (
-    GAIN_NAMES,
-    SEGMENT_GAINS,
-    Gains,
-    JointController,
-    Reference,
-    default_gains,
-    named_gains,
-)
-from irb1200_control.nodes.common import (
+from irb1200_plumbing.common import (
     DDS,
     ENCODER_STATES,
     EVENT_QOS,
@@ -68,7 +53,22 @@ from irb1200_control.nodes.common import (
     trajectory_arrays,
     wall_timer,
 )
-from irb1200_control.nodes.intra import IntraProcess
+from irb1200_plumbing.intra import IntraProcess
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
+
+from irb1200_control.laws import (
+    GAIN_NAMES,
+    SEGMENT_GAINS,
+    Gains,
+    JointController,
+    Reference,
+    default_gains,
+    named_gains,
+)
 from irb1200_control.plant import EFFORT, POSITION, VELOCITY
 
 WRENCH_TICKS = 128  # F/T readings kept (the answer waits for its tick's reading: one or two ticks)

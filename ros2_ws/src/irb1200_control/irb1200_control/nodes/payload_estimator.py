@@ -22,13 +22,8 @@ from geometry_msgs.msg import InertiaStamped, WrenchStamped
 from irb1200_description import params as params_mod
 from irb1200_description.load import LOAD_KEYS, Load
 from irb1200_description.model import Robot
-from rclpy.node import Node
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64, String
-from trajectory_msgs.msg import JointTrajectory
-
-from irb1200_control.cdr import CDRError, read_joint_state
-from irb1200_control.nodes.common import (
+from irb1200_plumbing.cdr import CDRError, read_joint_state
+from irb1200_plumbing.common import (
     ENCODER_STATES,
     EVENT_QOS,
     JOINT_COMMANDS,
@@ -47,7 +42,12 @@ from irb1200_control.nodes.common import (
     tick_stamp,
     trajectory_arrays,
 )
-from irb1200_control.nodes.intra import IntraProcess
+from irb1200_plumbing.intra import IntraProcess
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, String
+from trajectory_msgs.msg import JointTrajectory
+
 from irb1200_control.payload import EstimationError, LoadIdentifier, PayloadEstimator
 
 RECENT_S = 5.0  # s of samples kept before a window's announcement comes

@@ -25,12 +25,7 @@ from irb1200_description.frames import quaternion
 from irb1200_description.load import Load
 from irb1200_description.model import Robot
 from irb1200_description.scene import Guard, Scene, pair_name, workpiece_in_tool
-from rclpy.node import Node
-from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Bool
-
-from irb1200_control.cdr import (
+from irb1200_plumbing.cdr import (
     CDRError,
     joint_state_head,
     other_names,
@@ -40,7 +35,7 @@ from irb1200_control.cdr import (
     write_joint_state,
     write_wrench_stamped,
 )
-from irb1200_control.nodes.common import (
+from irb1200_plumbing.common import (
     CLOCK,
     CLOCK_QOS,
     DDS,
@@ -56,9 +51,14 @@ from irb1200_control.nodes.common import (
     run_node,
     stamp_ns_tick,
 )
-from irb1200_control.nodes.intra import IntraProcess
+from irb1200_plumbing.intra import IntraProcess
+from irb1200_plumbing.watchdog import Watchdog
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool
+
 from irb1200_control.plant import Command, CommandError, Gripper, Plant, PulleyContact
-from irb1200_control.watchdog import Watchdog
 
 STARTING, RUNNING, PAUSED, BRAKING = "starting", "running", "paused", "braking"
 
@@ -75,7 +75,7 @@ def parse_gate(entries: list[str]) -> list[tuple[str, int]]:
 
 class PlantSimulator(Node):
     def __init__(self, intra_process: IntraProcess | None = None, **node_options):
-        """intra_process: the bus of a graph sharing this process (see nodes/intra.py)."""
+        """intra_process: the bus of a graph sharing this process (see irb1200_plumbing/intra.py)."""
         super().__init__("plant_simulator", **node_options)
         self.bus = intra_process or DDS
         p = params_mod.load()
@@ -131,7 +131,7 @@ class PlantSimulator(Node):
         self.clock_pub = self.bus.create_publisher(self, Clock, CLOCK, CLOCK_QOS)
         self.status_pub = self.create_publisher(DiagnosticStatus, PLANT_STATUS, LATCHED_QOS)
         self.wrench_pub = self.bus.create_publisher(self, WrenchStamped, FT_WRENCH, STATE_QOS)
-        # the streams go out as CDR bytes (irb1200_control/cdr.py), their heads written once
+        # the streams go out as CDR bytes (irb1200_plumbing/cdr.py), their heads written once
         self.state_head = joint_state_head(self.joint_names)
         self.wrench_head = wrench_stamped_head("tool0")
         self.bus.create_subscription(self, JointState, JOINT_COMMANDS, self.on_command, STATE_QOS)

@@ -19,13 +19,8 @@ from geometry_msgs.msg import TransformStamped
 from irb1200_description import params as params_mod
 from irb1200_description.frames import FrameTree
 from irb1200_description.urdf import urdf_path
-from rclpy.node import Node
-from sensor_msgs.msg import JointState
-from std_msgs.msg import String
-from tf2_msgs.msg import TFMessage
-
-from irb1200_control.cdr import head_names, read_joint_state, write_tf_message
-from irb1200_control.nodes.common import (
+from irb1200_plumbing.cdr import head_names, read_joint_state, write_tf_message
+from irb1200_plumbing.common import (
     JOINT_STATES,
     LATCHED_QOS,
     PLANT_STATUS,
@@ -39,7 +34,11 @@ from irb1200_control.nodes.common import (
     run_node,
     stream_inputs,
 )
-from irb1200_control.nodes.intra import IntraProcess
+from irb1200_plumbing.intra import IntraProcess
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+from tf2_msgs.msg import TFMessage
 
 UNSENT_TF = 50  # /tf messages kept while no reader is matched (1 s of the 50 Hz grid)
 

@@ -28,8 +28,8 @@ from dataclasses import dataclass
 import foxglove
 from foxglove.websocket import Capability, ServerListener
 from irb1200_bag.bag import LogClock, message_class, message_definition, opens_with_stamp, qos_profile, request_qos
-from irb1200_control.cdr import leading_stamp_ns
-from irb1200_control.nodes.common import (
+from irb1200_plumbing.cdr import leading_stamp_ns
+from irb1200_plumbing.common import (
     CLOCK,
     EVENT_QOS,
     STREAMS,
@@ -40,7 +40,7 @@ from irb1200_control.nodes.common import (
     typed_parameter_value,
     wall_timer,
 )
-from irb1200_control.nodes.intra import IntraProcess
+from irb1200_plumbing.intra import IntraProcess
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python

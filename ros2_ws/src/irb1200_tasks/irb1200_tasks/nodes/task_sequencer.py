@@ -25,9 +25,13 @@ import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
-from irb1200_control.cdr import joint_state_head, read_joint_state, write_joint_trajectory
 from irb1200_control.laws import SEGMENT_GAINS
-from irb1200_control.nodes.common import (
+from irb1200_description import params as params_mod
+from irb1200_description.load import LOAD_KEYS, Load
+from irb1200_description.model import Robot
+from irb1200_description.scene import pair_name
+from irb1200_plumbing.cdr import joint_state_head, read_joint_state, write_joint_trajectory
+from irb1200_plumbing.common import (
     EVENT_QOS,
     GRIPPER_COMMAND,
     JOINT_STATES,
@@ -45,12 +49,8 @@ from irb1200_control.nodes.common import (
     tick_stamp,
     wall_timer,
 )
-from irb1200_control.nodes.intra import IntraProcess
-from irb1200_control.watchdog import Watchdog
-from irb1200_description import params as params_mod
-from irb1200_description.load import LOAD_KEYS, Load
-from irb1200_description.model import Robot
-from irb1200_description.scene import pair_name
+from irb1200_plumbing.intra import IntraProcess
+from irb1200_plumbing.watchdog import Watchdog
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient

@@ -9,6 +9,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import rclpy
 from builtin_interfaces.msg import Time
@@ -19,8 +20,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
-from irb1200_control.cdr import leading_stamp_ns
-from irb1200_control.nodes.rclpy_internals import events_executor, parameter_overridden, take_all
+from irb1200_plumbing.cdr import leading_stamp_ns
+from irb1200_plumbing.rclpy_internals import events_executor, parameter_overridden, take_all
 
 # Topics (docs/design.md §5)
 CLOCK = "/clock"
@@ -44,8 +45,8 @@ TF = "/tf"
 TF_STATIC = "/tf_static"
 CELL_MARKERS = "/cell/markers"
 
-# The 1 kHz streams, written and read as CDR bytes (irb1200_control/cdr.py); in one process
-# they travel on the intra-process bus (nodes/intra.py)
+# The 1 kHz streams, written and read as CDR bytes (irb1200_plumbing/cdr.py); in one process
+# they travel on the intra-process bus (irb1200_plumbing/intra.py)
 STREAMS = frozenset({CLOCK, JOINT_STATES, ENCODER_STATES, JOINT_COMMANDS, FT_WRENCH})
 
 # Lockstep state/command topics: reliable, and deep enough that a slow reader (a bag
@@ -197,16 +198,14 @@ def run_queued(executor) -> None:
 
 
 def use_discovery_profile() -> None:
-    """Fast DDS with the project's participant profile (config/fastdds.xml: announce for 3 s,
+    """Fast DDS with the project's participant profile (fastdds.xml beside this module: announce for 3 s,
     so that nodes started together find each other at once), unless the user has a profile
     of their own or another RMW. Call before rclpy.init; child processes inherit it."""
     if os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") != "rmw_fastrtps_cpp":
         return
     if "FASTRTPS_DEFAULT_PROFILES_FILE" in os.environ or "FASTDDS_DEFAULT_PROFILES_FILE" in os.environ:
         return
-    from irb1200_description.params import share_dir
-
-    profile = share_dir() / "config" / "fastdds.xml"
+    profile = Path(__file__).with_name("fastdds.xml")
     if profile.is_file():
         os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(profile)
 
@@ -305,7 +304,7 @@ def trajectory_arrays(data: bytes, joint_names: list[str], dt: float):
     writer may give (efforts, rmw's padding, big-endian) through rclpy's deserializer."""
     import numpy as np
 
-    from irb1200_control.cdr import CDRError, read_joint_trajectory
+    from irb1200_plumbing.cdr import CDRError, read_joint_trajectory
 
     try:
         stamp_ns, names, times, q, qd, qdd = read_joint_trajectory(data)

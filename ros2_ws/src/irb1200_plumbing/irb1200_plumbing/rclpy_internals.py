@@ -15,7 +15,7 @@ from rclpy.time_source import CLOCK_TOPIC, TimeSource
 def events_executor(context=None):
     """rclpy.experimental.EventsExecutor: it dispatches several times faster than the
     SingleThreadedExecutor; its spin() busy-loops and ignores SIGINT, so callers spin_once
-    with a timeout in a loop of their own (nodes.common.spin_nodes)."""
+    with a timeout in a loop of their own (common.spin_nodes)."""
     return _EventsExecutor(context=context)
 
 

@@ -2,7 +2,7 @@
 and one executor (`irb1200 mission --inprocess`), in the spirit of rclcpp's intra-process
 communication, which rclpy lacks.
 
-The streams (STREAMS) travel as CDR bytes (irb1200_control/cdr.py) on both paths: through DDS
+The streams (STREAMS) travel as CDR bytes (irb1200_plumbing/cdr.py) on both paths: through DDS
 their readers take them raw, and on this bus a publisher's bytes go to the in-process readers
 as they are, in publication order, dispatched from one timer on the shared executor. They are
 also published through DDS whenever a reader outside the bus is matched (`ros2 topic echo`,
@@ -10,7 +10,7 @@ another process's recorder), so the topics look the same from outside. Only topi
 publisher is in the process belong here: an external publisher on them would not be heard by
 the bus readers. Bytes are immutable, so a reader may keep what it was handed. A node off
 the lockstep chain reads a stream from a BusInbox instead (`create_inbox`): the publisher
-appends each message to it and nothing is dispatched, as its DDS inbox (nodes/common.py Inbox)
+appends each message to it and nothing is dispatched, as its DDS inbox (irb1200_plumbing/common.py Inbox)
 does for it in a process of its own.
 
 The nodes' sim-time clocks follow the bus's /clock too (`share_clock`): every rclpy node on
@@ -27,9 +27,9 @@ from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.time_source import TimeSource  # the type share_clock returns
 from rosgraph_msgs.msg import Clock
 
-from irb1200_control.cdr import leading_stamp_ns
-from irb1200_control.nodes.common import CLOCK, STREAMS, wall_timer
-from irb1200_control.nodes.rclpy_internals import attach_clock, drop_time_source_reader, feed_clock, shared_time_source
+from irb1200_plumbing.cdr import leading_stamp_ns
+from irb1200_plumbing.common import CLOCK, STREAMS, wall_timer
+from irb1200_plumbing.rclpy_internals import attach_clock, drop_time_source_reader, feed_clock, shared_time_source
 
 # deliveries per executor turn: the executor serves goals, services and timers between
 DELIVERIES_PER_TURN = 200
