@@ -17,7 +17,7 @@ all: setup
 
 setup: $(VENV)/.msgs $(VENV)/.pkgs ros2_ws/install/.built
 
-$(VENV)/.deps: requirements.txt
+$(VENV)/.deps: requirements.txt requirements-pip.txt
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -r requirements.txt
@@ -43,7 +43,7 @@ ros2_ws/install/.built: $(VENV)/.deps $(SRC)
 	touch $@
 
 lint: $(VENV)/.deps
-	$(VENV)/bin/ruff check ros2_ws/src tests bench
+	$(VENV)/bin/ruff check ros2_ws/src tests bench tools
 
 test: setup lint
 	$(PY) -m pytest tests $(PYTEST_ARGS)

@@ -1,6 +1,6 @@
 """Bag recorder benchmark: lossless JointState throughput, and CPU share at a 1 kHz mission.
 
-Runs the installed `bag_recorder` and the test publisher (tests/bag_publisher.py) as separate
+Runs the installed `bag_recorder` and the test publisher (tools/bag_publisher.py) as separate
 processes on a ROS_DOMAIN_ID of their own:
 
 1. Throughput: JointState (6 joints) alone at rising rates; a rate counts as sustained when
@@ -30,7 +30,7 @@ from irb1200_bag.bag import Bag
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN = ROOT / ".venv" / "bin"
-PUBLISHER = ROOT / "tests" / "bag_publisher.py"
+PUBLISHER = ROOT / "tools" / "bag_publisher.py"
 ENV = {**os.environ, "ROS_DOMAIN_ID": str(150 + os.getpid() % 50), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
 TICK_S = 1 / os.sysconf("SC_CLK_TCK")
 RATES = (2_000, 5_000, 10_000, 15_000, 20_000, 30_000)

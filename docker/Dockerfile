@@ -5,21 +5,25 @@
 #       --set foxglove_server.address=0.0.0.0                       # live in Foxglove: ws://localhost:8765
 FROM ros:jazzy
 
-# The same pinned Python dependencies as `make`, beside the image's ROS (Pinocchio from pip).
 WORKDIR /ws
-COPY requirements.txt /ws/requirements.txt
-RUN apt-get update && apt-get install -y --no-install-recommends python3-pip python3-venv \
-    && rm -rf /var/lib/apt/lists/* \
-    && python3 -m venv --system-site-packages /ws/.venv \
-    && /ws/.venv/bin/pip install --no-cache-dir -r requirements.txt
+COPY ros2_ws/src /ws/ros2_ws/src
+# ROS comes from the image, and every dependency the packages declare from rosdep (Pinocchio,
+# numpy, PyYAML, matplotlib, the message packages): one ROS in the image, the apt one.
+RUN apt-get update && rosdep update --rosdistro jazzy \
+    && rosdep install --from-paths ros2_ws/src --ignore-src --skip-keys tf2_msgs -y \
+    && apt-get install -y --no-install-recommends python3-venv \
+    && rm -rf /var/lib/apt/lists/*
 
-# The same colcon build as `make`, with the venv's Python.
-COPY ros2_ws /ws/ros2_ws
+# pip brings only what has no rosdep key, in a venv that sees the system's (ROS's) packages.
+COPY requirements-pip.txt /ws/requirements-pip.txt
+RUN python3 -m venv --system-site-packages /ws/.venv \
+    && /ws/.venv/bin/pip install --no-cache-dir -r requirements-pip.txt
+
+# The same colcon build as `make`, with the venv's Python; the image has tf2_msgs.
 RUN . /opt/ros/jazzy/setup.sh && cd /ws/ros2_ws \
-    && PATH=/ws/.venv/bin:$PATH colcon build --base-paths src --packages-ignore tf2_msgs  # the image has tf2_msgs
+    && PATH=/ws/.venv/bin:$PATH colcon build --base-paths src --packages-ignore tf2_msgs
 
-# ros2 run / the irb1200 CLI from the workspace; the venv's prefix stays on AMENT_PREFIX_PATH.
 RUN printf '%s\n' '. /opt/ros/jazzy/setup.sh' '. /ws/ros2_ws/install/setup.sh' \
-    'export AMENT_PREFIX_PATH=$AMENT_PREFIX_PATH:/ws/.venv' 'export PATH=/ws/.venv/bin:$PATH' > /ws/env.sh
+    'export PATH=/ws/.venv/bin:$PATH' > /ws/env.sh
 ENTRYPOINT ["/bin/bash", "-c", ". /ws/env.sh && exec \"$@\"", "--"]
 CMD ["ros2", "run", "irb1200_bringup", "irb1200", "mission"]

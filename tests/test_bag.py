@@ -1,7 +1,7 @@
 """Bag recorder and player (docs/design.md §7): rosbag2-compatible MCAP bags, crash safety, replay.
 
 The core (irb1200_bag.bag) is tested on its own; the nodes run as separate processes (their
-console scripts) next to a separate publisher process (tests/bag_publisher.py, every message
+console scripts) next to a separate publisher process (tools/bag_publisher.py, every message
 numbered per topic), all on this test process's own ROS_DOMAIN_ID (100-149). The bags are
 read back with three independent readers: rosbags (Jazzy typestore), mcap (CRCs validated)
 and mcap_ros2's decoder.
@@ -43,7 +43,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Header, String
 
 BIN = Path(sys.executable).parent
-PUBLISHER = Path(__file__).with_name("bag_publisher.py")
+PUBLISHER = Path(__file__).resolve().parents[1] / "tools" / "bag_publisher.py"
 DOMAIN = 100 + os.getpid() % 50
 ENV = {**os.environ, "ROS_DOMAIN_ID": str(DOMAIN), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # for the in-process listener
@@ -67,7 +67,7 @@ def index_of(topic: str, msg) -> int:
 
 
 class Publisher:
-    """tests/bag_publisher.py in its own process; knows when it started streaming."""
+    """tools/bag_publisher.py in its own process; knows when it started streaming."""
 
     def __init__(self, *args: str):
         self.proc = subprocess.Popen([sys.executable, str(PUBLISHER), *args], env=ENV, stdout=subprocess.PIPE,

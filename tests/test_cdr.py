@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import TransformStamped, WrenchStamped
+from irb1200_control.plant import Command, CommandError
 from irb1200_plumbing import cdr
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
@@ -400,3 +401,23 @@ def test_tf_messages_are_read_as_rmw_reads_them():
                 assert xyz == (v.x, v.y, v.z) and quat == (r.x, r.y, r.z, r.w)
     with pytest.raises(cdr.CDRError, match="not a serialized tf2_msgs/TFMessage"):
         cdr.read_tf_message(tf_written(tf_message((1, 2), TF_FRAMES))[:-9])
+
+
+def test_a_joint_state_of_a_known_length_whose_arrays_split_otherwise_is_read_as_written():
+    """read_joint_state keeps the layout of the last JointState of each length: another of that
+    length with other array lengths (a bad command: 4 velocities, 2 efforts for 6 joints) is
+    read as it is, so that the plant sees what is wrong with it."""
+    head = cdr.joint_state_head([f"joint_{i}" for i in range(1, 7)])
+
+    def arrays_of(counts):
+        return [[float(10 * k + i) for i in range(n)] for k, n in enumerate(counts)]
+
+    splits = ((6, 3, 3), (6, 4, 2), (6, 2, 4))
+    messages = {counts: cdr.write_joint_state(7, head, *arrays_of(counts)) for counts in splits}
+    assert len({len(data) for data in messages.values()}) == 1
+    for _ in range(2):
+        for counts, data in messages.items():
+            stamp, _, *arrays = cdr.read_joint_state(data, head)
+            assert stamp == 7 and [list(a) for a in arrays] == arrays_of(counts)
+            with pytest.raises(CommandError, match="values for 6 joints"):
+                Command.from_arrays(6, *arrays)

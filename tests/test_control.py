@@ -11,7 +11,7 @@ from irb1200_control.encoder import Quantizer
 from irb1200_control.laws import Gains, JointController, Reference
 from irb1200_control.loop import run_closed_loop
 from irb1200_control.plant import EFFORT, POSITION, VELOCITY, Command, CommandError, Gripper, Plant, PulleyContact
-from irb1200_control.state_estimation import LowPassDifferentiator, VelocityObserver
+from irb1200_control.state_estimation import LowPassDifferentiator, VelocityObserver, make_estimator
 from irb1200_description import trajectory as tr
 from irb1200_description.model import Robot
 from irb1200_plumbing.watchdog import Watchdog
@@ -540,3 +540,57 @@ def test_the_heaviest_load_polishes_within_the_band_from_the_missions_own_approa
     print(f"\n5 kg: first-contact peak {max(forces['polish/sweep']):.3f} N")
     assert max(forces["polish/sweep"]) <= target + 0.5
     assert not any(forces["polish/approach"]) and not any(forces["polish/retract"])
+
+
+def test_the_lowpass_estimator_is_eq_27_then_a_backward_difference_on_numbers():
+    """x_f,n = tau/(tau+ts) x_f,n-1 + ts/(tau+ts) x_n on a unit step with tau = 10 ts: the
+    filtered angle is 1 - (10/11)^n, its speed the backward difference of that over ts."""
+    ts, tau = 1e-3, 1e-2
+    est = LowPassDifferentiator(1, ts, tau)
+    q, v = est.update(np.zeros(1))
+    assert q[0] == 0.0 and v[0] == 0.0  # the first sample starts it, at rest
+    q, v = est.update(np.ones(1))
+    assert q[0] == pytest.approx(1 / 11, rel=1e-12)  # ts/(tau+ts) of the step
+    assert v[0] == pytest.approx(1000 / 11, rel=1e-9)
+    previous = q[0]
+    for n in range(2, 60):
+        q, v = est.update(np.ones(1))
+        assert q[0] == pytest.approx(1 - (10 / 11) ** n, rel=1e-12)
+        assert v[0] == pytest.approx((q[0] - previous) / ts, rel=1e-9)
+        previous = q[0]
+
+
+def test_the_lowpass_time_constant_is_one_over_the_bandwidth():
+    est = make_estimator("lowpass", 2, DT, 100.0)  # tau = 10 ms = 10 ticks
+    est.update(np.zeros(2))
+    q, _ = est.update(np.array([1.0, -2.0]))
+    np.testing.assert_allclose(q, np.array([1.0, -2.0]) / 11, rtol=1e-12)
+
+
+@pytest.mark.parametrize("kind", ["lowpass", "observer"])
+def test_an_estimator_started_again_starts_at_rest_on_the_angle(kind):
+    """After a gap in the ticks (JointController.observe) the next sample starts the estimate
+    anew, at rest, whatever speed it had."""
+    est = make_estimator(kind, 1, DT, 150.0)
+    est.update(np.zeros(1), np.zeros(1), np.zeros(1))
+    for k in range(1, 20):  # a ramp at 1 rad/s, the prediction told
+        q, v = est.update(np.array([k * DT]), est.q + est.v * DT, est.v.copy())
+    assert v[0] > 0.5
+    est.started = False
+    q, v = est.update(np.array([0.3]), np.array([9.0]), np.array([9.0]))
+    assert q[0] == 0.3 and v[0] == 0.0
+
+
+def test_the_closed_loop_runs_each_tick_of_the_reference_on_the_encoders_angles(robot):
+    q0 = np.array([0.12341, -0.32172, 0.27713, 0.05131, 0.44417, -0.20293])  # between encoder steps
+    plant = Plant(robot, DT)
+    plant.reset(q0)
+    controller = JointController(robot, DT)
+    q = np.tile(q0, (25, 1))
+    controller.set_reference(Reference(0, q, np.zeros_like(q), np.zeros_like(q), Gains(law="torque")))
+    seen = []
+    ticks = run_closed_loop(plant, Quantizer(STEP), controller, lambda p, y, cmd: seen.append((p.q.copy(), y.copy())))
+    assert ticks == 25 == len(seen) == plant.tick  # the reference's first tick to its last, both run
+    for q, y in seen:
+        np.testing.assert_allclose(y, np.round(q / STEP) * STEP, rtol=0, atol=1e-15)  # what the encoders read
+        assert np.abs(y - q).max() > 1e-6

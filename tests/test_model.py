@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import math
 
 import numpy as np
 import pinocchio as pin
@@ -11,7 +12,8 @@ from irb1200_description import kinematics
 from irb1200_description import params as params_mod
 from irb1200_description import trajectory as tr
 from irb1200_description.kinematics import IKError, rotation_error, wrap
-from irb1200_description.model import solve_spd
+from irb1200_description.model import PAYLOAD_JOINT, solve_spd
+from irb1200_description.params import Primitive
 from irb1200_description.urdf import generate, urdf_path
 
 REPORT_PICK_Q = np.array([0.0, -0.2191, -0.5523, 0.0, -0.7994, 0.0])
@@ -421,3 +423,68 @@ def test_within_limits_checks_both_ends(robot):
         above[j] += 1e-6
         below[j] -= 1e-6
         assert not robot.kin.within_limits(above) and not robot.kin.within_limits(below)
+
+
+def _cylinder_rims(prim: Primitive, count: int = 64) -> np.ndarray:
+    """Points on both rims of a cylinder primitive, in its body's frame."""
+    radius, length = prim.size
+    angles = np.linspace(0.0, 2 * np.pi, count, endpoint=False)
+    local = [[radius * math.cos(a), radius * math.sin(a), z, 1.0] for a in angles for z in (-length / 2, length / 2)]
+    return (prim.pose @ np.array(local).T).T[:, :3]
+
+
+@pytest.mark.parametrize("radius, start, end", [
+    (0.1, (0.0, 0.0, 0.0), (0.0, 0.0, 1.0)),  # a long rod from the origin: its far rim is the farthest
+    (0.3, (0.2, -0.1, 0.05), (0.2, 0.1, 0.05)),  # a short wide disc off the origin
+])
+def test_a_cylinders_bounding_radius_bounds_every_point_of_it(radius, start, end):
+    """The collision levers rest on it: no point of the body may lie farther out."""
+    prim = Primitive.cylinder("c", radius, start, end)
+    assert np.linalg.norm(_cylinder_rims(prim), axis=1).max() <= prim.bounding_radius() + 1e-12
+
+
+@pytest.mark.parametrize("radius, end", [(0.0, (0.0, 0.0, 1.0)), (0.1, (0.1, 0.2, 0.3))])
+def test_a_cylinder_without_radius_or_length_is_refused(radius, end):
+    with pytest.raises(ValueError, match="positive radius and length"):
+        Primitive.cylinder("c", radius, (0.1, 0.2, 0.3), end)
+
+
+# -- irb1200_description: model.py ---------------------------------------------------------
+
+
+@pytest.mark.parametrize("mass", [-1e-3, -0.5])
+def test_a_negative_payload_mass_is_refused(robot, mass):
+    with pytest.raises(ValueError, match="payload mass"):
+        robot.attach_payload(mass)
+    assert robot.payload_mass == 0.0
+    robot.attach_payload(0.0)  # no payload at all is a payload of 0 kg
+    robot.detach_payload()
+
+
+def test_a_point_of_a_body_moves_no_farther_per_radian_of_its_own_joint_than_its_lever(robot):
+    """levers(body, reach): the body's own joint moves a point within `reach` of its origin by up
+    to `reach` per radian (no chain lies between them); a point of link 6 `reach` off joint 6's
+    axis moves exactly that much."""
+    reach = 0.25
+    lever = robot.levers(PAYLOAD_JOINT, reach)[PAYLOAD_JOINT - 1]
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        pin.forwardKinematics(robot.model, robot.data, rng.uniform(robot.params.robot.q_min, robot.params.robot.q_max))
+        joint = robot.data.oMi[PAYLOAD_JOINT]
+        point = joint.act(np.array([reach, 0.0, 0.0]))  # in link 6, off the joint's z axis
+        speed = np.linalg.norm(np.cross(joint.rotation[:, 2], point - joint.translation))  # m per rad of joint 6
+        assert speed == pytest.approx(reach)
+        assert speed <= lever + 1e-12
+
+
+def test_the_energy_changes_at_the_power_the_joint_torques_put_in(robot):
+    """dE/dt = qd . tau along the dynamics, with gravity (kinetic and potential energy trade)."""
+    rng = np.random.default_rng(8)
+    q, qd, tau = rng.uniform(-1.0, 1.0, 6), rng.uniform(-2.0, 2.0, 6), rng.uniform(-30.0, 30.0, 6)
+    qdd = robot.accel(q, qd, tau)
+    h = 1e-6  # s: the truncation error goes as h^2, the rounding as 1/h
+
+    def energy(s: float) -> float:  # at time s h along the motion (to second order)
+        return robot.energy(q + s * h * qd + 0.5 * (s * h) ** 2 * qdd, qd + s * h * qdd)
+
+    assert (energy(1.0) - energy(-1.0)) / (2 * h) == pytest.approx(qd @ tau, rel=1e-6, abs=1e-6)

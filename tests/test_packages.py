@@ -29,7 +29,7 @@ ROSDEP_KEYS = {
 ROS_PACKAGES = {"rclpy", "rcl_interfaces", "builtin_interfaces", "ament_index_python", "std_msgs", "sensor_msgs",
                 "geometry_msgs", "trajectory_msgs", "rosgraph_msgs", "diagnostic_msgs", "tf2_msgs",
                 "visualization_msgs", *PACKAGES}
-# no rosdep key: requirements.txt and the README name them
+# no rosdep key: requirements-pip.txt (what pip adds to a ROS 2 install) and the README name them
 PIP_ONLY = {"mcap": "mcap", "zstandard": "zstandard", "dask": "dask", "distributed": "distributed",
             "foxglove": "foxglove-sdk"}
 
@@ -85,13 +85,13 @@ def test_every_import_is_a_declared_dependency(package):
 
 
 def test_what_has_no_rosdep_key_is_a_pip_requirement_the_readme_names():
-    requirements = (ROOT / "requirements.txt").read_text()
+    requirements = (ROOT / "requirements-pip.txt").read_text()
     readme = (ROOT / "README.md").read_text()
     for module, dist in PIP_ONLY.items():
         used = [name for name, path in ALL_MODULES.items() if any(m.split(".")[0] == module
                                                                    for m in imports(name, path))]
         assert used, f"{module} is listed as a pip requirement but nothing imports it"
-        assert f"\n{dist}==" in requirements, f"{dist} is not pinned in requirements.txt"
+        assert f"\n{dist}==" in requirements, f"{dist} is not pinned in requirements-pip.txt"
         assert f"`{dist}`" in readme, f"the README does not name {dist} as a pip requirement"
 
 
@@ -150,3 +150,10 @@ def test_the_plumbing_carries_no_model_and_the_recorder_and_the_live_view_no_con
         assert "irb1200_control" not in package_dependencies(package), package
     for package in set(PACKAGES) - {"irb1200_plumbing", "irb1200_description"}:
         assert "irb1200_plumbing" in package_dependencies(package), package
+
+
+def test_the_readme_is_a_two_minute_page():
+    """The README is for users: what it is, how to run it, what they will see; the manuals
+    live in docs/."""
+    lines = (ROOT / "README.md").read_text(encoding="utf-8").splitlines()
+    assert len(lines) <= 200, f"README.md has {len(lines)} lines: move a manual to docs/"

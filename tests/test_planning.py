@@ -4,12 +4,16 @@
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
 from conftest import DT
+from irb1200_description import trajectory as tr
 from irb1200_description.model import Robot
-from irb1200_tasks.planning import Planner
+from irb1200_tasks import tasks
+from irb1200_tasks.planning import PlanError, Planner
+from irb1200_tasks.poses import TASK_POSES, report
 
 
 @pytest.fixture(scope="module")
@@ -104,3 +108,91 @@ def test_a_segment_names_its_law_and_what_its_goal_or_task_names_and_nothing_els
     # a task without a configured rate gain leaves it to the controller
     move = named('{"task": "move", "controller": "rate", "joints": [0.1, 0, 0, 0, 0, 0]}')
     assert move["move"] == {"law": "rate"}
+
+
+def _constant(planner: Planner, q: np.ndarray, qd: np.ndarray) -> tr.JointTrajectory:
+    t = tr.sample_times(0.01, planner.rate)
+    return tr.JointTrajectory(t, np.tile(q, (len(t), 1)), np.tile(qd, (len(t), 1)), np.zeros((len(t), 6)))
+
+
+@pytest.mark.parametrize("joint", [1, 5])
+def test_a_plan_may_reach_a_joint_limit_but_not_pass_it(planner, joint):
+    r = planner.r
+    for bound, beyond in ((r.q_max, 1e-6), (r.q_min, -1e-6)):
+        q = np.zeros(6)
+        q[joint] = bound[joint]
+        planner.check(_constant(planner, q, np.zeros(6)), "at the limit")
+        q[joint] += beyond
+        with pytest.raises(PlanError, match=f"joint {joint + 1} would leave its limits"):
+            planner.check(_constant(planner, q, np.zeros(6)), "beyond")
+
+
+def test_a_plan_keeps_its_speeds_within_the_margin_of_the_limits(planner):
+    r = planner.r
+    assert planner.margin < 1.0
+    qd = np.zeros(6)
+    qd[2] = 0.999 * planner.margin * r.v_max[2]
+    planner.check(_constant(planner, np.zeros(6), qd), "within")
+    qd[2] = 0.5 * (1.0 + planner.margin) * r.v_max[2]  # past the margin, still below the limit
+    with pytest.raises(PlanError, match="joint 3 would need"):
+        planner.check(_constant(planner, np.zeros(6), qd), "past the margin")
+
+
+def test_the_identification_motion_is_the_best_conditioned_of_the_candidates_it_tried(robot):
+    """Planner.identification: of its seeded candidates that stay within the limits, the one
+    whose stacked payload regressor has the smallest condition number (here of 4)."""
+    planner = Planner(robot)
+    planner.identify = {**planner.identify, "candidates": 4}
+    tried, condition = [], planner.regressor_condition
+
+    def recorded(traj) -> float:
+        tried.append(condition(traj))
+        return tried[-1]
+
+    planner.regressor_condition = recorded
+    traj, cond = planner.identification(np.radians(np.asarray(planner.identify["pose_deg"], dtype=float)))
+    assert len(set(tried)) >= 2
+    assert cond == min(tried) == condition(traj)
+
+
+@pytest.mark.parametrize("position_error, angle_error", [(0.0, 2.0), (2.0, 0.0)])
+def test_the_gripper_stays_open_when_either_grip_tolerance_is_broken(planner, position_error, angle_error):
+    """pick: the tool must be within grip_tolerance of g_pick in position and in orientation
+    before the gripper closes; twice either tolerance (the other one met) fails the task."""
+    ctx = tasks.Context(planner, tasks.Goal("pick"), np.zeros(6))
+    ctx.plan = lambda *args: None  # only the decision to close is tested here
+    ctx.move = lambda *args, **kwargs: "move"
+    q_pick = planner.robot.ikine(planner.poses["pick"], np.zeros(6))
+    T = planner.robot.kin.fkine(q_pick)
+    T[:3, 3] += position_error * ctx.grip_position * T[:3, 0]  # along the tool's x axis
+    q = planner.robot.ikine(T, q_pick)
+    q[5] += angle_error * ctx.grip_angle  # joint 6 turns the tool about its own z axis: no shift
+    dp, da = planner.pose_error(q, planner.poses["pick"])
+    assert dp == pytest.approx(position_error * ctx.grip_position, abs=1e-9)
+    assert da == pytest.approx(angle_error * ctx.grip_angle, abs=1e-9)
+    for at, then in ((q, None), (q_pick, tasks.Grip(True))):
+        task = tasks.pick(ctx, tasks.Observation(0, np.zeros(6)))
+        assert next(task) == tasks.Grip(False)
+        assert task.send(tasks.Observation(0, np.zeros(6))) == "move"
+        if then is None:
+            with pytest.raises(tasks.TaskFailed, match="gripper left open"):
+                task.send(tasks.Observation(100, at))
+        else:
+            assert task.send(tasks.Observation(100, at)) == then  # within both: it closes
+
+
+def test_the_poses_report_gives_each_poses_nearest_solution_and_how_many_are_within_the_limits(robot):
+    blocks = report(robot).split("\n\n")[1:]
+    assert len(blocks) == len(TASK_POSES)
+    for name, block in zip(TASK_POSES, blocks, strict=True):
+        T = robot.params.pose(name)
+        assert block.startswith(f"{name}: target")
+        counts = re.search(r"(\d+) closed-form solutions, (\d+) within the joint limits", block)
+        solutions = robot.kin.ikine_all(T)
+        inside = [q for q in solutions if robot.kin.nearest_equivalent(q, np.zeros(6)) is not None]
+        assert (int(counts[1]), int(counts[2])) == (len(solutions), len(inside))
+        q = robot.ikine(T, np.zeros(6))  # the nearest solution within the limits
+        rad = [float(x) for x in re.search(r"\(rad\): \[([^\]]*)\]", block)[1].split(",")]
+        deg = [float(x) for x in re.search(r"\(deg\): \[([^\]]*)\]", block)[1].split(",")]
+        np.testing.assert_allclose(rad, q, atol=5e-5)
+        np.testing.assert_allclose(deg, np.degrees(q), atol=0.05)

@@ -10,8 +10,8 @@ import math
 import numpy as np
 import pinocchio as pin
 import pytest
-from irb1200_description.frames import FrameTree, compose, parse_joints, quaternion, quaternion_matrix
-from irb1200_description.kinematics import rotation_error
+from irb1200_description.frames import FrameTree, compose, parse_joints, quaternion, quaternion_matrix, rpy_matrix
+from irb1200_description.kinematics import rotation_error, rotx, rotz
 from irb1200_description.urdf import generate
 from irb1200_report.run import transforms_of
 
@@ -176,3 +176,34 @@ def test_the_foxglove_layout_shows_what_a_mission_bag_records(missions):
     presets = [v for k, v in panels.items() if k.startswith("Publish!")]
     assert {p["topicName"] for p in presets} == {"/task_goal"} and len(presets) == 2
     assert {parse_goal(json.loads(p["value"])["data"]).task for p in presets} == {"mission", "move"}
+
+
+def _roty(t: float) -> np.ndarray:
+    c, s = math.cos(t), math.sin(t)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def _pose(R: np.ndarray, p) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, p
+    return T
+
+
+@pytest.mark.parametrize("roll, pitch, yaw", [(0.3, -0.7, 1.9), (-2.0, 0.4, -0.6), (0.0, 1.2, 0.0)])
+def test_urdf_rpy_is_yaw_about_z_after_pitch_about_y_after_roll_about_x(roll, pitch, yaw):
+    np.testing.assert_allclose(rpy_matrix(roll, pitch, yaw), rotz(yaw) @ _roty(pitch) @ rotx(roll), atol=1e-15)
+
+
+def test_compose_gives_the_target_frames_pose_in_the_source_frame():
+    """A tree world -> a -> b, world -> c: a point given in b, seen from c, is where the chain of
+    transforms puts it (the pose of b in c maps b's coordinates to c's)."""
+    T_wa = _pose(rotz(0.7) @ rotx(0.3), [0.5, -0.2, 0.1])
+    T_ab = _pose(rotx(-1.1), [0.0, 0.3, 0.4])
+    T_wc = _pose(_roty(0.9), [-0.4, 0.6, 0.2])
+    tf = [(parent, child, tuple(T[:3, 3]), quaternion(T[:3, :3]))
+          for parent, child, T in (("world", "a", T_wa), ("a", "b", T_ab), ("world", "c", T_wc))]
+    point_in_b = np.array([0.1, -0.3, 0.25, 1.0])
+    point_in_c = np.linalg.inv(T_wc) @ T_wa @ T_ab @ point_in_b
+    np.testing.assert_allclose(compose(tf, "c", "b") @ point_in_b, point_in_c, atol=1e-12)
+    np.testing.assert_allclose(compose(tf, "a", "b"), T_ab, atol=1e-12)
+    np.testing.assert_allclose(compose(tf, "b", "world"), np.linalg.inv(T_wa @ T_ab), atol=1e-12)

@@ -1,4 +1,4 @@
-"""Test/bench publisher for the bag recorder: a separate process streaming counted messages.
+"""The bag recorder's test and bench publisher: a separate process streaming counted messages.
 
 Every message carries its index k on its topic (JointState position[0] and header stamp,
 WrenchStamped force.x, Float64 data, String data), so a reader can check for gaps. Waits

@@ -3,7 +3,7 @@ sources (the kind a refactor introduces: a sign, a bound, a branch), run the ROS
 tests (`make test-unit`'s selection) against that copy, and report which faults they miss.
 Prints a table, then one JSON line.
 
-    .venv/bin/python bench/mutation.py [--only plant.py] [--jobs 2]
+    .venv/bin/python tools/mutation.py [--only plant.py] [--jobs 2]
 
 The copy is put first on PYTHONPATH, so the installed packages are never touched.
 """
