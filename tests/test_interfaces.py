@@ -13,11 +13,23 @@ from irb1200_plumbing.common import CLOCK
 
 pytestmark = pytest.mark.ros
 DOC = Path(__file__).resolve().parents[1] / "docs" / "interfaces.md"
+DESIGN = Path(__file__).resolve().parents[1] / "docs" / "design.md"
 
 
 def test_the_interfaces_page_is_what_the_nodes_declare(ros_context):
     assert DOC.read_text(encoding="utf-8") == interfaces.markdown(ros_context), (
         "docs/interfaces.md differs from the nodes: `irb1200 interfaces --out docs/interfaces.md`")
+
+
+def test_the_design_draws_the_registrys_graph():
+    """docs/design.md's node graph is the registry's, every node and every writer-reader link."""
+    graph = interfaces.mermaid()
+    assert f"```mermaid\n{graph}```" in DESIGN.read_text(encoding="utf-8"), (
+        "docs/design.md's graph differs from the registry: paste `irb1200 interfaces --graph`")
+    for node in NODES:
+        assert f'    {node.name}["{node.name}' in graph
+    assert 'plant_simulator -->|"/joint_states"| encoder_quantizer' in graph
+    assert 'joint_controller -->|"/joint_commands"| plant_simulator' in graph
 
 
 @pytest.mark.parametrize("spec", [n for n in NODES if n.role != RECORDER], ids=lambda n: n.name)

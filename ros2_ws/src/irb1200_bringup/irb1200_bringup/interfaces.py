@@ -17,7 +17,7 @@ import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 
-from .registry import NODES, RECORDER, GraphNode
+from .registry import CHAIN, MISSION_CLIENT, NODES, RECORDER, SERVER, TASKS, VIEW, GraphNode
 
 # beside the graph: the player of recorded bags (made here with an empty bag to play)
 PLAYER = GraphNode("bag_player", "irb1200_bag.nodes.bag_player:BagPlayer", "tool")
@@ -198,7 +198,39 @@ def markdown(context) -> str:
     return "\n".join(lines).rstrip() + "\n"
 
 
+ROLE_TITLES = {CHAIN: "lockstep chain, 1 kHz", TASKS: "tasks", VIEW: "3-D view", RECORDER: "bag",
+               SERVER: "live view"}
+
+
+def mermaid() -> str:
+    """The node graph as a mermaid flowchart (docs/design.md), from the registry: a box per node,
+    grouped by its part of the graph, and an arrow per writer and reader of a topic (the
+    recorder and the live view's server read every topic: said, not drawn)."""
+    nodes = [*NODES, MISSION_CLIENT]
+    lines = ["flowchart LR"]
+    for role, title in ROLE_TITLES.items():
+        lines.append(f'  subgraph {role}["{title}"]')
+        for node in nodes:
+            if node.role == role:
+                note = "<br>reads every topic" if role in (RECORDER, SERVER) else ""
+                lines.append(f'    {node.name}["{node.name}{note}"]')
+        lines.append("  end")
+    lines.append(f'  {MISSION_CLIENT.name}(["{MISSION_CLIENT.name} (irb1200 mission)"])')
+    links: dict[tuple[str, str], list[str]] = {}
+    for writer in nodes:
+        for topic in writer.writes:
+            for reader in nodes:
+                if topic in reader.reads and reader is not writer:
+                    links.setdefault((writer.name, reader.name), []).append(topic)
+    for (writer, reader), topics in links.items():
+        lines.append(f'  {writer} -->|"{"<br>".join(topics)}"| {reader}')
+    return "\n".join(lines) + "\n"
+
+
 def run(args) -> int:
+    if args.graph:
+        sys.stdout.write(mermaid())
+        return 0
     import rclpy
     from irb1200_plumbing.common import use_discovery_profile
 
@@ -220,4 +252,6 @@ def add_commands(commands) -> None:
     parser = commands.add_parser("interfaces", help="every node's topics, QoS and parameters, and the goals, "
                                  "as Markdown (docs/interfaces.md)")
     parser.add_argument("--out", help="write to this file instead of standard output")
+    parser.add_argument("--graph", action="store_true",
+                        help="the node graph as a mermaid flowchart instead (docs/design.md)")
     parser.set_defaults(func=run)
