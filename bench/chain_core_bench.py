@@ -74,7 +74,7 @@ def main() -> int:
     args = parser.parse_args()
     robot_plant, robot_ctrl = Robot(), Robot()
     planner = Planner(Robot())
-    force = float(robot_plant.params.tasks["polish"]["force"])
+    force = robot_plant.params.tasks.polish.force
     q0 = np.zeros(6)
     pick = planner.pick(q0.copy(), None)
     results = {"torque_pick": run_segment(robot_plant, robot_ctrl, q0, pick, Gains(law="torque"), False, args.repeat)}

@@ -28,7 +28,7 @@ from irb1200_tasks.planning import Planner
 
 GAINS = Gains(law="torque", torque_joints=6)
 STEP = math.radians(0.1)
-DT = 1.0 / float(params_mod.load().tasks["rate"])
+DT = 1.0 / params_mod.load().tasks.rate
 
 
 def identified(planner: Planner, truth: Load) -> Load:

@@ -55,7 +55,7 @@ QUICK_SAMPLES = (300, 1000)
 def excitation_batch(step_deg: float, mass: float = WORKPIECE_KG):
     """(quantized q, commanded values, torque-driven joints) of the identification motion."""
     robot = Robot()
-    dt = 1.0 / float(robot.params.tasks["rate"])
+    dt = 1.0 / robot.params.tasks.rate
     q0 = robot.ikine(robot.params.pose("pick_pose"))
     plant = Plant(Robot(), dt)
     plant.reset(q0)
@@ -121,7 +121,7 @@ def report_rows(steps_deg, sample_counts) -> list[dict]:
 
 def load_rows(steps_deg, decimations) -> list[dict]:
     robot = Robot()
-    dt = 1.0 / float(robot.params.tasks["rate"])
+    dt = 1.0 / robot.params.tasks.rate
     planner = Planner(robot)
     traj, cond = planner.identification(planner.identification_pose(np.zeros(6)).q[-1])
     truth = robot.params.payload.load()

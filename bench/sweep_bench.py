@@ -43,7 +43,7 @@ def mission_alone(scratch: Path, k: int) -> float:
 
 
 def sweep(scratch: Path, workers: int, runs: int) -> dict:
-    mu = float(params_mod.load().cell["pulley"]["friction"])
+    mu = params_mod.load().cell.pulley.friction
     spec = scratch / f"spec{workers}.yaml"
     spec.write_text(yaml.safe_dump({"base": {"controller": "torque"},
                                     "random": {"runs": runs, "seed": workers,

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 from irb1200_description import params as params_mod
 
-DT = 1.0 / float(params_mod.load().tasks["rate"])  # the lockstep tick, s
+DT = 1.0 / params_mod.load().tasks.rate  # the lockstep tick, s
 STEP = math.radians(0.1)  # encoder_quantizer's default resolution_deg (docs/design.md §5)
 
 # Domains 0-99 are the graph tests'; 100-149 are test_bag.py's; 150-232 for the rest. A session

@@ -89,19 +89,19 @@ def test_every_mission_segment_clears_the_cell(planner):
     # the workpiece leaves the belt and never comes back: its clearance to the pulley stays
     # at least the sweep's exit standoff (3 mm) all the way out
     scene = planner.scene
-    cfg = planner.robot.params.tasks["polish"]
+    cfg = planner.robot.params.tasks.polish
     view = scene.view(True)
     pulley = [scene.pair_index(p) for p in view.pairs if set(scene.names_of(p)) == {"workpiece", "pulley"}]
     for q in retract.traj.q[::10]:
         scene.closest(q, view)
-        assert scene.pair_distance(view, pulley[0]) >= float(cfg["standoff"]) - 1e-6
+        assert scene.pair_distance(view, pulley[0]) >= cfg.standoff - 1e-6
 
 
 def test_the_polish_retract_leaves_along_the_contact_normal(planner):
     moves = {m.label: m for m in mission_moves(planner)}
     _, normal, *_ = planner.polish_geometry()
     path = np.array([planner.robot.kin.fkine(q)[:3, 3] for q in moves["polish/retract"].traj.q])
-    retract = float(planner.robot.params.tasks["polish"]["retract"])
+    retract = planner.robot.params.tasks.polish.retract
     first_leg = path[: int(round(planner.duration * planner.rate)) + 1] - path[0]
     assert np.linalg.norm(first_leg[-1]) == pytest.approx(retract, abs=1e-6)
     # every point of the first leg lies on the line along the normal, moving outwards
@@ -126,7 +126,7 @@ def pose_goal(T: np.ndarray, path: str) -> str:
 def test_colliding_goals_are_rejected_with_the_pair_and_the_time(planner, q_lift):
     """The goals of issue 17: each rejected before anything moves, naming the two bodies and
     the time along the segment."""
-    desk_top = float(planner.robot.params.cell["desk"]["top_z"])
+    desk_top = planner.robot.params.cell.desk.top_z
     below = planner.robot.params.pose("pick_pose")
     below[:3, 3] = (0.45, -0.10, desk_top - 0.02)  # on the desk, clear of the workpiece
     reason = rejection(planner, pose_goal(below, "joint"), np.zeros(6), False)

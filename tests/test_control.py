@@ -217,7 +217,7 @@ def _press(plant_robot: Robot, ctrl_robot: Robot, q0: np.ndarray, normal: np.nda
     plant.reset(q0)
     hold = np.tile(q0, (n_ticks, 1))
     zeros = np.zeros_like(hold)
-    gains = Gains(law="hybrid", force_reference=float(ctrl_robot.params.tasks["polish"]["force"]))
+    gains = Gains(law="hybrid", force_reference=ctrl_robot.params.tasks.polish.force)
     ctrl = JointController(ctrl_robot, DT)
     ctrl.set_reference(Reference(0, hold, zeros, zeros, gains))
     quantize = Quantizer(STEP)
@@ -251,7 +251,7 @@ def test_hybrid_law_presses_with_the_reference_force_under_an_unmodelled_payload
     assert abs(weight_on) > 10.0 and np.sign(weight_on) == -np.sign(angle_deg)
 
     n_ticks = 1500
-    force = float(ctrl_robot.params.tasks["polish"]["force"])
+    force = ctrl_robot.params.tasks.polish.force
     forces, gains = _press(plant_robot, ctrl_robot, q0, normal(theta), n_ticks)
     in_contact = np.flatnonzero(forces > 0.0)
     assert len(in_contact), "never reached the pulley"
@@ -283,8 +283,8 @@ def test_hybrid_first_contact_peak_does_not_depend_on_where_the_encoders_step():
     ctrl_robot.attach_payload(ctrl_robot.params.payload.mass)
     planner = Planner(ctrl_robot)
     pose, normal, *_ = planner.polish_geometry()
-    standoff = float(ctrl_robot.params.tasks["polish"]["standoff"])
-    force = float(ctrl_robot.params.tasks["polish"]["force"])
+    standoff = ctrl_robot.params.tasks.polish.standoff
+    force = ctrl_robot.params.tasks.polish.force
     start = ctrl_robot.ikine(planner.poses["polish"])
     n_ticks = 1600
     peaks = []
@@ -536,7 +536,7 @@ def test_the_heaviest_load_polishes_within_the_band_from_the_missions_own_approa
         forces[move.label] = []
         run_closed_loop(plant, Quantizer(STEP), ctrl, lambda p, y, c, f=forces[move.label]: f.append(
             p.contact.normal_force))
-    target = float(planner.robot.params.tasks["polish"]["force"])
+    target = planner.robot.params.tasks.polish.force
     print(f"\n5 kg: first-contact peak {max(forces['polish/sweep']):.3f} N")
     assert max(forces["polish/sweep"]) <= target + 0.5
     assert not any(forces["polish/approach"]) and not any(forces["polish/retract"])

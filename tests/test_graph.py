@@ -196,7 +196,7 @@ def test_angle_law_tracks_exactly_and_the_rate_law_lags_by_speed_over_gain(missi
     by |qd_d| / k (a first-order lag, no overshoot), and it feeds back the encoder, which may be
     off by half a step (0.05 deg); what the segment before left decays as exp(-k t) (judged
     from 50 ms on)."""
-    rate_gain = params_mod.load().tasks["rate_gain"]
+    rate_gain = params_mod.load().tasks.rate_gain
     angle, rate = load_run(missions["angle"]), load_run(missions["rate"])
     angle_segments = [seg for seg in angle.segments if seg.law == "angle"]
     assert angle_segments
@@ -297,8 +297,8 @@ def test_polishing_force_and_arc(missions, name):
     distance (0.4 mm) at the 0.13 m radius is 0.18 deg; allowed 0.5 deg."""
     polish = metrics(load_run(missions[name]))["polish"]
     print(f"\n{name}: {polish}")
-    k = float(P.cell["pulley"]["contact_stiffness"])
-    target = float(P.tasks["polish"]["force"])
+    k = P.cell.pulley.contact_stiffness
+    target = P.tasks.polish.force
     band = 0.5  # N
     assert polish["contact"]
     assert polish["force_rms_error_n"] <= band / 5
@@ -316,7 +316,7 @@ def test_polishing_first_contact_stays_within_the_force_band(missions, name):
     (test_control's test_hybrid_first_contact_peak_does_not_depend_on_where_the_encoders_step
     holds it within 0.25 N of the target across a step's worth of starts)."""
     polish = metrics(load_run(missions[name]))["polish"]
-    target = float(P.tasks["polish"]["force"])
+    target = P.tasks.polish.force
     print(f"\n{name}: first-contact peak {polish['force_peak_n']} N")
     assert polish["force_peak_n"] <= target + 0.5
 
@@ -329,7 +329,7 @@ def test_every_example_load_polishes_within_the_band_and_leaves_the_belt_for_goo
     nothing)."""
     run = load_run(missions[name])
     polish = metrics(run)["polish"]
-    target, band = float(P.tasks["polish"]["force"]), 0.5
+    target, band = P.tasks.polish.force, 0.5
     print(f"\n{name}: peak {polish['force_peak_n']} N, RMS error {polish['force_rms_error_n']} N")
     assert polish["force_rms_error_n"] <= band / 5
     retract = next(seg for seg in run.segments if seg.label == "polish/retract")

@@ -13,7 +13,7 @@ from irb1200_plumbing.common import CLOCK
 
 pytestmark = pytest.mark.ros
 DOC = Path(__file__).resolve().parents[1] / "docs" / "interfaces.md"
-DESIGN = Path(__file__).resolve().parents[1] / "docs" / "design.md"
+DESIGN_PAGE = Path(__file__).resolve().parents[1] / "docs" / "design.md"
 
 
 def test_the_interfaces_page_is_what_the_nodes_declare(ros_context):
@@ -24,7 +24,7 @@ def test_the_interfaces_page_is_what_the_nodes_declare(ros_context):
 def test_the_design_draws_the_registrys_graph():
     """docs/design.md's node graph is the registry's, every node and every writer-reader link."""
     graph = interfaces.mermaid()
-    assert f"```mermaid\n{graph}```" in DESIGN.read_text(encoding="utf-8"), (
+    assert f"```mermaid\n{graph}```" in DESIGN_PAGE.read_text(encoding="utf-8"), (
         "docs/design.md's graph differs from the registry: paste `irb1200 interfaces --graph`")
     for node in NODES:
         assert f'    {node.name}["{node.name}' in graph

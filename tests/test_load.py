@@ -102,7 +102,7 @@ def identification(robot):
 def test_identification_starts_and_ends_at_rest_in_two_joint_6_turns(identification):
     planner, q0, traj, cond = identification
     cfg = planner.identify
-    T, turn = float(cfg["duration"]), math.radians(float(cfg["turn"]["angle_deg"]))
+    T, turn = cfg.duration, math.radians(cfg.turn.angle_deg)
     n = round(T * planner.rate)
     assert np.array_equal(traj.q[0], q0)
     turned = q0 + np.eye(6)[5] * turn

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 import math
+import re
 
 import numpy as np
 import pinocchio as pin
@@ -488,3 +489,28 @@ def test_the_energy_changes_at_the_power_the_joint_torques_put_in(robot):
         return robot.energy(q + s * h * qd + 0.5 * (s * h) ** 2 * qdd, qd + s * h * qdd)
 
     assert (energy(1.0) - energy(-1.0)) / (2 * h) == pytest.approx(qd @ tau, rel=1e-6, abs=1e-6)
+
+
+@pytest.mark.parametrize("old, new, named", [
+    ("    force: 5.0 ", "    forc: 5.0 ", "tasks.polish: unknown forc; missing force"),
+    ("    contact_stiffness: 5000.0", "    contact_stifness: 5000.0", "cell.pulley: unknown contact_stifness"),
+    ("  rate: 1000.0", "  rate: fast", "tasks.rate: 'fast' is not a float"),
+    ("    seed: 0", "    seed: 0.5", "tasks.identification.seed"),
+    ("joints: [[2, 0.25, 1],", "joints: [[2, 0.25],", "tasks.excitation.joints[0] must list joint, amplitude"),
+])
+def test_a_misspelt_or_mistyped_key_of_the_tasks_or_the_cell_fails_when_the_file_loads(tmp_path, old, new, named):
+    text = params_mod.default_config_path().read_text(encoding="utf-8")
+    assert old in text
+    path = tmp_path / "irb1200.yaml"
+    path.write_text(text.replace(old, new, 1), encoding="utf-8")
+    with pytest.raises(ValueError, match=re.escape(named)):
+        params_mod.load(path)
+
+
+def test_the_files_tasks_and_cell_are_typed_and_read_only():
+    p = params_mod.load()
+    assert p.tasks.polish.force == 5.0 and p.tasks.rate == 1000.0
+    assert p.tasks.excitation.joints[0].joint == 2 and isinstance(p.tasks.identification.seed, int)
+    assert p.cell.pulley.axis.tolist() == [1.0, 0.0, 0.0]
+    with pytest.raises(ValueError, match="read-only"):
+        p.cell.pulley.centre[0] = 0.0  # shared by every reader of the file

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 
@@ -99,7 +100,7 @@ def test_a_segment_names_its_law_and_what_its_goal_or_task_names_and_nothing_els
     assert torque["laser/stroke"] == torque["home"] == {"law": "torque"}
     stiff = named('{"task": "mission", "kp": 900, "kd": 60}')
     assert all(gains == {**torque[label], "kp": 900.0, "kd": 60.0} for label, gains in stiff.items())
-    rate_gains = planner.robot.params.tasks["rate_gain"]
+    rate_gains = planner.robot.params.tasks.rate_gain
     rate = named('{"task": "mission", "controller": "rate"}')
     assert rate["laser/stroke"] == {"law": "rate", "rate_gain": float(rate_gains["laser"])}
     assert rate["pick"] == {"law": "rate", "rate_gain": float(rate_gains["pick"])}
@@ -142,7 +143,7 @@ def test_the_identification_motion_is_the_best_conditioned_of_the_candidates_it_
     """Planner.identification: of its seeded candidates that stay within the limits, the one
     whose stacked payload regressor has the smallest condition number (here of 4)."""
     planner = Planner(robot)
-    planner.identify = {**planner.identify, "candidates": 4}
+    planner.identify = dataclasses.replace(planner.identify, candidates=4)
     tried, condition = [], planner.regressor_condition
 
     def recorded(traj) -> float:
@@ -150,7 +151,7 @@ def test_the_identification_motion_is_the_best_conditioned_of_the_candidates_it_
         return tried[-1]
 
     planner.regressor_condition = recorded
-    traj, cond = planner.identification(np.radians(np.asarray(planner.identify["pose_deg"], dtype=float)))
+    traj, cond = planner.identification(np.radians(planner.identify.pose_deg))
     assert len(set(tried)) >= 2
     assert cond == min(tried) == condition(traj)
 

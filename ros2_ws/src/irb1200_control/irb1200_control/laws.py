@@ -76,7 +76,7 @@ class Gains:
 def default_gains(params) -> Gains:
     """The joint controller's gains before any is set: the class defaults, pressing with the
     config's polishing force."""
-    return Gains(force_reference=float(params.tasks["polish"]["force"]))
+    return Gains(force_reference=params.tasks.polish.force)
 
 
 GAIN_NAMES = tuple(f.name for f in fields(Gains))  # the controller's parameters
@@ -249,11 +249,11 @@ class HybridForceLaw:
         self.robot = robot
         self.dt = dt
         p = robot.params
-        self.pulley_centre = p.cell_vector("pulley", "centre").tolist()
-        axis = p.cell_vector("pulley", "axis")
+        self.pulley_centre = p.cell.pulley.centre.tolist()
+        axis = p.cell.pulley.axis
         self.pulley_axis = (axis / np.linalg.norm(axis)).tolist()
         # in contact, the normal speed is -dF/dt / contact_stiffness
-        self.contact_stiffness = float(p.cell["pulley"]["contact_stiffness"])
+        self.contact_stiffness = p.cell.pulley.contact_stiffness
         self.model = pin.Model(robot.model)
         tool = self.model.frames[robot.tool_id]
         centre = tool.placement * pin.SE3(np.eye(3), np.asarray(p.payload.com_in_tool, dtype=float))

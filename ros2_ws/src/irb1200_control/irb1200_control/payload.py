@@ -359,7 +359,7 @@ def report_experiment(
     p = params_mod.load()
     arm = dataclasses.replace(p.robot, mass=np.concatenate([p.robot.mass[:3], np.zeros(3)]))
     pa = dataclasses.replace(p, robot=arm)
-    dt = 1.0 / float(p.tasks["rate"])
+    dt = 1.0 / p.tasks.rate
     wrist_in_tool = np.array([0.0, 0.0, -p.robot.d[5]])  # the wrist centre, seen from tool0
     point = np.zeros((3, 3))
     plant_robot = Robot(pa)

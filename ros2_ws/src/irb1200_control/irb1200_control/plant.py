@@ -290,17 +290,16 @@ class PulleyContact:
     def __init__(self, robot: Robot):
         self.robot = robot
         p = robot.params
-        pulley = p.cell["pulley"]
-        self.centre = p.cell_vector("pulley", "centre")
-        axis = p.cell_vector("pulley", "axis")
-        self.axis = axis / np.linalg.norm(axis)
+        pulley = p.cell.pulley
+        self.centre = pulley.centre
+        self.axis = pulley.axis / np.linalg.norm(pulley.axis)
         self._centre, self._axis = self.centre.tolist(), self.axis.tolist()
-        self.half_width = 0.5 * float(pulley["width"])
-        self.reach = float(pulley["radius"]) + 0.5 * p.payload.diameter  # axis-to-axis distance at touch
-        self.radius = float(pulley["radius"])
-        self.k = float(pulley["contact_stiffness"])
-        self.c = float(pulley["contact_damping"])
-        self.mu = float(pulley["friction"])
+        self.half_width = 0.5 * pulley.width
+        self.reach = pulley.radius + 0.5 * p.payload.diameter  # axis-to-axis distance at touch
+        self.radius = pulley.radius
+        self.k = pulley.contact_stiffness
+        self.c = pulley.contact_damping
+        self.mu = pulley.friction
         self.com_in_tool = p.payload.com_in_tool
         self.half_height = 0.5 * p.payload.height
         centre_in_link6 = robot.tool_in_link6.act(np.asarray(self.com_in_tool, dtype=float))

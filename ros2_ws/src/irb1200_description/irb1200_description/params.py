@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import logging
 import math
 import os
 import sys
+import typing
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -159,24 +161,183 @@ class PayloadParams:
 
 
 @dataclass(frozen=True)
+class Desk:
+    top_z: float
+    size: np.ndarray  # x, y extent of the top
+    centre_xy: np.ndarray
+
+
+@dataclass(frozen=True)
+class Laser:
+    position: np.ndarray
+    direction: np.ndarray
+    body_size: np.ndarray  # along, across, across the beam
+
+
+@dataclass(frozen=True)
+class Pulley:
+    centre: np.ndarray
+    axis: np.ndarray
+    radius: float
+    width: float
+    contact_stiffness: float  # N/m
+    contact_damping: float  # N s/m
+    friction: float
+    belt_length: float
+    belt_direction: np.ndarray
+
+
+@dataclass(frozen=True)
+class Collision:
+    rest_tolerance: float
+    path_tolerance: float
+
+
+@dataclass(frozen=True)
+class CellParams:
+    desk: Desk
+    workpiece_base: np.ndarray
+    laser: Laser
+    pulley: Pulley
+    colours: dict[str, tuple[float, ...]]  # object name -> RGBA
+    collision: Collision
+
+
+@dataclass(frozen=True)
+class Polish:
+    force: float
+    arc_deg: float
+    standoff: float
+    side_entry: float
+    approach_time: float
+    sweep_durations: tuple[float, ...]
+    tail_time: float
+    release_time: float
+    retract: float
+    exit_rise: float
+
+
+@dataclass(frozen=True)
+class PickLift:
+    height: float
+    duration: float
+
+
+@dataclass(frozen=True)
+class GripTolerance:
+    position: float
+    angle_deg: float
+
+
+@dataclass(frozen=True)
+class ExcitedJoint:
+    joint: int  # 1-based
+    amplitude: float  # rad
+    half_periods: int
+
+
+@dataclass(frozen=True)
+class Excitation:
+    duration: float
+    joints: tuple[ExcitedJoint, ...]  # each [joint, amplitude, half-periods] in the file
+
+
+@dataclass(frozen=True)
+class Turn:
+    angle_deg: float
+    duration: float
+
+
+@dataclass(frozen=True)
+class Identification:
+    pose_deg: np.ndarray
+    approach_time: float
+    duration: float
+    turn: Turn
+    amplitudes: np.ndarray
+    harmonics: tuple[int, ...]
+    candidates: int
+    seed: int
+
+
+@dataclass(frozen=True)
+class TaskParams:
+    pick_pose: np.ndarray  # 3 x 4 rows of the tool's pose in the world
+    laser_pose: np.ndarray
+    polish_pose: np.ndarray
+    laser_stroke: float
+    laser_standoff: float
+    polish: Polish
+    pick_lift: PickLift
+    segment_duration: float
+    settle_time: float
+    abort_stop_time: float
+    grip_tolerance: GripTolerance
+    rate_gain: dict[str, float]  # task name -> the joint rate law's gain
+    excitation: Excitation
+    identification: Identification
+    speed_margin: float
+    rate: float  # Hz
+
+
+def typed(cls, raw, where: str):
+    """`raw` (a mapping from the YAML file, or a list of the fields in order) as the dataclass
+    `cls`: every field there, nothing else (a misspelt key fails here, naming it), each value
+    of its field's type."""
+    hints = typing.get_type_hints(cls)
+    if isinstance(raw, list | tuple):
+        if len(raw) != len(hints):
+            raise ValueError(f"{where} must list {', '.join(hints)}, got {raw!r}")
+        raw = dict(zip(hints, raw, strict=True))
+    if not isinstance(raw, dict):
+        raise ValueError(f"{where} must be a mapping, got {raw!r}")
+    unknown, missing = set(raw) - set(hints), set(hints) - set(raw)
+    if unknown or missing:
+        raise ValueError(f"{where}: " + "; ".join(
+            part for part in (unknown and f"unknown {', '.join(sorted(unknown))}",
+                              missing and f"missing {', '.join(sorted(missing))}") if part))
+    return cls(**{name: _value(hint, raw[name], f"{where}.{name}") for name, hint in hints.items()})
+
+
+def _value(hint, value, where: str):
+    try:
+        if dataclasses.is_dataclass(hint):
+            return typed(hint, value, where)
+        if hint is np.ndarray:
+            array = np.array(value, dtype=float)
+            array.flags.writeable = False  # shared by every reader of the file
+            return array
+        if hint is float:
+            return float(value)
+        if hint is int:
+            if isinstance(value, bool) or int(value) != value:
+                raise ValueError("not an integer")
+            return int(value)
+        origin, args = typing.get_origin(hint), typing.get_args(hint)
+        if origin is tuple:
+            return tuple(_value(args[0], x, f"{where}[{i}]") for i, x in enumerate(value))
+        if origin is dict:
+            return {str(k): _value(args[1], v, f"{where}.{k}") for k, v in value.items()}
+    except (TypeError, ValueError) as err:
+        if str(err).startswith(where):
+            raise
+        raise ValueError(f"{where}: {value!r} is not a {getattr(hint, '__name__', hint)} ({err})") from None
+    raise TypeError(f"{where}: no reader for {hint}")
+
+
+@dataclass(frozen=True)
 class Params:
     robot: RobotParams
     payload: PayloadParams
-    cell: dict
-    tasks: dict
+    cell: CellParams
+    tasks: TaskParams
     path: Path
 
     def pose(self, name: str) -> np.ndarray:
-        """A task pose from the file as a 4x4 homogeneous matrix."""
+        """A task pose from the file (`pick_pose`, ...) as a 4x4 homogeneous matrix."""
         T = np.eye(4)
-        T[:3, :] = np.asarray(self.tasks[name], dtype=float)
+        T[:3, :] = getattr(self.tasks, name)
         return T
-
-    def cell_vector(self, *keys: str) -> np.ndarray:
-        node = self.cell
-        for key in keys:
-            node = node[key]
-        return np.asarray(node, dtype=float)
 
 
 def check_inertia(I: np.ndarray, body: int) -> None:
@@ -236,7 +397,8 @@ def _load_cached(path: str) -> Params:
         com_in_tool=np.asarray(pl["com_in_tool"], dtype=float),
         example_loads=dict(pl.get("example_loads", {})),
     )
-    return Params(_robot(raw["robot"]), payload, raw["cell"], raw["tasks"], Path(path))
+    cell, tasks = typed(CellParams, raw["cell"], "cell"), typed(TaskParams, raw["tasks"], "tasks")
+    return Params(_robot(raw["robot"]), payload, cell, tasks, Path(path))
 
 
 def load(path: str | os.PathLike | None = None) -> Params:

@@ -110,9 +110,8 @@ class Scene:
         self.pairs = {False: self._pairs(held=False), True: self._pairs(held=True)}
         self._views: dict = {}
         self.levers = {held: self._levers(pairs) for held, pairs in self.pairs.items()}
-        coll = p.cell["collision"]
-        self.rest_tolerance = float(coll["rest_tolerance"])
-        self.path_tolerance = float(coll["path_tolerance"])
+        self.rest_tolerance = p.cell.collision.rest_tolerance
+        self.path_tolerance = p.cell.collision.path_tolerance
 
     def _add(self, name, joint, T, kind, size, reach, link=None) -> int:
         obj = pin.GeometryObject(f"{name}#{len(self.names)}", joint, _se3(T), _shape(kind, size))
@@ -127,7 +126,7 @@ class Scene:
     def desk_grip_pose(p) -> np.ndarray:
         """Where tool0 meets the upright workpiece on the desk (its top face, z down)."""
         T = np.diag([1.0, -1.0, -1.0, 1.0])
-        T[:3, 3] = p.cell_vector("workpiece_base") + np.array([0.0, 0.0, p.payload.height])
+        T[:3, 3] = p.cell.workpiece_base + np.array([0.0, 0.0, p.payload.height])
         return T
 
     def set_workpiece(self, grip_pose: np.ndarray) -> None:
@@ -412,32 +411,26 @@ def workpiece_in_tool(p) -> np.ndarray:
 
 def cell_objects(p) -> list[tuple[str, np.ndarray, str, tuple]]:
     """(name, world pose, kind, size) of the cell's fixed objects, from the parameter file."""
-    cell = p.cell
     out = []
-    desk = cell["desk"]
-    sx, sy = desk["size"]
-    cx, cy = desk["centre_xy"]
-    top = float(desk["top_z"])
+    desk, pulley, laser = p.cell.desk, p.cell.pulley, p.cell.laser
+    sx, sy = (float(x) for x in desk.size)
+    cx, cy = desk.centre_xy
+    top = desk.top_z
     T = np.eye(4)
     T[:3, 3] = (cx, cy, 0.5 * top)
-    out.append(("desk", T, "box", (float(sx), float(sy), top)))
-    pulley = cell["pulley"]
-    centre = p.cell_vector("pulley", "centre")
-    axis = p.cell_vector("pulley", "axis")
-    axis = axis / np.linalg.norm(axis)
-    out.append(("pulley", frame_along(axis, centre), "cylinder", (float(pulley["radius"]), float(pulley["width"]))))
-    belt_dir = p.cell_vector("pulley", "belt_direction")
-    belt_dir = belt_dir / np.linalg.norm(belt_dir)
-    length = float(pulley["belt_length"])
+    out.append(("desk", T, "box", (sx, sy, top)))
+    centre = pulley.centre
+    axis = pulley.axis / np.linalg.norm(pulley.axis)
+    out.append(("pulley", frame_along(axis, centre), "cylinder", (pulley.radius, pulley.width)))
+    belt_dir = pulley.belt_direction / np.linalg.norm(pulley.belt_direction)
+    length = pulley.belt_length
     T = np.eye(4)
     T[:3, 0], T[:3, 1], T[:3, 2] = axis, belt_dir, np.cross(axis, belt_dir)
     T[:3, 3] = centre + 0.5 * length * belt_dir
-    out.append(("belt", T, "box", (float(pulley["width"]), length, 2.0 * float(pulley["radius"]))))
-    laser = cell["laser"]
-    aperture = p.cell_vector("laser", "position")
-    beam = p.cell_vector("laser", "direction")
-    beam = beam / np.linalg.norm(beam)
-    along, w, h = (float(x) for x in laser["body_size"])
+    out.append(("belt", T, "box", (pulley.width, length, 2.0 * pulley.radius)))
+    aperture = laser.position
+    beam = laser.direction / np.linalg.norm(laser.direction)
+    along, w, h = (float(x) for x in laser.body_size)
     T = frame_along(-beam, aperture - 0.5 * along * beam)
     out.append(("laser", T, "box", (w, h, along)))
     return out

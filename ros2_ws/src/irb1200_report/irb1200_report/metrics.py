@@ -43,7 +43,7 @@ def polish_series(run: Run) -> dict | None:
     _, normal, u0, w0, along = planner.polish_geometry()
     p = params_mod.load()
     kin = Kinematics(p.robot)
-    axis = p.cell_vector("pulley", "axis")
+    axis = p.cell.pulley.axis
     axis = axis / np.linalg.norm(axis)
     ticks, q = run.states_between(seg.start, seg.end)
     force, angle, radius = [], [], []
@@ -61,7 +61,7 @@ def polish_series(run: Run) -> dict | None:
         "force": np.array(force),
         "angle_deg": np.array(angle),
         "radius": np.array(radius),
-        "target_force": float(p.tasks["polish"]["force"]),
+        "target_force": p.tasks.polish.force,
         "target_radius": planner.polish_radius(),
         "ramp": Gains().force_ramp,
     }

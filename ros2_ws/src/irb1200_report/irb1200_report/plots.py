@@ -316,12 +316,12 @@ class Cell:
             solids.append(Solid(label, solid_faces(kind, T, size), colour, alpha))
         for prim in p.robot.geometry.get("base_link", ()):
             solids.append(Solid("robot base", solid_faces(prim.kind, prim.pose, prim.size), "0.45", 0.5))
-        laser = p.cell_vector("laser", "position")
-        beam_dir = p.cell_vector("laser", "direction")
+        laser = p.cell.laser.position
+        beam_dir = p.cell.laser.direction
         beam_dir = beam_dir / np.linalg.norm(beam_dir)
         workpiece = Solid(
             "workpiece (on the desk)",
-            cylinder(p.cell_vector("workpiece_base"), [0, 0, 1], 0.5 * p.payload.diameter, p.payload.height),
+            cylinder(p.cell.workpiece_base, [0, 0, 1], 0.5 * p.payload.diameter, p.payload.height),
             "tab:green",
             0.8,
         )
@@ -841,7 +841,7 @@ def fig_polish(ctx: PlotContext) -> list[Plot]:
     """Normal contact force and arc angle along the polishing sweep."""
     if ctx.segment("polish/sweep") is None:  # what polish_series follows
         return []
-    target = float(ctx.params.tasks["polish"]["force"])
+    target = ctx.params.tasks.polish.force
     title = "Polishing: normal force and arc angle"
 
     def draw() -> Figure:

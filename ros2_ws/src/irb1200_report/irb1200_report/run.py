@@ -70,7 +70,7 @@ def load_run(path: str | Path) -> Run:
     from rclpy.serialization import deserialize_message
 
     p = params_mod.load()
-    dt_ns = round(1e9 / float(p.tasks["rate"]))
+    dt_ns = round(1e9 / p.tasks.rate)
     bag = bag_mod.Bag(path)
     types = {t.name: t.type for t in bag.info.topics}
     view = (ROBOT_DESCRIPTION, TF_STATIC, TF, CELL_MARKERS)

@@ -33,15 +33,15 @@ class Planner:
         self.robot = robot
         self.scene = Scene(robot)
         p = robot.params
-        self.rate = float(p.tasks["rate"])
-        self.duration = float(p.tasks["segment_duration"])
-        self.settle = float(p.tasks["settle_time"])
-        self.margin = float(p.tasks["speed_margin"])
+        self.rate = p.tasks.rate
+        self.duration = p.tasks.segment_duration
+        self.settle = p.tasks.settle_time
+        self.margin = p.tasks.speed_margin
         self.r = p.robot
         self.poses = {name: p.pose(name + "_pose") for name in ("pick", "laser", "polish")}
-        self.stroke = float(p.tasks["laser_stroke"])
-        self.excite = p.tasks["excitation"]
-        self.identify = p.tasks["identification"]
+        self.stroke = p.tasks.laser_stroke
+        self.excite = p.tasks.excitation
+        self.identify = p.tasks.identification
 
     # -- checks --------------------------------------------------------------------
     def check(self, traj: tr.JointTrajectory, what: str) -> tr.JointTrajectory:
@@ -92,19 +92,19 @@ class Planner:
 
     def lift(self, q: np.ndarray) -> tr.JointTrajectory:
         """Straight up off the desk after the grip, so that nothing later drags the workpiece."""
-        cfg = self.robot.params.tasks["pick_lift"]
+        cfg = self.robot.params.tasks.pick_lift
         T = self.robot.kin.fkine(q)
-        T[2, 3] += float(cfg["height"])
-        traj = self.cartesian(q, T, float(cfg["duration"]), "pick lift")
+        T[2, 3] += cfg.height
+        traj = self.cartesian(q, T, cfg.duration, "pick lift")
         return traj.then(self.hold(traj.q[-1], self.settle))
 
     def laser_approach(self, q: np.ndarray, duration: float | None = None) -> tr.JointTrajectory:
         """To a pose out along the beam, turned as at the laser, then straight in against the
         beam (turning the workpiece near the laser head would sweep it through the head)."""
         p = self.robot.params
-        beam = p.cell_vector("laser", "direction")
+        beam = p.cell.laser.direction
         out = self.poses["laser"].copy()
-        out[:3, 3] += float(p.tasks["laser_standoff"]) * beam / np.linalg.norm(beam)
+        out[:3, 3] += p.tasks.laser_standoff * beam / np.linalg.norm(beam)
         traj = self.cartesian(q, out, duration or self.duration, "laser approach")
         traj = traj.then(self.cartesian(traj.q[-1], self.poses["laser"], duration or self.duration, "laser approach"))
         return traj.then(self.hold(traj.q[-1], self.settle))
@@ -139,21 +139,21 @@ class Planner:
         """Identification motion: joints 2, 3 and 5 swing A sin^2(pi k t / T) with k = 1, 2, 3
         (rest to rest, distinct frequencies so the samples span the payload's effect); the
         configured signs lift the workpiece off the desk."""
-        T = duration or float(self.excite["duration"])
+        T = duration or self.excite.duration
         t = tr.sample_times(T, self.rate)
         traj = self.hold(q, T)
-        for joint, amplitude, k in self.excite["joints"]:
-            w = np.pi * k / T
-            traj.q[:, joint - 1] += amplitude * np.sin(w * t) ** 2
-            traj.qd[:, joint - 1] = amplitude * w * np.sin(2 * w * t)
-            traj.qdd[:, joint - 1] = 2 * amplitude * w * w * np.cos(2 * w * t)
+        for excited in self.excite.joints:
+            j, amplitude, w = excited.joint - 1, excited.amplitude, np.pi * excited.half_periods / T
+            traj.q[:, j] += amplitude * np.sin(w * t) ** 2
+            traj.qd[:, j] = amplitude * w * np.sin(2 * w * t)
+            traj.qdd[:, j] = 2 * amplitude * w * w * np.cos(2 * w * t)
         return self.check(traj, "payload excitation")
 
     def identification_pose(self, q: np.ndarray) -> tr.JointTrajectory:
         """From q to the load identification's pose (config `identification.pose_deg`)."""
         cfg = self.identify
-        pose = np.radians(np.asarray(cfg["pose_deg"], dtype=float))
-        return self.joint(q, pose, float(cfg["approach_time"]), "identification pose")
+        pose = np.radians(cfg.pose_deg)
+        return self.joint(q, pose, cfg.approach_time, "identification pose")
 
     def identification(self, q: np.ndarray) -> tuple[tr.JointTrajectory, float]:
         """The full load identification's motion from q and its condition number. Every joint
@@ -165,13 +165,13 @@ class Planner:
         has the smallest condition number: the parameters are then identified with the least
         amplification of the noise."""
         cfg = self.identify
-        T = float(cfg["duration"])
-        amplitudes = np.asarray(cfg["amplitudes"], dtype=float)
-        harmonics = [int(k) for k in cfg["harmonics"]]
-        turn = math.radians(float(cfg["turn"]["angle_deg"]))
-        rng = np.random.default_rng(int(cfg["seed"]))
+        T = cfg.duration
+        amplitudes = cfg.amplitudes
+        harmonics = list(cfg.harmonics)
+        turn = math.radians(cfg.turn.angle_deg)
+        rng = np.random.default_rng(cfg.seed)
         best: tuple[float, tr.JointTrajectory] | None = None
-        for _ in range(int(cfg["candidates"])):
+        for _ in range(cfg.candidates):
             counts = [rng.choice(np.arange(1, k + 1), 2, replace=False) for k in harmonics]
             amps = [a * rng.uniform(-1.0, 1.0, 2) for a in amplitudes]
             turned = q.copy()
@@ -179,7 +179,7 @@ class Planner:
             try:
                 traj = self.check(
                     self.excitation_terms(q, T, amps, counts)
-                    .then(tr.jtraj(q, turned, float(cfg["turn"]["duration"]), self.rate))
+                    .then(tr.jtraj(q, turned, cfg.turn.duration, self.rate))
                     .then(self.excitation_terms(turned, T, amps, counts)),
                     "load identification",
                 )
@@ -223,8 +223,8 @@ class Planner:
         T_polish = self.poses["polish"]
         R = T_polish[:3, :3]
         com = p.payload.com_in_tool
-        centre = p.cell_vector("pulley", "centre")
-        axis = p.cell_vector("pulley", "axis")
+        centre = p.cell.pulley.centre
+        axis = p.cell.pulley.axis
         axis = axis / np.linalg.norm(axis)
         rel = T_polish[:3, 3] + R @ com - centre
         u0 = rel - (rel @ axis) * axis
@@ -246,22 +246,22 @@ class Planner:
     def polish_reach(self) -> float:
         """Centre-to-axis distance at which the workpiece touches the pulley."""
         p = self.robot.params
-        return float(p.cell["pulley"]["radius"]) + 0.5 * p.payload.diameter
+        return p.cell.pulley.radius + 0.5 * p.payload.diameter
 
     def polish_radius(self) -> float:
         """Centre-to-axis distance under the polishing force: touching distance minus F / k."""
         p = self.robot.params
-        return self.polish_reach() - float(p.tasks["polish"]["force"]) / float(p.cell["pulley"]["contact_stiffness"])
+        return self.polish_reach() - p.tasks.polish.force / p.cell.pulley.contact_stiffness
 
     def polish_approach(self, q: np.ndarray, duration: float | None = None) -> tr.JointTrajectory:
         pose, *_ = self.polish_geometry()
-        cfg = self.robot.params.tasks["polish"]
-        T = pose(0.0, self.polish_reach() + float(cfg["standoff"]))
+        cfg = self.robot.params.tasks.polish
+        T = pose(0.0, self.polish_reach() + cfg.standoff)
         # a straight line from the laser would cut through the pulley: come in from the side,
         # along the pulley axis, the workpiece clear of the pulley's width until the last leg
-        axis = self.robot.params.cell_vector("pulley", "axis")
+        axis = self.robot.params.cell.pulley.axis
         aside = T.copy()
-        aside[:3, 3] -= float(cfg["side_entry"]) * axis / np.linalg.norm(axis)
+        aside[:3, 3] -= cfg.side_entry * axis / np.linalg.norm(axis)
         # first straight down (or up) to the pulley's height, turning nothing: from the laser,
         # turning the workpiece at the laser's height would swing it through the laser head
         level = self.robot.kin.fkine(q)
@@ -278,15 +278,15 @@ class Planner:
         """Hold (the controller approaches and presses), then the workpiece centre slides on the
         circle 0 -> -arc -> +arc -> 0 (quintic in angle), then hold while the force ramps down."""
         pose, normal, u0, w0, _ = self.polish_geometry()
-        cfg = self.robot.params.tasks["polish"]
+        cfg = self.robot.params.tasks.polish
         r = self.polish_radius()
-        arc = np.radians(float(cfg["arc_deg"]))
+        arc = np.radians(cfg.arc_deg)
         # the reference glides from the standoff onto the circle, where the force control
         # will put the workpiece (the law does not track the normal; the wrist does)
         q_on = self.robot.ikine(pose(0.0, r), q)
-        out = tr.jtraj(q, q_on, float(cfg["approach_time"]), self.rate)
+        out = tr.jtraj(q, q_on, cfg.approach_time, self.rate)
         angles = (0.0, -arc, arc, 0.0)
-        for (a0, a1), T in zip(zip(angles[:-1], angles[1:], strict=True), cfg["sweep_durations"], strict=True):
+        for (a0, a1), T in zip(zip(angles[:-1], angles[1:], strict=True), cfg.sweep_durations, strict=True):
             t = tr.sample_times(float(T), self.rate)
             s, sd, sdd = tr.quintic(float(T), t)
             theta, thd, thdd = a0 + (a1 - a0) * s, (a1 - a0) * sd, (a1 - a0) * sdd
@@ -305,9 +305,9 @@ class Planner:
             q_on = seg.q[-1]
         # the tail: the force ramps down; over its last `release_time` the reference leaves the
         # belt along the normal to the standoff, so the next segment starts clear of it
-        release = float(cfg["release_time"])
-        out = out.then(self.hold(q_on, float(cfg["tail_time"]) - release))
-        T_off = pose(0.0, self.polish_reach() + float(cfg["standoff"]))
+        release = cfg.release_time
+        out = out.then(self.hold(q_on, cfg.tail_time - release))
+        T_off = pose(0.0, self.polish_reach() + cfg.standoff)
         path = tr.ctraj(self.robot.kin.fkine(q_on), T_off, release, self.rate)
         try:
             out = out.then(tr.cartesian_to_joint(self.robot, path, q_on))
@@ -320,13 +320,13 @@ class Planner:
         the approach came in, rising by `exit_rise` (the wrist is wound up here: the way home
         unwinds it, and needs the room)."""
         pose, normal, *_ = self.polish_geometry()
-        cfg = self.robot.params.tasks["polish"]
+        cfg = self.robot.params.tasks.polish
         T = self.robot.kin.fkine(q)
-        T[:3, 3] += float(cfg["retract"]) * normal(0.0)
+        T[:3, 3] += cfg.retract * normal(0.0)
         traj = self.cartesian(q, T, duration or self.duration, "polish retract")
-        axis = self.robot.params.cell_vector("pulley", "axis")
-        T[:3, 3] -= float(cfg["side_entry"]) * axis / np.linalg.norm(axis)
-        T[2, 3] += float(cfg["exit_rise"])
+        axis = self.robot.params.cell.pulley.axis
+        T[:3, 3] -= cfg.side_entry * axis / np.linalg.norm(axis)
+        T[2, 3] += cfg.exit_rise
         return traj.then(self.cartesian(traj.q[-1], T, duration or self.duration, "polish retract"))
 
     def home(self, q: np.ndarray, duration: float | None = None) -> tr.JointTrajectory:

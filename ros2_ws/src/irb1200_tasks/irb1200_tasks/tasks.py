@@ -235,10 +235,10 @@ class Context:
         self.payload = self.payload_params.load(known) if known > 0.0 and goal.task != "mission" else None
         self.identification_condition = math.nan  # of the load identification's motion, once planned
         p = planner.robot.params
-        self.rate_gains = p.tasks["rate_gain"]
-        tol = p.tasks["grip_tolerance"]
-        self.grip_position = float(tol["position"])
-        self.grip_angle = math.radians(float(tol["angle_deg"]))
+        self.rate_gains = p.tasks.rate_gain
+        tol = p.tasks.grip_tolerance
+        self.grip_position = tol.position
+        self.grip_angle = math.radians(tol.angle_deg)
 
     @property
     def duration(self) -> float | None:

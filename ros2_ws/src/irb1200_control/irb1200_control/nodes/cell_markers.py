@@ -51,14 +51,14 @@ class CellMarkers(Node):
         super().__init__("cell_markers", **node_options)
         p = params_mod.load()
         self.beam_length = declare(self, "beam_length", 0.08, "length of the laser beam marker, m")
-        colours = p.cell["colours"]
+        colours = p.cell.colours
         self.markers = []
         for ident, (name, T, kind, size) in enumerate(cell_objects(p)):
             self.markers.append(shape_marker(ident, name, kind, size, T, colours[name]))
         beam = Marker(ns="beam", id=len(self.markers), type=Marker.ARROW, action=Marker.ADD)
         beam.header.frame_id = ROOT_FRAME
-        start = p.cell_vector("laser", "position")
-        direction = p.cell_vector("laser", "direction")
+        start = p.cell.laser.position
+        direction = p.cell.laser.direction
         end = start + self.beam_length * direction / np.linalg.norm(direction)
         beam.points = [Point(x=float(a), y=float(b), z=float(c)) for a, b, c in (start, end)]
         beam.scale.x, beam.scale.y, beam.scale.z = 0.004, 0.008, 0.01  # shaft and head diameters, head length

@@ -97,7 +97,7 @@ class JointControllerNode(Node):
         bus = intra_process or DDS
         default_to_sim_time(self)
         p = params_mod.load()
-        rate = float(p.tasks["rate"])
+        rate = p.tasks.rate
         defaults = default_gains(p)
         for name in GAIN_NAMES:
             declare(self, name, getattr(defaults, name), GAIN_DESCRIPTIONS[name], dynamic=True)
@@ -121,7 +121,7 @@ class JointControllerNode(Node):
         self.core = JointController(self.robot, 1.0 / rate, estimator, bandwidth)
         self.dt_ns = round(1e9 / rate)
         self.joint_names = list(p.robot.joint_names)
-        self.stop_time, self.hold_time = float(p.tasks["abort_stop_time"]), float(p.tasks["settle_time"])
+        self.stop_time, self.hold_time = p.tasks.abort_stop_time, p.tasks.settle_time
 
         self.cmd_pub = bus.create_publisher(self, JointState, JOINT_COMMANDS, STATE_QOS)
         # the reference being tracked, for plots against /joint_states: every Nth tick only

@@ -65,7 +65,7 @@ class PayloadEstimatorNode(Node):
         super().__init__("payload_estimator", **node_options)
         default_to_sim_time(self)
         p = params_mod.load()
-        rate = float(p.tasks["rate"])
+        rate = p.tasks.rate
         model = declare(self, "model", "mass", "mass (grip COM known) | mass_com (COM free)")
         smoother = declare(self, "smoother", "savgol", "savgol (zero-phase fit) | lowpass (report eq. 27)")
         window = declare(self, "window", 201, "Savitzky-Golay window, samples")

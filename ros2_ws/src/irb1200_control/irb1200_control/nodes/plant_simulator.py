@@ -81,7 +81,7 @@ class PlantSimulator(Node):
         p = params_mod.load()
         self.robot = Robot(p)
         n = self.robot.n
-        rate = float(p.tasks["rate"])
+        rate = p.tasks.rate
         substeps = declare(self, "substeps", 1, "integration sub-steps per 1 ms tick")
         self.rtf = declare(self, "real_time_factor", 0.0, "sim seconds per wall second; 0 = as fast as possible")
         self.timeout = declare(self, "command_timeout", 0.5, "wall seconds without a command before braking")

@@ -65,7 +65,7 @@ class StatePublisher(Node):
         super().__init__("state_publisher", **node_options)
         default_to_sim_time(self)
         p = params_mod.load()
-        rate = float(p.tasks["rate"])
+        rate = p.tasks.rate
         description = declare(self, "robot_description", "", "URDF to publish and follow (empty: irb1200.urdf)")
         frequency = declare(self, "publish_frequency", 50.0, "Hz of sim time of the /tf grid")
         self.batch_period = declare(

@@ -117,7 +117,7 @@ class TaskSequencer(Node):
         self.planner = Planner(self.robot)
         self.joint_names = list(p.robot.joint_names)
         self.state_head = joint_state_head(self.joint_names)  # the states' frame_id and names, as the plant writes them
-        self.dt_ns = round(1e9 / float(p.tasks["rate"]))
+        self.dt_ns = round(1e9 / p.tasks.rate)
 
         self.traj_pub = self.create_publisher(JointTrajectory, TRAJECTORY, EVENT_QOS)
         self.grip_pub = self.create_publisher(Bool, GRIPPER_COMMAND, EVENT_QOS)
