@@ -31,7 +31,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from irb1200_bringup.mission import executable, ros_args, stop_processes
+from irb1200_bringup.launcher import executable, ros_args, stop_processes
 from irb1200_bringup.registry import CLIENT, GraphNode, graph, start_gate
 from irb1200_plumbing.common import EVENT_QOS, LATCHED_QOS, PLANT_STATUS, TASK_GOAL, TASK_STATUS
 

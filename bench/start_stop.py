@@ -24,7 +24,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from irb1200_bringup.mission import executable, ros_args
+from irb1200_bringup.launcher import executable, ros_args
 from irb1200_bringup.registry import NODES
 
 

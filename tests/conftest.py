@@ -198,7 +198,7 @@ def driven_plant(ros_context):
 def start_node(path, env: dict, params: dict | None = None, log: Path | None = None) -> subprocess.Popen:
     """A node executable as its own process, its parameters as --ros-args (as `irb1200 mission`
     passes them), its output piped (text) or written to a log file."""
-    from irb1200_bringup.mission import ros_args
+    from irb1200_bringup.launcher import ros_args
 
     args = [str(path), *(ros_args(params) if params else [])]
     if log is None:

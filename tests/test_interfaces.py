@@ -8,7 +8,8 @@ from pathlib import Path
 
 import pytest
 from irb1200_bringup import interfaces
-from irb1200_bringup.registry import NODES, RECORDER
+from irb1200_bringup.registry import NODES, PLAYER, RECORDER
+from irb1200_bringup.standalone import standalone
 from irb1200_plumbing.common import CLOCK
 
 pytestmark = pytest.mark.ros
@@ -29,7 +30,7 @@ def test_the_registry_names_the_topics_each_node_reads_and_writes(ros_context, s
 
 
 def test_every_parameter_has_a_description(ros_context):
-    for spec in (*NODES, interfaces.PLAYER):
+    for spec in (*NODES, PLAYER):
         for name, _, _, _, description in interfaces.describe(spec, ros_context)["params"]:
             assert description.strip(), f"{spec.name}: parameter {name} has no description"
 
@@ -45,13 +46,13 @@ def another_value(value):
     return [*value, value[0] if len(value) else "/x"]
 
 
-@pytest.mark.parametrize("spec", [*NODES, interfaces.PLAYER], ids=lambda n: n.name)
+@pytest.mark.parametrize("spec", [*NODES, PLAYER], ids=lambda n: n.name)
 def test_a_parameter_read_only_at_start_refuses_a_set_at_run_time_and_keeps_its_value(ros_context, spec):
     """No parameter silently does nothing: one the node reads only at start is read-only,
     and a run-time set (ros2 param set, Foxglove, a sweep's client) gets the reason back."""
     from rclpy.parameter import Parameter
 
-    with interfaces.standalone(spec, ros_context) as (node, _):
+    with standalone(spec, ros_context) as (node, _):
         for name, kind, value, when, _ in interfaces.parameters(node):
             if when != "at start":
                 continue

@@ -20,7 +20,7 @@ import pytest
 from conftest import Spinning, start_node
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from irb1200_bringup.mission import executable
+from irb1200_bringup.launcher import executable
 from irb1200_bringup.registry import CLIENT, GraphNode, graph, start_gate
 from irb1200_plumbing.common import JOINT_STATES, PLANT_STATUS, TASK_GOAL, TASK_STATUS, TRAJECTORY
 from irb1200_tasks.tasks import COMMANDS, TASKS, goal_label

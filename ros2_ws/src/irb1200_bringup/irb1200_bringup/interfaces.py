@@ -11,16 +11,11 @@ fails when docs/interfaces.md is not what this writes.
 
 from __future__ import annotations
 
-import os
 import sys
-import tempfile
-from contextlib import contextmanager
 from pathlib import Path
 
-from .registry import NODES, RECORDER, GraphNode
-
-# beside the graph: the player of recorded bags (made here with an empty bag to play)
-PLAYER = GraphNode("bag_player", "irb1200_bag.nodes.bag_player:BagPlayer", "tool")
+from .registry import NODES, PLAYER, RECORDER, GraphNode
+from .standalone import standalone
 
 INFRASTRUCTURE = {"/rosout", "/parameter_events"}  # every rclpy node's
 RCLPY_PARAMETERS = {"start_type_description_service"}  # rclpy's own, on every node
@@ -107,34 +102,6 @@ def parameters(node, required: tuple[str, ...] = ()) -> list[tuple[str, str, str
         kind = Parameter.Type(descriptor.type).name.lower().replace("_array", "[]")
         out.append((name, kind, value, "at start" if descriptor.read_only else "at once", description))
     return out
-
-
-@contextmanager
-def standalone(spec: GraphNode, context):
-    """The node made as `ros2 run` makes it, in a scratch directory (a recorder creates its bag
-    where it starts, a player is given an empty bag there), not spun; destroyed on leaving.
-    Yields the node and the parameters it had to be given to be made at all."""
-    from irb1200_bag.bag import BagWriter
-    from rclpy.parameter import Parameter
-
-    cwd = os.getcwd()
-    with tempfile.TemporaryDirectory() as scratch:
-        os.chdir(scratch)
-        node = None
-        try:
-            given = {}
-            if spec is PLAYER:
-                BagWriter("empty").close()
-                given = {"bag": "empty"}
-            overrides = [Parameter(name, value=value) for name, value in given.items()]
-            node = spec.load()(context=context, parameter_overrides=overrides)
-            yield node, tuple(given)
-        finally:
-            if hasattr(node, "close"):
-                node.close()
-            if node is not None:
-                node.destroy_node()
-            os.chdir(cwd)
 
 
 def describe(spec: GraphNode, context) -> dict:

@@ -4,7 +4,7 @@ anything starts.
 The value is read as YAML, as `ros2 run ... -p PARAM:=VALUE` reads it; it must have the type
 the node declares for the parameter (an integer does for a double), and a number must be
 finite. What a node declares comes from the node itself, made standalone in a private
-context (interfaces.standalone), never from a copy of its parameter list.
+context (standalone.py), never from a copy of its parameter list.
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ def declared(nodes) -> dict[str, dict[str, int]]:
     import rclpy
     from irb1200_plumbing.common import use_discovery_profile
 
-    from .interfaces import standalone
+    from .standalone import standalone
 
     use_discovery_profile()
     context = rclpy.Context()

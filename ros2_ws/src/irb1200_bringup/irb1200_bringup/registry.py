@@ -88,6 +88,8 @@ NODES = (
     GraphNode("foxglove_server", "irb1200_foxglove.nodes.foxglove_server:FoxgloveServer", SERVER),
 )
 BY_NAME = {node.name: node for node in NODES}
+# beside the graph: the player of recorded bags
+PLAYER = GraphNode("bag_player", "irb1200_bag.nodes.bag_player:BagPlayer", "tool")
 # the mission CLI's own node: it sends the goal and follows the statuses
 MISSION_CLIENT = GraphNode("irb1200_mission", "", CLIENT, reads=(TASK_STATUS,), writes=(TASK_GOAL,))
 

@@ -19,7 +19,6 @@ same DIR again runs only the runs without a row.
 from __future__ import annotations
 
 import csv
-import ctypes
 import fcntl
 import io
 import json
@@ -37,13 +36,12 @@ from pathlib import Path
 
 import yaml
 
-from . import overrides, study
+from . import launcher, overrides, study
 from .registry import graph
 
 EVENTS = "irb1200.sweep"  # the Dask event topic the runs report their start on
 DOMAINS = range(100, 233)  # ROS domains a sweep's runs lease (the tests take 0-99)
 LEASE_DIR = Path(tempfile.gettempdir()) / "irb1200-ros-domains"
-PR_SET_PDEATHSIG = 1
 RUN_TIMEOUT = 900.0  # s of wall time a mission may take before it counts as failed
 
 
@@ -68,16 +66,6 @@ class DomainLease:
 
     def __exit__(self, *_) -> None:
         os.close(self.fd)
-
-
-def _child_setup(cpu: int):
-    libc = ctypes.CDLL(None, use_errno=True)
-
-    def setup() -> None:
-        libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL)  # the mission dies with the task's thread
-        os.sched_setaffinity(0, {cpu})
-
-    return setup
 
 
 def _tar(directory: Path) -> bytes:
@@ -106,8 +94,9 @@ def run_mission(run_id: str, argv: list[str], keep_bag: bool, timeout: float = R
         cmd = [sys.executable, "-m", "irb1200_bringup.cli", "mission", "--inprocess", "--no-plots",
                "--bag", str(out / "bag"), "--report", str(out / "report"), *argv]
         env = dict(os.environ, ROS_DOMAIN_ID=str(lease.domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+        setup = launcher.child_setup({lease.cpu}, die_with_parent=True)  # the mission dies with the task's thread
         proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                                pass_fds=(lease.fd,), preexec_fn=_child_setup(lease.cpu))
+                                pass_fds=(lease.fd,), preexec_fn=setup)
         try:
             log, _ = proc.communicate(timeout=timeout)
             reason = _last_words(log) if proc.returncode else ""
@@ -142,7 +131,7 @@ def check_runs(spec: study.Spec, options) -> None:
 
     from irb1200_description.load import LoadError
 
-    from .mission import RESERVED, true_load
+    from .cell import RESERVED, true_load
 
     defaults = {name: None for name in ("load", "payload_mass", "payload_com", "payload_inertia")}
     for run in spec.runs:

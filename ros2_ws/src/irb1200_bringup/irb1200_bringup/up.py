@@ -16,18 +16,19 @@ from pathlib import Path
 
 from irb1200_description.load import LoadError
 
-from . import mission, overrides
+from . import cell, overrides
+from .client import Progress
 
 
 def run(args) -> int:
     try:
-        mission.true_load(args)
-        args.overrides = overrides.check(args.set, [node.name for node in mission.graph_nodes(args)],
-                                         mission.RESERVED)
+        cell.true_load(args)
+        args.overrides = overrides.check(args.set, [node.name for node in cell.graph_nodes(args)],
+                                         cell.RESERVED)
     except (LoadError, overrides.OverrideError) as err:
         print(f"irb1200 up: {err}", file=sys.stderr)
         return 2
-    if not mission.output_directories(args, "irb1200 up"):
+    if not cell.output_directories(args, "irb1200 up"):
         return 2
     bag = Path(args.bag) if args.bag else None
     stop = threading.Event()
@@ -38,10 +39,9 @@ def run(args) -> int:
     print(f"irb1200 up: the cell in {mode}{recording}; goals on /task_goal (irb1200 goal mission), "
           "Ctrl-C stops it", flush=True)
     if args.foxglove is not None:
-        print(mission.foxglove_hint(args.foxglove), flush=True)
-    progress = mission.Progress(stop, task=None)  # statuses printed, none ends it
-    runner = mission.run_inprocess if args.inprocess else mission.run_separate
-    runner(args, bag, progress, stop, None)
+        print(cell.foxglove_hint(args.foxglove), flush=True)
+    progress = Progress(stop, task=None)  # statuses printed, none ends it
+    cell.run(args, bag, progress, stop, None)
     print("irb1200 up: stopped" + (f"; bag: {bag}" if bag else ""), flush=True)
     return 0
 
@@ -49,5 +49,5 @@ def run(args) -> int:
 def add_commands(commands) -> None:
     parser = commands.add_parser("up", help="start the whole graph and keep it running for goals (until Ctrl-C)")
     parser.add_argument("--bag", help="record everything to this bag directory (must not exist)")
-    mission.add_graph_options(parser, real_time_factor=1.0)
+    cell.add_graph_options(parser, real_time_factor=1.0)
     parser.set_defaults(func=run)
