@@ -28,7 +28,9 @@ ROSDEP_KEYS = {
 }
 ROS_PACKAGES = {"rclpy", "rcl_interfaces", "builtin_interfaces", "ament_index_python", "std_msgs", "sensor_msgs",
                 "geometry_msgs", "trajectory_msgs", "rosgraph_msgs", "diagnostic_msgs", "tf2_msgs",
-                "visualization_msgs", *PACKAGES}
+                "visualization_msgs", "launch", "launch_ros", "launch_yaml", *PACKAGES}
+# what `ros2 launch` needs for a YAML launch file's tags (arg, let, node): no import says it
+YAML_LAUNCH = {"launch", "launch_ros", "launch_yaml"}
 # no rosdep key: requirements.txt and the README name them
 PIP_ONLY = {"mcap": "mcap", "zstandard": "zstandard", "dask": "dask", "distributed": "distributed",
             "foxglove": "foxglove-sdk"}
@@ -63,6 +65,11 @@ def imports(name: str, path: Path) -> set[str]:
     return found
 
 
+def launch_files(package: str, kind: str) -> list[Path]:
+    """A package's launch files of one kind (py, yaml), which `ros2 launch` runs from its share."""
+    return sorted((SRC / package / "launch").glob(f"*.launch.{kind}"))
+
+
 ALL_MODULES = {name: path for pkg in PACKAGES for name, path in modules(pkg).items()}
 
 
@@ -70,8 +77,9 @@ ALL_MODULES = {name: path for pkg in PACKAGES for name, path in modules(pkg).ite
 def test_every_import_is_a_declared_dependency(package):
     manifest = parse_package(str(SRC / package / "package.xml"))
     declared = {d.name for d in manifest.exec_depends + manifest.build_export_depends + manifest.build_depends}
-    needed = {}
-    for name, path in modules(package).items():
+    needed = dict.fromkeys(YAML_LAUNCH, "launch/*.launch.yaml") if launch_files(package, "yaml") else {}
+    sources = [*modules(package).items(), *((f"{package}.launch", path) for path in launch_files(package, "py"))]
+    for name, path in sources:
         for module in imports(name, path):
             top = module.split(".")[0]
             if top in sys.stdlib_module_names or top == package or top in PIP_ONLY:

@@ -17,6 +17,10 @@
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <!-- ros2 launch irb1200_bringup cell.launch.yaml | mission.launch.py -->
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+  <exec_depend>launch_yaml</exec_depend>
   <!-- irb1200 sweep also needs dask and distributed (pip: requirements.txt; no rosdep key) -->
 
   <test_depend>python3-pytest</test_depend>

@@ -1,3 +1,5 @@
+from glob import glob
+
 from setuptools import find_packages, setup
 
 package_name = "irb1200_bringup"
@@ -9,6 +11,9 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
+        # ros2 launch irb1200_bringup cell.launch.yaml | mission.launch.py; the nodes' parameter files
+        ("share/" + package_name + "/launch", sorted(glob("launch/*.launch.*"))),
+        ("share/" + package_name + "/config", sorted(glob("config/*.yaml"))),
     ],
     install_requires=["setuptools"],
     zip_safe=True,

@@ -16,9 +16,9 @@ def build_parser() -> argparse.ArgumentParser:
     from irb1200_report import report
     from irb1200_tasks import poses
 
-    from . import goal, interfaces, mission, sweep, up
+    from . import goal, interfaces, launch_files, mission, sweep, up
 
-    for module in (mission, up, sweep, goal, report, bag, poses, interfaces):
+    for module in (mission, up, sweep, goal, report, bag, poses, interfaces, launch_files):
         module.add_commands(commands)
     return parser
 

@@ -1,5 +1,7 @@
 """`irb1200 goal NAME|JSON`: send one goal on /task_goal and follow /task_status to its end.
 
+The goal goes out once the graph's nodes that take goals (the registry's readers of
+/task_goal: the task sequencer) listen, so it may start with the graph (mission.launch.py).
 The exit code is the outcome: 0 succeeded, 1 failed, 2 rejected, 3 no answer in time.
 The same as `ros2 topic pub --once /task_goal std_msgs/msg/String "{data: pick}"` plus
 `ros2 topic echo /task_status`, for machines without the ros2 CLI.
@@ -23,7 +25,10 @@ def run(args) -> int:
     from rclpy.node import Node
     from std_msgs.msg import String
 
+    from .registry import NODES
+
     label = goal_label(args.goal)
+    takers = {node.name for node in NODES if TASK_GOAL in node.reads}
     done = threading.Event()
     outcome = {"code": EXIT_TIMEOUT}
 
@@ -37,7 +42,8 @@ def run(args) -> int:
             self.create_timer(0.05, self.tick)
 
         def tick(self) -> None:
-            if not self.sent and self.pub.get_subscription_count() > 0:
+            listening = {info.node_name for info in self.get_subscriptions_info_by_topic(TASK_GOAL)}
+            if not self.sent and takers <= listening and self.pub.get_subscription_count() >= len(takers):
                 self.pub.publish(String(data=args.goal))
                 self.sent = True
             if time.monotonic() - self.start > args.timeout:
