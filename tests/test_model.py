@@ -13,7 +13,7 @@ from irb1200_description import kinematics
 from irb1200_description import params as params_mod
 from irb1200_description import trajectory as tr
 from irb1200_description.kinematics import IKError, rotation_error, wrap
-from irb1200_description.model import PAYLOAD_JOINT, solve_spd
+from irb1200_description.model import PAYLOAD_JOINT, solve_spd, solve_spd3
 from irb1200_description.params import Primitive
 from irb1200_description.urdf import generate, urdf_path
 
@@ -400,6 +400,21 @@ def test_solve_spd_agrees_with_numpy_from_the_upper_triangle(n):
     b = rng.normal(size=n)
     upper = np.triu(A) + np.tril(np.full((n, n), np.nan), -1)  # what crba fills: the lower part is not read
     np.testing.assert_allclose(solve_spd(upper.tolist(), b.tolist()), np.linalg.solve(A, b), rtol=1e-12, atol=1e-12)
+
+
+def test_the_unrolled_3x3_solve_is_the_general_elimination_to_the_last_bit():
+    """solve_spd3 (the arm's three torque-driven joints, every tick) against the loop it
+    unrolls, bit for bit and sign of zero, zero couplings (whose factor is skipped) among them."""
+    rng = np.random.default_rng(3)
+    for trial in range(200):
+        B = rng.normal(size=(3, 3))
+        A = B @ B.T + 3 * np.eye(3)
+        if trial % 4 == 0:
+            A[0, 1] = A[1, 0] = 0.0
+        b = rng.normal(size=3)
+        b[trial % 3] = -0.0 if trial % 2 else 0.0
+        unrolled = solve_spd3(A[0, 0], A[0, 1], A[0, 2], A[1, 1], A[1, 2], A[2, 2], *b.tolist())
+        assert np.array(unrolled).tobytes() == np.array(solve_spd(np.triu(A).tolist(), b.tolist())).tobytes()
 
 
 def test_payload_regressor_is_linear_in_payload(robot):

@@ -45,6 +45,29 @@ def solve_spd(A: list[list[float]], b: list[float]) -> list[float]:
     return x
 
 
+def solve_spd3(a00: float, a01: float, a02: float, a11: float, a12: float, a22: float,
+               b0: float, b1: float, b2: float) -> list[float]:
+    """solve_spd of a 3x3 given by its upper triangle (the arm's three torque-driven joints,
+    every tick), unrolled: the same operations in the same order, without the loops' cost."""
+    f = a01 / a00
+    if f:  # as solve_spd skips a zero factor (a zero's sign survives)
+        a11 -= f * a01
+        a12 -= f * a02
+        b1 -= f * b0
+    f = a02 / a00
+    if f:
+        a22 -= f * a02
+        b2 -= f * b0
+    f = a12 / a11
+    if f:
+        a22 -= f * a12
+        b2 -= f * b1
+    x2 = b2 / a22
+    x1 = (b1 - a12 * x2) / a11
+    x0 = (b0 - a01 * x1 - a02 * x2) / a00
+    return [x0, x1, x2]
+
+
 class Robot:
     def __init__(self, p: params_mod.Params | None = None):
         self.params = p or params_mod.load()
@@ -176,7 +199,12 @@ class Robot:
                 qdd[j] = 0.0
             h = self._rnea(q, qd, np.array(qdd), fext).tolist()
             M = pin.crba(self.model, self.data, q).tolist()  # crba fills the upper triangle
-            solution = solve_spd([[M[i][j] for j in e] for i in e], [tau[j] - h[j] for j in e])
+            if len(e) == 3:
+                i, j, k = e
+                solution = solve_spd3(M[i][i], M[i][j], M[i][k], M[j][j], M[j][k], M[k][k],
+                                      tau[i] - h[i], tau[j] - h[j], tau[k] - h[k])
+            else:
+                solution = solve_spd([[M[i][j] for j in e] for i in e], [tau[j] - h[j] for j in e])
             for j, x in zip(e, solution, strict=True):
                 qdd[j] = x
         qdd = np.array(qdd)
