@@ -219,12 +219,12 @@ FAULTS = [
     (R + "page.py", '"i": ("g m²", 1000.0)', '"i": ("g m²", 1.0)'),
     (R + "page.py", "row += [_num(rms[i - 1], 4) if rms else", "row += [_num(rms[i], 4) if rms else"),
     (R + "page.py", "f'<td class=\"{a}\">{esc(c)}</td>'", "f'<td class=\"{a}\">{c}</td>'"),
-    # plots.py (the hull of the cell's outlines, a task's stretch of segments)
-    (R + "plots.py", "while len(out) >= 2 and turn(out[-2], out[-1], p) <= 0:",
+    # cell.py, context.py (the hull of the cell's outlines, a task's stretch of segments)
+    (R + "cell.py", "while len(out) >= 2 and turn(out[-2], out[-1], p) <= 0:",
      "while len(out) >= 2 and turn(out[-2], out[-1], p) < 0:"),
-    (R + "plots.py", "        return out[:-1]\n", "        return out\n"),
-    (R + "plots.py", "if out and out[-1].name == name:", "if out and any(r.name == name for r in out):"),
-    (R + "plots.py", "return list(dict.fromkeys(s.law for s in self.segments if s.law))",
+    (R + "cell.py", "        return out[:-1]\n", "        return out\n"),
+    (R + "context.py", "if out and out[-1].name == name:", "if out and any(r.name == name for r in out):"),
+    (R + "context.py", "return list(dict.fromkeys(s.law for s in self.segments if s.law))",
      "return [s.law for s in self.segments if s.law]"),
     # study.py (the sweep's page)
     (R + "study.py", 'if row.get("state") == "succeeded" and x is not None', "if x is not None"),

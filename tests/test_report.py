@@ -179,7 +179,7 @@ def test_report_images(report):
         # a drawing, not a blank: mostly white paper with a fair share of ink
         ink = (pixels < 200).mean()
         assert 0.01 < ink < 0.6, f"{path.name}: {ink:.1%} of the pixels are dark"
-    from irb1200_report.plots import GIF_FRAMES
+    from irb1200_report.animation import GIF_FRAMES
 
     gif_path = out / "14_mission.gif"
     with Image.open(gif_path) as gif:
@@ -192,11 +192,12 @@ def test_report_images(report):
 def test_the_same_bag_gives_the_same_animation(report, mission_bag, tmp_path):
     """No frame depends on how fast the machine renders: the GIF drawn here, in this process,
     is the CLI's to the byte."""
-    from irb1200_report import plots
+    from irb1200_report.animation import write_animation
+    from irb1200_report.context import PlotContext
     from irb1200_report.run import load_run
 
     out, _ = report
-    plots.write_animation(plots.PlotContext(load_run(mission_bag), metrics={}), tmp_path / "again.gif")
+    write_animation(PlotContext(load_run(mission_bag), metrics={}), tmp_path / "again.gif")
     assert (tmp_path / "again.gif").read_bytes() == (out / "14_mission.gif").read_bytes()
 
 
@@ -258,17 +259,17 @@ def synthetic_run(failed_after_pick: bool):
 
 
 def test_figures_of_a_short_run(tmp_path):
-    from irb1200_report import page, plots
+    from irb1200_report import figures, page
     from irb1200_report.metrics import metrics
 
     run = synthetic_run(failed_after_pick=True)
     data = metrics(run)
-    paths = plots.write_plots(run, data, tmp_path, animate=False)
+    paths = figures.write_plots(run, data, tmp_path, animate=False)
     assert [p.name for p in paths] == ["01_tracking_pick.png", "11_tool_path.png", "12_key_poses.png"]
     for path in paths:
         width, height = png_size(path)
         assert width >= 500 and height >= 350
-        title, caption = plots.caption(path)
+        title, caption = figures.caption(path)
         assert title and caption
     pages = page.write_page(run, data, paths, tmp_path)
     md = pages[0].read_text(encoding="utf-8")
@@ -277,30 +278,32 @@ def test_figures_of_a_short_run(tmp_path):
 
 
 def test_payload_figure_with_true_mass(tmp_path):
-    from irb1200_report import plots
+    from irb1200_report import figures
+    from irb1200_report.context import PlotContext
+    from irb1200_report.metrics import payload_estimate
 
     run = synthetic_run(failed_after_pick=False)
     run.statuses.append({"task": "estimate_payload", "state": "succeeded", "stamp": 0.6, "mass": 2.05,
                          "mass_std": 0.01})
-    assert plots.payload_estimate(run.statuses) == (2.05, 0.01)
-    ctx = plots.PlotContext(run, {}, true_mass=2.0)
-    (plot,) = plots.fig_payload(ctx)
-    path = plots.save(plot, tmp_path)
-    assert "True mass (given): 2.0000 kg" in plots.caption(path)[1]
+    assert payload_estimate(run.statuses) == (2.05, 0.01)
+    ctx = PlotContext(run, {}, true_mass=2.0)
+    (plot,) = figures.fig_payload(ctx)
+    path = figures.save(plot, tmp_path)
+    assert "True mass (given): 2.0000 kg" in figures.caption(path)[1]
     # the zoomed axes show the estimate's 2-sigma interval and the true mass
     lo, hi = plot.figure.axes[1].get_ylim()
     assert lo < 2.0 < 2.05 + 0.02 < hi
 
 
 def test_the_convex_hull_is_counter_clockwise_without_inner_or_edge_points():
-    from irb1200_report.plots import hull
+    from irb1200_report.cell import hull
 
     points = np.array([[2.0, 2.0], [0.0, 0.0], [1.0, 1.0], [2.0, 0.0], [1.0, 0.0], [0.0, 2.0], [0.5, 1.5]])
     assert hull(points).tolist() == [[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]]
 
 
 def test_segments_make_a_task_run_per_stretch_of_one_task_in_mission_order():
-    from irb1200_report.plots import group_tasks
+    from irb1200_report.context import group_tasks
     from irb1200_report.run import Segment
 
     q = np.zeros((10, 6))
@@ -316,7 +319,7 @@ def test_segments_make_a_task_run_per_stretch_of_one_task_in_mission_order():
 def test_batch_kinematics_matches_fkine():
     from irb1200_description import params
     from irb1200_description.kinematics import Kinematics
-    from irb1200_report.plots import fkine_all_batch
+    from irb1200_report.context import fkine_all_batch
 
     kin = Kinematics(params.load().robot)
     q = np.random.default_rng(7).uniform(-3.0, 3.0, (20, 6))
@@ -419,7 +422,7 @@ def test_a_decimated_line_draws_the_pixels_the_whole_line_does():
     """40 samples a pixel column, a random walk with spikes: through each half column's first,
     lowest, highest and last sample only, the line inks the same pixels (an antialiased edge
     apart); every tenth sample would lose the spikes."""
-    from irb1200_report.plots import DPI, decimated, pixel_columns
+    from irb1200_report.figures import DPI, decimated, pixel_columns
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from irb1200_description.load import LOAD_KEYS
 
-from . import plots
+from .figures import caption
 from .metrics import payload_estimate
 
 TITLE = "IRB 1200 mission report"
@@ -176,10 +176,10 @@ def markdown(run, metrics: dict, figures: list[Path], source: str | None) -> str
     if figures:
         parts += ["## Figures", ""]
     for number, path in enumerate(figures, start=1):
-        title, caption = plots.caption(path)
+        title, text = caption(path)
         parts += [f"### Figure {number}. {title}", "", f"![{_md_cell(title)}]({path.name})", ""]
-        if caption:
-            parts += [caption, ""]
+        if text:
+            parts += [text, ""]
     parts += ["All numbers are also in [metrics.json](metrics.json).", ""]
     return "\n".join(parts)
 
@@ -230,10 +230,10 @@ def html_page(run, metrics: dict, figures: list[Path], source: str | None) -> st
     if figures:
         out.append("<h2>Figures</h2>")
     for number, path in enumerate(figures, start=1):
-        title, caption = plots.caption(path)
+        title, text = caption(path)
         out.append(
             f'<figure id="fig{number}"><img src="{esc(path.name)}" alt="{esc(title)}">'
-            f"<figcaption><b>Figure {number}. {esc(title)}.</b> {esc(caption)}</figcaption></figure>"
+            f"<figcaption><b>Figure {number}. {esc(title)}.</b> {esc(text)}</figcaption></figure>"
         )
     out += ['<p>All numbers are also in <a href="metrics.json">metrics.json</a>.</p>', "</body></html>", ""]
     return "\n".join(out)

@@ -1,4 +1,4 @@
-"""Mission report from a recorded bag: metrics.json, the figures of `plots` and the page.
+"""Mission report from a recorded bag: metrics.json, the figures of `figures` and the page.
 
 `irb1200 report BAG --out DIR` regenerates it from any mission bag; `irb1200 mission
 --report DIR` calls the same code.
@@ -41,10 +41,10 @@ def write_report(bag: Path, out_dir: Path, result=None, truth: Load | None = Non
         return data
     # matplotlib only when there is something to draw: a mission's start and a study's runs
     # (metrics.json alone) do without its import
-    from . import page, plots
+    from . import figures, page
 
-    figures = plots.write_plots(run_data, data, out_dir, true_mass=None if truth is None else truth.mass)
-    page.write_page(run_data, data, figures, out_dir, source=bag)
+    figure_files = figures.write_plots(run_data, data, out_dir, true_mass=None if truth is None else truth.mass)
+    page.write_page(run_data, data, figure_files, out_dir, source=bag)
     return data
 
 

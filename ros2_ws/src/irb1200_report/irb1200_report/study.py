@@ -2,7 +2,7 @@
 
 For every numeric axis with more than one value, each study figure against it, one line per
 combination of the other axes' values (the runs that failed left out); a table of every row
-below. Matplotlib's object API on the Agg canvas, as plots.py.
+below. Matplotlib's object API on the Agg canvas, as figures.py.
 """
 
 from __future__ import annotations
