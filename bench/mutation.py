@@ -217,8 +217,8 @@ FAULTS = [
     # page.py
     (R + "page.py", 'f"{_num(m - 2 * s, 4)} … {_num(m + 2 * s, 4)} kg"', 'f"{_num(m - s, 4)} … {_num(m + s, 4)} kg"'),
     (R + "page.py", '"i": ("g m²", 1000.0)', '"i": ("g m²", 1.0)'),
-    (R + "page.py", "row += [_num(rms[i - 1], 4) if rms else", "row += [_num(rms[i], 4) if rms else"),
-    (R + "page.py", "f'<td class=\"{a}\">{esc(c)}</td>'", "f'<td class=\"{a}\">{c}</td>'"),
+    (R + "page.py", "[_num(tr[key][i - 1], 4) if key in tr else", "[_num(tr[key][i], 4) if key in tr else"),
+    (R + "page.py", '">{esc(c)}</td>', '">{c}</td>'),
     # cell.py, context.py (the hull of the cell's outlines, a task's stretch of segments)
     (R + "cell.py", "while len(out) >= 2 and turn(out[-2], out[-1], p) <= 0:",
      "while len(out) >= 2 and turn(out[-2], out[-1], p) < 0:"),

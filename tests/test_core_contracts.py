@@ -29,7 +29,7 @@ from irb1200_description.model import PAYLOAD_JOINT, Robot
 from irb1200_description.params import Primitive
 from irb1200_plumbing import cdr
 from irb1200_report import metrics
-from irb1200_report.page import Table, html_table, load_table, payload_table, segment_table
+from irb1200_report.page import Table, estimate_table, html_table, load_table, tracking_table
 from irb1200_tasks import tasks
 from irb1200_tasks.planning import PlanError, Planner
 from irb1200_tasks.poses import TASK_POSES, report
@@ -521,8 +521,8 @@ def test_the_payload_estimate_is_the_last_one_that_succeeded():
 # -- irb1200_report: page.py ---------------------------------------------------------------
 
 
-def test_the_payload_table_gives_the_two_sigma_interval():
-    table = payload_table([{"task": "identify_load", "state": "succeeded", "mass": 2.0, "mass_std": 0.01}])
+def test_the_estimate_table_gives_the_two_sigma_interval():
+    table = estimate_table({}, [{"task": "identify_load", "state": "succeeded", "mass": 2.0, "mass_std": 0.01}])
     assert table.rows == [["estimated mass ± standard error", "2.0000 ± 0.0100 kg"],
                           ["± 2σ interval (≈ 95 %)", "1.9800 … 2.0200 kg"]]
 
@@ -537,14 +537,16 @@ def test_the_load_table_gives_the_mass_in_kg_the_com_in_mm_and_the_inertia_in_g_
     assert rows["izz"] == ["4.0000 ± 2.0000", "not recorded", "g m²"]
 
 
-def test_the_segment_table_lists_joints_1_to_3_each_in_its_own_column():
-    seg = {"label": "pick", "law": "torque", "start_s": 0.0, "duration_s": 2.0,
+def test_the_tracking_table_lists_joints_1_to_3_each_in_its_own_row_and_each_segment_in_its_column():
+    seg = {"label": "pick/lift", "law": "torque", "start_s": 0.0, "duration_s": 2.0,
            "tracking": {"samples": 2001, "rms_deg": [0.1, 0.2, 0.3, 0.4, 0.5, 0.6],
                         "max_deg": [1.1, 1.2, 1.3, 1.4, 1.5, 1.6]}}
-    table = segment_table({"segments": [seg]})
-    row = dict(zip(table.header, table.rows[0], strict=True))
-    assert [row[f"RMS θ{i} (deg)"] for i in (1, 2, 3)] == ["0.1000", "0.2000", "0.3000"]
-    assert [row[f"max θ{i} (deg)"] for i in (1, 2, 3)] == ["1.1000", "1.2000", "1.3000"]
+    table = tracking_table([seg, {"label": "pick/place", "law": "rate", "tracking": {"samples": 0}}])
+    assert table.header == ["segment", "lift", "place"]
+    rows = {row[0]: row[1:] for row in table.rows}
+    assert [rows[f"RMS θ{i} (deg)"] for i in (1, 2, 3)] == [["0.1000", "–"], ["0.2000", "–"], ["0.3000", "–"]]
+    assert [rows[f"max θ{i} (deg)"] for i in (1, 2, 3)] == [["1.1000", "–"], ["1.2000", "–"], ["1.3000", "–"]]
+    assert rows["law"] == ["torque", "rate"] and rows["samples"] == ["2001", "0"]
 
 
 def test_html_tables_escape_what_they_show():

@@ -19,6 +19,7 @@ import subprocess
 import sys
 import time
 import zlib
+from html.parser import HTMLParser
 from pathlib import Path
 
 import numpy as np
@@ -236,10 +237,150 @@ def test_report_metrics_match_bag(report, raw):
     md = (out / "report.md").read_text(encoding="utf-8")
     est = next(s for s in raw["statuses"] if s.get("task") == "identify_load" and "mass" in s)
     assert f"{est['mass']:.4f} ± {est['mass_std']:.4f} kg" in md
-    for seg in data["segments"]:
-        row = next(line for line in md.splitlines() if line.startswith(f"| {seg['label']} |"))
-        assert f"{seg['tracking']['max_deg'][1]:.4f}" in row
+    # each task's tracking table: a column per segment, in mission order
+    shown = [cell.strip() for line in md.splitlines() if line.startswith("| max θ2 (deg) |")
+             for cell in line.strip("|").split("|")[1:]]
+    assert shown == [f"{seg['tracking']['max_deg'][1]:.4f}" for seg in data["segments"]]
     assert f"{final[-1]['stamp']:.3f} s" in md
+
+
+# -- the page's layout --------------------------------------------------------------------------
+class Outline(HTMLParser):
+    """report.html's structure in document order: each heading, image and table with the
+    <section> it is in and, inside a side-by-side <div class="side">, the column (0, 1) it is
+    in; and every link."""
+
+    def __init__(self, page: str):
+        super().__init__()
+        self.items: list[dict] = []  # {"kind": "h2", "text": ...} / "img" (src, alt) / "table" (header, rows)
+        self.links: list[tuple[str, str]] = []  # (href, text)
+        self.section = ""
+        self.divs: list[str] = []  # the open <div>s' classes
+        self.columns: list[int] = []  # children seen of each open <div class="side">
+        self.text: list[str] | None = None  # the text being collected (a heading, a link, a cell)
+        self.href = ""
+        self.table: dict | None = None
+        self.feed(page)
+
+    def where(self) -> dict:
+        in_side = bool(self.divs) and len(self.divs) >= 2 and self.divs[-2] == "side"
+        return {"section": self.section, "column": self.columns[-1] - 1 if in_side else None}
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        if tag == "section":
+            self.section = a.get("id", "")
+        elif tag == "div":
+            if self.divs and self.divs[-1] == "side":
+                self.columns[-1] += 1
+            self.divs.append(a.get("class", ""))
+            if self.divs[-1] == "side":
+                self.columns.append(0)
+        elif tag in ("h1", "h2", "h3", "a", "th", "td"):
+            self.text, self.href = [], a.get("href", "")
+        elif tag == "img":
+            self.items.append({"kind": "img", "src": a.get("src", ""), "alt": a.get("alt", ""), **self.where()})
+        elif tag == "table":
+            self.table = {"kind": "table", "header": [], "rows": [], **self.where()}
+            self.items.append(self.table)
+        elif tag == "tr" and self.table is not None:
+            self.table["rows"].append([])
+
+    def handle_endtag(self, tag):
+        text = "".join(self.text or []).strip()
+        if tag == "section":
+            self.section = ""
+        elif tag == "div":
+            if self.divs.pop() == "side":
+                self.columns.pop()
+        elif tag in ("h1", "h2", "h3"):
+            self.items.append({"kind": tag, "text": text, **self.where()})
+        elif tag == "a":
+            self.links.append((self.href, text))
+        elif tag in ("th", "td") and self.table is not None:
+            (self.table["header"] if tag == "th" else self.table["rows"][-1]).append(text)
+        elif tag == "table":
+            self.table["rows"] = [row for row in self.table["rows"] if row]
+            self.table = None
+        if tag in ("h1", "h2", "h3", "a", "th", "td"):
+            self.text = None
+
+    def handle_data(self, data):
+        if self.text is not None:
+            self.text.append(data)
+
+    def of(self, kind: str, section: str | None = None) -> list[dict]:
+        return [i for i in self.items if i["kind"] == kind and (section is None or i["section"] == section)]
+
+
+TASK_TITLES = {"pick": "Pick", "identify_load": "Load identification", "laser": "Laser rust removal",
+               "polish": "Polishing", "home": "Home"}
+
+
+@pytest.mark.mission
+def test_the_page_reads_outcome_first_then_the_mission_in_3d_then_each_task_beside_its_numbers(report, raw):
+    """report.html as a reader meets it: the outcome against the targets, the GIF, a section per
+    task in mission order with its figures beside its tables, the whole mission's figures last;
+    links and pictures named by what they show; the load in one place."""
+    out, _ = report
+    page = Outline((out / "report.html").read_text(encoding="utf-8"))
+    data = json.loads((out / "metrics.json").read_text())
+    tasks = task_names(raw["statuses"])
+    assert tasks == list(TASK_TITLES), tasks
+    assert [h["text"] for h in page.of("h1")] == ["IRB 1200 mission report"]
+    assert [(h["section"], h["text"]) for h in page.of("h2")] == [
+        ("outcome", "Outcome"), ("view", "The mission in 3-D"), *TASK_TITLES.items(),
+        ("mission", "The whole mission in the cell")]
+    # the outcome: the page's first table, each headline figure beside its target
+    outcome, *_ = page.of("table")
+    assert outcome["section"] == "outcome" and outcome["header"] == ["", "result", "target", "met"]
+    rows = {row[0]: row[1:] for row in outcome["rows"]}
+    assert list(rows) == ["mission", "grip error vs g_pick", "identified load mass", "polishing force", "clearance"]
+    assert rows["mission"] == [f"succeeded at {data['mission']['sim_time_s']:.3f} s of sim time", "succeeded", "yes"]
+    tolerance = CONFIG["tasks"]["grip_tolerance"]
+    target = f"≤ {1000 * tolerance['position']:g} mm, ≤ {tolerance['angle_deg']:g} deg"
+    assert rows["grip error vs g_pick"][1:] == [target, "yes"]
+    assert rows["polishing force"][1] == f"{CONFIG['tasks']['polish']['force']:g} N along the contact normal"
+    closest = min(c["clearance_mm"] for c in data["clearance"].values())
+    assert rows["clearance"][0].startswith(f"{closest:.1f} mm (polish: ") and rows["clearance"][2] == "yes"
+    # the pictures in reading order, each in its section; a task's beside its numbers
+    expected = [("view", "14_mission.gif")]
+    for k, name in enumerate(tasks, start=1):
+        expected.append((name, f"{k:02d}_tracking_{name}.png"))
+        expected += {"identify_load": [(name, "10_payload_estimate.png"), (name, "10_load_identification.png")],
+                     "polish": [(name, "06_polish_force.png")]}.get(name, [])
+    expected += [("mission", name) for name in ("11_tool_path.png", "12_key_poses.png", "13_view_3d.png")]
+    images = page.of("img")
+    assert [(i["section"], i["src"]) for i in images] == expected
+    for name in tasks:
+        assert {i["column"] for i in page.of("img", name)} == {0}, name
+        assert {t["column"] for t in page.of("table", name)} == {1}, name
+        tracking, *_ = page.of("table", name)  # the task's first numbers: its segments, side by side
+        segments = [s for s in data["segments"] if s["label"].split("/")[0] == name]
+        assert tracking["header"] == ["segment", *(s["label"].split("/", 1)[-1] for s in segments)]
+        assert next(r for r in tracking["rows"] if r[0] == "max θ2 (deg)")[1:] == [
+            f"{s['tracking']['max_deg'][1]:.4f}" for s in segments]
+    assert [h["text"] for h in page.of("h3", "pick")][1] == "Grip"
+    # pictures described, links named by what they show
+    for image in images:
+        alt = image["alt"]
+        assert len(alt.split()) >= 2 and Path(image["src"]).stem not in alt and not re.search(r"figure \d", alt, re.I)
+    assert len({i["alt"] for i in images}) == len(images), "two pictures with the same description"
+    assert not [text for _, text in page.links if re.fullmatch(r"(figure|fig\.?)\s*\d+", text, re.I)]
+    sections = {h["section"]: h["text"] for h in page.of("h2")}
+    assert [(href, text) for href, text in page.links if href.startswith("#")] == [
+        (f"#{key}", title) for key, title in sections.items()]
+    # the load, once: one heading, its two tables, all in the section of the task that identified it
+    load_headings = [h for h in page.items if h["kind"] in ("h2", "h3") and re.search(r"load|payload", h["text"], re.I)
+                     and h["text"] not in TASK_TITLES.values()]
+    assert [(h["section"], h["text"]) for h in load_headings] == [
+        ("identify_load", "Identified load (tool0; inertia about the COM)")]
+    mass_rows = [t for t in page.of("table") if any(r[0] == "estimated mass ± standard error" for r in t["rows"])]
+    parameter_tables = [t for t in page.of("table") if "identified ± standard error" in t["header"]]
+    assert [t["section"] for t in mass_rows + parameter_tables] == ["identify_load", "identify_load"]
+    # report.md: the same parts in the same order
+    md = (out / "report.md").read_text(encoding="utf-8")
+    assert [line[3:] for line in md.splitlines() if line.startswith("## ")] == list(sections.values())
 
 
 # -- a synthetic run: figures of a mission that stopped early ------------------------------------
@@ -269,12 +410,14 @@ def test_figures_of_a_short_run(tmp_path):
     for path in paths:
         width, height = png_size(path)
         assert width >= 500 and height >= 350
-        title, caption = figures.caption(path)
-        assert title and caption
+        title, caption, task = figures.figure_text(path)
+        assert title and caption and task == ("pick" if "tracking" in path.name else "")
     pages = page.write_page(run, data, paths, tmp_path)
     md = pages[0].read_text(encoding="utf-8")
-    assert "| state | failed |" in md and "Payload estimate" not in md
-    assert "| pick | rate |" in md
+    assert "| mission | failed (test) at 0.600 s of sim time | succeeded | no |" in md
+    assert "Identified load" not in md and "| law | rate |" in md
+    assert [line for line in md.splitlines() if line.startswith("## ")] == [
+        "## Outcome", "## Pick", "## The whole mission in the cell"]
 
 
 def test_payload_figure_with_true_mass(tmp_path):
@@ -289,7 +432,7 @@ def test_payload_figure_with_true_mass(tmp_path):
     ctx = PlotContext(run, {}, true_mass=2.0)
     (plot,) = figures.fig_payload(ctx)
     path = figures.save(plot, tmp_path)
-    assert "True mass (given): 2.0000 kg" in figures.caption(path)[1]
+    assert "True mass (given): 2.0000 kg" in figures.figure_text(path).caption
     # the zoomed axes show the estimate's 2-sigma interval and the true mass
     lo, hi = plot.figure.axes[1].get_ylim()
     assert lo < 2.0 < 2.05 + 0.02 < hi

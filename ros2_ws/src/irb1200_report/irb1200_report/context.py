@@ -53,11 +53,15 @@ class TaskRun:
 
     @property
     def title(self) -> str:
-        return TASK_TITLES.get(self.name, self.name.replace("_", " ").capitalize())
+        return task_title(self.name)
 
     @property
     def laws(self) -> list[str]:
         return list(dict.fromkeys(s.law for s in self.segments if s.law))
+
+
+def task_title(name: str) -> str:
+    return TASK_TITLES.get(name, name.replace("_", " ").capitalize())
 
 
 def task_of(label: str) -> str:

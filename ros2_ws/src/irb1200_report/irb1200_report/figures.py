@@ -16,9 +16,9 @@ text of a figure before it is drawn, which costs as much as drawing it. Lines of
 than pixels are drawn through the extremes of each half pixel column only (`decimated`): the
 same picture.
 
-Every PNG carries its title and caption in its own metadata (the PNG text chunks "Title"
-and "Description"), so `page` captions any figure in the directory without knowing
-it; `caption()` reads them back.
+Every PNG carries its title, caption and task in its own metadata (the PNG text chunks
+"Title", "Description" and "Task"), so `page` captions and places any figure in the directory
+without knowing it; `figure_text()` reads them back.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 from irb1200_description.load import COM_KEYS, INERTIA_KEYS
@@ -52,7 +52,7 @@ from .cell import (
     view_solids,
 )
 from .context import IDLE_COLOUR, PlotContext, TaskRun, key_poses, task_label, task_pieces
-from .metrics import payload_estimate, polish_series
+from .metrics import last_estimate, payload_estimate, polish_series
 
 if TYPE_CHECKING:  # run imports ROS message code; the figures only need its data classes' shape
     from .run import Run
@@ -70,14 +70,16 @@ LAW_NAMES = {"torque": "computed-torque", "rate": "joint rate", "angle": "joint 
 # -- data ------------------------------------------------------------------------------
 @dataclass
 class Plot:
-    """One figure to save: file name (in the output directory), title and caption, and what
-    draws it, when it is saved (in whichever process saves it)."""
+    """One figure to save: file name (in the output directory), title and caption, the task
+    whose section of the page shows it ("": the whole mission's), and what draws it, when it
+    is saved (in whichever process saves it)."""
 
     name: str
     title: str
     caption: str
     draw: Callable[[], Figure] | None = None  # a PNG's figure; None when `write` saves the file itself (the GIF)
     write: Callable[[Path], None] | None = None
+    task: str = ""
 
     @cached_property
     def figure(self) -> Figure | None:
@@ -144,7 +146,7 @@ def fig_tracking(ctx: PlotContext) -> list[Plot]:
             f"actual − reference (deg)." + (" Dotted lines separate the task's segments." if several else "")
         )
         plots.append(Plot(f"{number:02d}_tracking_{task.name}.png", title, caption,
-                          lambda task=task, title=title: _draw_tracking(run, task, title)))
+                          lambda task=task, title=title: _draw_tracking(run, task, title), task=task.name))
     return plots
 
 
@@ -245,7 +247,13 @@ def fig_polish(ctx: PlotContext) -> list[Plot]:
         f"ramps to {target:.0f} N and holds while the workpiece centre slides from 0 to -45 deg, to +45 deg and "
         "back, then ramps down. Force from the recorded F/T readings along the contact normal."
     )
-    return [Plot("06_polish_force.png", title, caption, draw)]
+    return [Plot("06_polish_force.png", title, caption, draw, task="polish")]
+
+
+def estimating_task(ctx: PlotContext) -> str:
+    """The task whose status carried the load's estimate (its section shows the load's figures)."""
+    found = last_estimate(ctx.run.statuses)
+    return found["task"] if found else ""
 
 
 def fig_payload(ctx: PlotContext) -> list[Plot]:
@@ -312,7 +320,7 @@ def fig_payload(ctx: PlotContext) -> list[Plot]:
         f"Workpiece mass identified from the encoder angles of the excitation motion: {m:.4f} kg ± {s2:.4f} kg "
         f"(2σ; standard error {s:.4f} kg). Left: to scale from 0 kg; right: zoomed in. {note[0].upper()}{note[1:]}."
     )
-    return [Plot("10_payload_estimate.png", title, caption, draw)]
+    return [Plot("10_payload_estimate.png", title, caption, draw, task=estimating_task(ctx))]
 
 
 def fig_load(ctx: PlotContext) -> list[Plot]:
@@ -362,7 +370,7 @@ def fig_load(ctx: PlotContext) -> list[Plot]:
         f"configurations; regressor condition number {load.get('condition')}), in tool0: COM, and inertia about "
         f"the COM in tool0 axes.{against}"
     )
-    return [Plot("10_load_identification.png", title, caption, draw)]
+    return [Plot("10_load_identification.png", title, caption, draw, task=estimating_task(ctx))]
 
 
 def fig_tool_path(ctx: PlotContext) -> list[Plot]:
@@ -537,7 +545,8 @@ def save(plot: Plot, out_dir: Path) -> Path:
     path = out_dir / plot.name
     if plot.figure is not None:
         FigureCanvasAgg(plot.figure)
-        plot.figure.savefig(path, dpi=DPI, metadata={"Title": plot.title, "Description": plot.caption},
+        plot.figure.savefig(path, dpi=DPI, metadata={"Title": plot.title, "Description": plot.caption,
+                                                     "Task": plot.task},
                             pil_kwargs={"compress_level": PNG_COMPRESSION})
     elif plot.write is not None:
         plot.write(path)
@@ -578,8 +587,14 @@ def write_plots(run: Run, metrics: dict, out_dir: Path, true_mass: float | None 
     return save_all([plot for make in FIGURES for plot in make(ctx)], out_dir)
 
 
-def caption(path: Path) -> tuple[str, str]:
-    """(title, caption) of a figure: from the PNG's metadata (the GIF's: ANIMATION), else its name."""
+class FigureText(NamedTuple):
+    title: str
+    caption: str
+    task: str  # whose section of the page shows it; "": the whole mission's
+
+
+def figure_text(path: Path) -> FigureText:
+    """A figure's title, caption and task: from the PNG's metadata (the GIF's: ANIMATION), else its name."""
     path = Path(path)
     if path.suffix.lower() == ".png":
         try:
@@ -589,9 +604,9 @@ def caption(path: Path) -> tuple[str, str]:
                 # the text chunks before the image data (where `save` writes them) need no decoding
                 text = img.info if "Title" in img.info else getattr(img, "text", {}) or {}
             if text.get("Title"):
-                return text["Title"], text.get("Description", "")
+                return FigureText(text["Title"], text.get("Description", ""), text.get("Task", ""))
         except OSError:
             pass
     if path.name == ANIMATION[0]:
-        return ANIMATION[1:]
-    return path.stem.replace("_", " "), ""
+        return FigureText(*ANIMATION[1:], task="")
+    return FigureText(path.stem.replace("_", " "), "", "")

@@ -15,6 +15,8 @@ from irb1200_description.load import Load
 if TYPE_CHECKING:  # run imports ROS message code; the figures only need its data classes' shape
     from .run import Run, Segment
 
+ESTIMATING_TASKS = ("estimate_payload", "identify_load")  # the tasks whose statuses carry the load's estimate
+
 
 def tracking(run: Run, seg: Segment, skip: float = 0.0) -> dict:
     """Joint tracking error of one segment (deg), optionally after its first `skip` seconds."""
@@ -146,7 +148,7 @@ def metrics(run: Run) -> dict:
                 "position_error_mm": round(1000 * float(np.linalg.norm(T[:3, 3] - goal[:3, 3])), 4),
                 "angle_error_deg": round(math.degrees(rotation_error(T[:3, :3], goal[:3, :3])), 4),
             }
-    estimates = [s for s in run.statuses if s.get("task") in ("estimate_payload", "identify_load") and "mass" in s]
+    estimates = [s for s in run.statuses if s.get("task") in ESTIMATING_TASKS and "mass" in s]
     if estimates:
         out["payload"] = {"mass": estimates[-1]["mass"], "mass_std": estimates[-1]["mass_std"]}
         if estimates[-1].get("load"):
@@ -177,10 +179,16 @@ def load_comparison(identified: dict, truth: Load) -> dict:
     }
 
 
-def payload_estimate(statuses: list[dict]) -> tuple[float, float] | None:
-    """(mass, standard error) in kg from the last successful estimate_payload or identify_load status."""
+def last_estimate(statuses: list[dict]) -> dict | None:
+    """The last successful estimate_payload or identify_load status (its task, mass, standard error)."""
     found = None
     for s in statuses:
-        if s.get("task") in ("estimate_payload", "identify_load") and s.get("state") == "succeeded" and "mass" in s:
-            found = (float(s["mass"]), float(s.get("mass_std", float("nan"))))
+        if s.get("task") in ESTIMATING_TASKS and s.get("state") == "succeeded" and "mass" in s:
+            found = s
     return found
+
+
+def payload_estimate(statuses: list[dict]) -> tuple[float, float] | None:
+    """(mass, standard error) in kg from the last successful estimate."""
+    found = last_estimate(statuses)
+    return None if found is None else (float(found["mass"]), float(found.get("mass_std", float("nan"))))
