@@ -183,9 +183,9 @@ def estimate_table(metrics: dict, statuses: list[dict]) -> Table | None:
         rows.append(["regressor condition number", _scalar(load["condition"])])
     if "truth" in load:
         rows += [
-            ["mass error vs the truth", f"{load['mass_error_pct']:+g} %"],
-            ["COM error vs the truth (x, y, z)", ", ".join(f"{e:+g}" for e in load["com_error_mm"]) + " mm"],
-            ["principal moments' errors vs the truth", ", ".join(f"{e:+g}" for e in load["moment_error_pct"]) + " %"],
+            ["mass error vs the truth (%)", f"{load['mass_error_pct']:+g}"],
+            ["COM error, x y z (mm)", ", ".join(f"{e:+g}" for e in load["com_error_mm"])],
+            ["principal moments' errors (%)", ", ".join(f"{e:+g}" for e in load["moment_error_pct"])],
         ]
     return Table(["", "value"], rows, ["l", "r"])
 
@@ -315,7 +315,7 @@ nav a { margin-right: 1.1em; white-space: nowrap; }
 table { border-collapse: collapse; margin: .3em 0 .8em; font-size: 0.9em; }
 th, td { border: 1px solid #ccc; padding: .2em .55em; }
 th { background: #f0f0f0; }
-td.r, th.r { text-align: right; font-variant-numeric: tabular-nums; }
+td.r, th.r { text-align: right; font-variant-numeric: tabular-nums; white-space: nowrap; }
 td.l, th.l { text-align: left; }
 td:first-child { white-space: nowrap; }
 tbody tr:nth-child(even) { background: #fafafa; }
