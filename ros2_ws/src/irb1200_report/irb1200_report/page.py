@@ -324,7 +324,7 @@ td.no { color: #b00020; font-weight: 600; }
 .side, .opening { display: grid; grid-template-columns: minmax(0, 3fr) minmax(18em, 2fr); gap: 1.5em;
                   align-items: start; }
 .opening { grid-template-columns: minmax(0, 1fr) auto; }
-.opening figure { max-width: 402px; }
+.opening figure { max-width: 402px; }  /* the GIF at its own 400 px, never scaled up */
 @media (max-width: 900px) { .side, .opening { grid-template-columns: minmax(0, 1fr); } }
 figure { margin: 0 0 1.2em; }
 figure img { max-width: 100%; border: 1px solid #ddd; }
