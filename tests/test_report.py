@@ -19,11 +19,16 @@ import subprocess
 import sys
 import time
 import zlib
+from html.parser import HTMLParser
 from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
+from conftest import DT
+from irb1200_description.load import LOAD_KEYS, Load
+from irb1200_report import metrics
+from irb1200_report.page import Table, estimate_table, html_table, load_table, tracking_table
 from PIL import Image
 
 BIN = Path(sys.executable).parent
@@ -179,7 +184,7 @@ def test_report_images(report):
         # a drawing, not a blank: mostly white paper with a fair share of ink
         ink = (pixels < 200).mean()
         assert 0.01 < ink < 0.6, f"{path.name}: {ink:.1%} of the pixels are dark"
-    from irb1200_report.plots import GIF_FRAMES
+    from irb1200_report.animation import GIF_FRAMES
 
     gif_path = out / "14_mission.gif"
     with Image.open(gif_path) as gif:
@@ -192,11 +197,12 @@ def test_report_images(report):
 def test_the_same_bag_gives_the_same_animation(report, mission_bag, tmp_path):
     """No frame depends on how fast the machine renders: the GIF drawn here, in this process,
     is the CLI's to the byte."""
-    from irb1200_report import plots
+    from irb1200_report.animation import write_animation
+    from irb1200_report.context import PlotContext
     from irb1200_report.run import load_run
 
     out, _ = report
-    plots.write_animation(plots.PlotContext(load_run(mission_bag), metrics={}), tmp_path / "again.gif")
+    write_animation(PlotContext(load_run(mission_bag), metrics={}), tmp_path / "again.gif")
     assert (tmp_path / "again.gif").read_bytes() == (out / "14_mission.gif").read_bytes()
 
 
@@ -235,10 +241,150 @@ def test_report_metrics_match_bag(report, raw):
     md = (out / "report.md").read_text(encoding="utf-8")
     est = next(s for s in raw["statuses"] if s.get("task") == "identify_load" and "mass" in s)
     assert f"{est['mass']:.4f} ± {est['mass_std']:.4f} kg" in md
-    for seg in data["segments"]:
-        row = next(line for line in md.splitlines() if line.startswith(f"| {seg['label']} |"))
-        assert f"{seg['tracking']['max_deg'][1]:.4f}" in row
+    # each task's tracking table: a column per segment, in mission order
+    shown = [cell.strip() for line in md.splitlines() if line.startswith("| max θ2 (deg) |")
+             for cell in line.strip("|").split("|")[1:]]
+    assert shown == [f"{seg['tracking']['max_deg'][1]:.4f}" for seg in data["segments"]]
     assert f"{final[-1]['stamp']:.3f} s" in md
+
+
+# -- the page's layout --------------------------------------------------------------------------
+class Outline(HTMLParser):
+    """report.html's structure in document order: each heading, image and table with the
+    <section> it is in and, inside a side-by-side <div class="side">, the column (0, 1) it is
+    in; and every link."""
+
+    def __init__(self, page: str):
+        super().__init__()
+        self.items: list[dict] = []  # {"kind": "h2", "text": ...} / "img" (src, alt) / "table" (header, rows)
+        self.links: list[tuple[str, str]] = []  # (href, text)
+        self.section = ""
+        self.divs: list[str] = []  # the open <div>s' classes
+        self.columns: list[int] = []  # children seen of each open <div class="side">
+        self.text: list[str] | None = None  # the text being collected (a heading, a link, a cell)
+        self.href = ""
+        self.table: dict | None = None
+        self.feed(page)
+
+    def where(self) -> dict:
+        in_side = bool(self.divs) and len(self.divs) >= 2 and self.divs[-2] == "side"
+        return {"section": self.section, "column": self.columns[-1] - 1 if in_side else None}
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        if tag == "section":
+            self.section = a.get("id", "")
+        elif tag == "div":
+            if self.divs and self.divs[-1] == "side":
+                self.columns[-1] += 1
+            self.divs.append(a.get("class", ""))
+            if self.divs[-1] == "side":
+                self.columns.append(0)
+        elif tag in ("h1", "h2", "h3", "a", "th", "td"):
+            self.text, self.href = [], a.get("href", "")
+        elif tag == "img":
+            self.items.append({"kind": "img", "src": a.get("src", ""), "alt": a.get("alt", ""), **self.where()})
+        elif tag == "table":
+            self.table = {"kind": "table", "header": [], "rows": [], **self.where()}
+            self.items.append(self.table)
+        elif tag == "tr" and self.table is not None:
+            self.table["rows"].append([])
+
+    def handle_endtag(self, tag):
+        text = "".join(self.text or []).strip()
+        if tag == "section":
+            self.section = ""
+        elif tag == "div":
+            if self.divs.pop() == "side":
+                self.columns.pop()
+        elif tag in ("h1", "h2", "h3"):
+            self.items.append({"kind": tag, "text": text, **self.where()})
+        elif tag == "a":
+            self.links.append((self.href, text))
+        elif tag in ("th", "td") and self.table is not None:
+            (self.table["header"] if tag == "th" else self.table["rows"][-1]).append(text)
+        elif tag == "table":
+            self.table["rows"] = [row for row in self.table["rows"] if row]
+            self.table = None
+        if tag in ("h1", "h2", "h3", "a", "th", "td"):
+            self.text = None
+
+    def handle_data(self, data):
+        if self.text is not None:
+            self.text.append(data)
+
+    def of(self, kind: str, section: str | None = None) -> list[dict]:
+        return [i for i in self.items if i["kind"] == kind and (section is None or i["section"] == section)]
+
+
+TASK_TITLES = {"pick": "Pick", "identify_load": "Load identification", "laser": "Laser rust removal",
+               "polish": "Polishing", "home": "Home"}
+
+
+@pytest.mark.mission
+def test_the_page_reads_outcome_first_then_the_mission_in_3d_then_each_task_beside_its_numbers(report, raw):
+    """report.html as a reader meets it: the outcome against the targets, the GIF, a section per
+    task in mission order with its figures beside its tables, the whole mission's figures last;
+    links and pictures named by what they show; the load in one place."""
+    out, _ = report
+    page = Outline((out / "report.html").read_text(encoding="utf-8"))
+    data = json.loads((out / "metrics.json").read_text())
+    tasks = task_names(raw["statuses"])
+    assert tasks == list(TASK_TITLES), tasks
+    assert [h["text"] for h in page.of("h1")] == ["IRB 1200 mission report"]
+    assert [(h["section"], h["text"]) for h in page.of("h2")] == [
+        ("outcome", "Outcome"), ("view", "The mission in 3-D"), *TASK_TITLES.items(),
+        ("mission", "The whole mission in the cell")]
+    # the outcome: the page's first table, each headline figure beside its target
+    outcome, *_ = page.of("table")
+    assert outcome["section"] == "outcome" and outcome["header"] == ["", "result", "target", "met"]
+    rows = {row[0]: row[1:] for row in outcome["rows"]}
+    assert list(rows) == ["mission", "grip error vs g_pick", "identified load mass", "polishing force", "clearance"]
+    assert rows["mission"] == [f"succeeded at {data['mission']['sim_time_s']:.3f} s of sim time", "succeeded", "yes"]
+    tolerance = CONFIG["tasks"]["grip_tolerance"]
+    target = f"≤ {1000 * tolerance['position']:g} mm, ≤ {tolerance['angle_deg']:g} deg"
+    assert rows["grip error vs g_pick"][1:] == [target, "yes"]
+    assert rows["polishing force"][1] == f"{CONFIG['tasks']['polish']['force']:g} N along the contact normal"
+    closest = min(c["clearance_mm"] for c in data["clearance"].values())
+    assert rows["clearance"][0].startswith(f"{closest:.1f} mm (polish: ") and rows["clearance"][2] == "yes"
+    # the pictures in reading order, each in its section; a task's beside its numbers
+    expected = [("view", "14_mission.gif")]
+    for k, name in enumerate(tasks, start=1):
+        expected.append((name, f"{k:02d}_tracking_{name}.png"))
+        expected += {"identify_load": [(name, "10_payload_estimate.png"), (name, "10_load_identification.png")],
+                     "polish": [(name, "06_polish_force.png")]}.get(name, [])
+    expected += [("mission", name) for name in ("11_tool_path.png", "12_key_poses.png", "13_view_3d.png")]
+    images = page.of("img")
+    assert [(i["section"], i["src"]) for i in images] == expected
+    for name in tasks:
+        assert {i["column"] for i in page.of("img", name)} == {0}, name
+        assert {t["column"] for t in page.of("table", name)} == {1}, name
+        tracking, *_ = page.of("table", name)  # the task's first numbers: its segments, side by side
+        segments = [s for s in data["segments"] if s["label"].split("/")[0] == name]
+        assert tracking["header"] == ["segment", *(s["label"].split("/", 1)[-1] for s in segments)]
+        assert next(r for r in tracking["rows"] if r[0] == "max θ2 (deg)")[1:] == [
+            f"{s['tracking']['max_deg'][1]:.4f}" for s in segments]
+    assert [h["text"] for h in page.of("h3", "pick")][1] == "Grip"
+    # pictures described, links named by what they show
+    for image in images:
+        alt = image["alt"]
+        assert len(alt.split()) >= 2 and Path(image["src"]).stem not in alt and not re.search(r"figure \d", alt, re.I)
+    assert len({i["alt"] for i in images}) == len(images), "two pictures with the same description"
+    assert not [text for _, text in page.links if re.fullmatch(r"(figure|fig\.?)\s*\d+", text, re.I)]
+    sections = {h["section"]: h["text"] for h in page.of("h2")}
+    assert [(href, text) for href, text in page.links if href.startswith("#")] == [
+        (f"#{key}", title) for key, title in sections.items()]
+    # the load, once: one heading, its two tables, all in the section of the task that identified it
+    load_headings = [h for h in page.items if h["kind"] in ("h2", "h3") and re.search(r"load|payload", h["text"], re.I)
+                     and h["text"] not in TASK_TITLES.values()]
+    assert [(h["section"], h["text"]) for h in load_headings] == [
+        ("identify_load", "Identified load (tool0; inertia about the COM)")]
+    mass_rows = [t for t in page.of("table") if any(r[0] == "estimated mass ± standard error" for r in t["rows"])]
+    parameter_tables = [t for t in page.of("table") if "identified ± standard error" in t["header"]]
+    assert [t["section"] for t in mass_rows + parameter_tables] == ["identify_load", "identify_load"]
+    # report.md: the same parts in the same order
+    md = (out / "report.md").read_text(encoding="utf-8")
+    assert [line[3:] for line in md.splitlines() if line.startswith("## ")] == list(sections.values())
 
 
 # -- a synthetic run: figures of a mission that stopped early ------------------------------------
@@ -258,49 +404,53 @@ def synthetic_run(failed_after_pick: bool):
 
 
 def test_figures_of_a_short_run(tmp_path):
-    from irb1200_report import page, plots
+    from irb1200_report import figures, page
     from irb1200_report.metrics import metrics
 
     run = synthetic_run(failed_after_pick=True)
     data = metrics(run)
-    paths = plots.write_plots(run, data, tmp_path, animate=False)
+    paths = figures.write_plots(run, data, tmp_path, animate=False)
     assert [p.name for p in paths] == ["01_tracking_pick.png", "11_tool_path.png", "12_key_poses.png"]
     for path in paths:
         width, height = png_size(path)
         assert width >= 500 and height >= 350
-        title, caption = plots.caption(path)
-        assert title and caption
+        title, caption, task = figures.figure_text(path)
+        assert title and caption and task == ("pick" if "tracking" in path.name else "")
     pages = page.write_page(run, data, paths, tmp_path)
     md = pages[0].read_text(encoding="utf-8")
-    assert "| state | failed |" in md and "Payload estimate" not in md
-    assert "| pick | rate |" in md
+    assert "| mission | failed (test) at 0.600 s of sim time | succeeded | no |" in md
+    assert "Identified load" not in md and "| law | rate |" in md
+    assert [line for line in md.splitlines() if line.startswith("## ")] == [
+        "## Outcome", "## Pick", "## The whole mission in the cell"]
 
 
 def test_payload_figure_with_true_mass(tmp_path):
-    from irb1200_report import plots
+    from irb1200_report import figures
+    from irb1200_report.context import PlotContext
+    from irb1200_report.metrics import payload_estimate
 
     run = synthetic_run(failed_after_pick=False)
     run.statuses.append({"task": "estimate_payload", "state": "succeeded", "stamp": 0.6, "mass": 2.05,
                          "mass_std": 0.01})
-    assert plots.payload_estimate(run.statuses) == (2.05, 0.01)
-    ctx = plots.PlotContext(run, {}, true_mass=2.0)
-    (plot,) = plots.fig_payload(ctx)
-    path = plots.save(plot, tmp_path)
-    assert "True mass (given): 2.0000 kg" in plots.caption(path)[1]
+    assert payload_estimate(run.statuses) == (2.05, 0.01)
+    ctx = PlotContext(run, {}, true_mass=2.0)
+    (plot,) = figures.fig_payload(ctx)
+    path = figures.save(plot, tmp_path)
+    assert "True mass (given): 2.0000 kg" in figures.figure_text(path).caption
     # the zoomed axes show the estimate's 2-sigma interval and the true mass
     lo, hi = plot.figure.axes[1].get_ylim()
     assert lo < 2.0 < 2.05 + 0.02 < hi
 
 
 def test_the_convex_hull_is_counter_clockwise_without_inner_or_edge_points():
-    from irb1200_report.plots import hull
+    from irb1200_report.cell import hull
 
     points = np.array([[2.0, 2.0], [0.0, 0.0], [1.0, 1.0], [2.0, 0.0], [1.0, 0.0], [0.0, 2.0], [0.5, 1.5]])
     assert hull(points).tolist() == [[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]]
 
 
 def test_segments_make_a_task_run_per_stretch_of_one_task_in_mission_order():
-    from irb1200_report.plots import group_tasks
+    from irb1200_report.context import group_tasks
     from irb1200_report.run import Segment
 
     q = np.zeros((10, 6))
@@ -316,7 +466,7 @@ def test_segments_make_a_task_run_per_stretch_of_one_task_in_mission_order():
 def test_batch_kinematics_matches_fkine():
     from irb1200_description import params
     from irb1200_description.kinematics import Kinematics
-    from irb1200_report.plots import fkine_all_batch
+    from irb1200_report.context import fkine_all_batch
 
     kin = Kinematics(params.load().robot)
     q = np.random.default_rng(7).uniform(-3.0, 3.0, (20, 6))
@@ -419,7 +569,7 @@ def test_a_decimated_line_draws_the_pixels_the_whole_line_does():
     """40 samples a pixel column, a random walk with spikes: through each half column's first,
     lowest, highest and last sample only, the line inks the same pixels (an antialiased edge
     apart); every tenth sample would lose the spikes."""
-    from irb1200_report.plots import DPI, decimated, pixel_columns
+    from irb1200_report.figures import DPI, decimated, pixel_columns
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -446,3 +596,112 @@ def test_a_decimated_line_draws_the_pixels_the_whole_line_does():
         changed = (np.abs(picture - whole) > 128).mean()
         ink = (picture < 128).mean() / (whole < 128).mean()
         assert bool(changed < 0.002 and abs(ink - 1.0) < 0.05) == same, (changed, ink)
+
+
+class _Segment:
+    """What metrics reads of irb1200_report.run.Segment."""
+
+    def __init__(self, start: int, q: np.ndarray):
+        self.label, self.law, self.start, self.q, self.allowed = "seg", "torque", start, q, ()
+
+    @property
+    def end(self) -> int:
+        return self.start + len(self.q) - 1
+
+
+class _Run:
+    """What metrics reads of irb1200_report.run.Run: the joint states of every tick."""
+
+    def __init__(self, dt: float, ticks: np.ndarray, q: np.ndarray):
+        self.dt, self.ticks, self.q = dt, ticks, q
+
+    def states_between(self, start: int, end: int):
+        sel = (self.ticks >= start) & (self.ticks <= end)
+        return self.ticks[sel], self.q[sel]
+
+
+def test_tracking_compares_each_tick_with_its_own_reference_sample_after_the_skip():
+    start, n = 400, 300
+    reference = np.outer(np.arange(n) * DT, np.arange(1, 7))  # every joint moving, each at its own speed
+    errors_deg = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6]
+    q = np.zeros((1000, 6))
+    q[start:start + n] = reference + np.radians(errors_deg)  # a constant error
+    run = _Run(DT, np.arange(1000), q)
+    for skip, samples in ((0.0, n), (0.05, n - 50)):
+        figures = metrics.tracking(run, _Segment(start, reference), skip)
+        assert figures["samples"] == samples
+        np.testing.assert_allclose(figures["rms_deg"], errors_deg, atol=1e-5)
+        np.testing.assert_allclose(figures["max_deg"], errors_deg, atol=1e-5)
+
+
+def test_the_polishing_force_figures_start_0_3_s_after_first_contact(monkeypatch):
+    """polish_metrics: the force figures leave out the contact's first 0.3 s (the impact) and the
+    final ramp-down; the peak is the whole sweep's."""
+    t = np.arange(3000) * DT
+    force = np.where(t < 0.5, 0.0, 10.0)
+    force[(t >= 0.5) & (t < 0.75)] = 25.0  # the impact, within 0.3 s of the first contact
+    force[t > 2.85] = 3.0  # the ramp-down, within the last `ramp`
+    series = {"t": t, "force": force, "angle_deg": np.zeros_like(t), "radius": np.full_like(t, 0.1),
+              "target_force": 10.0, "target_radius": 0.1, "ramp": 0.2}
+    monkeypatch.setattr(metrics, "polish_series", lambda run: series)
+    figures = metrics.polish_metrics(None)
+    assert figures["first_contact_s"] == 0.5
+    assert figures["force_min_n"] == figures["force_max_n"] == 10.0 and figures["force_rms_error_n"] == 0.0
+    assert figures["force_peak_n"] == 25.0
+
+
+def test_the_load_comparison_gives_errors_relative_to_the_truth():
+    truth = Load(2.0, np.array([0.0, 0.0, 0.05]), np.diag([0.002, 0.003, 0.004]))
+    found = Load(2.2, np.array([0.001, 0.0, 0.05]), np.diag([0.0021, 0.003, 0.0038]))
+    figures = metrics.load_comparison(found.named(), truth)
+    assert figures["mass_error_pct"] == pytest.approx(10.0)
+    np.testing.assert_allclose(figures["com_error_mm"], [1.0, 0.0, 0.0], atol=1e-9)
+    np.testing.assert_allclose(figures["moment_error_pct"], [5.0, 0.0, -5.0], atol=1e-9)
+
+
+def test_the_payload_estimate_is_the_last_one_that_succeeded():
+    statuses = [
+        {"task": "estimate_payload", "state": "succeeded", "mass": 1.9, "mass_std": 0.02},
+        {"task": "identify_load", "state": "succeeded", "mass": 2.01, "mass_std": 0.01},
+        {"task": "identify_load", "state": "failed", "mass": 7.0, "mass_std": 3.0},
+        {"task": "mission", "state": "succeeded", "mass": 9.0},
+    ]
+    assert metrics.payload_estimate(statuses) == (2.01, 0.01)
+    assert metrics.payload_estimate(statuses[2:]) is None
+
+
+
+
+def test_the_estimate_table_gives_the_two_sigma_interval():
+    table = estimate_table({}, [{"task": "identify_load", "state": "succeeded", "mass": 2.0, "mass_std": 0.01}])
+    assert table.rows == [["estimated mass ± standard error", "2.0000 ± 0.0100 kg"],
+                          ["± 2σ interval (≈ 95 %)", "1.9800 … 2.0200 kg"]]
+
+
+def test_the_load_table_gives_the_mass_in_kg_the_com_in_mm_and_the_inertia_in_g_m2():
+    found = Load(2.0, np.array([0.001, -0.002, 0.05]), np.diag([0.002, 0.003, 0.004])).named()
+    found.update({key + "_std": 0.5 * abs(value) for key, value in found.items()})
+    rows = {row[0]: row[1:] for row in load_table({"load": {"identified": found}}).rows}
+    assert list(rows) == list(LOAD_KEYS)
+    assert rows["mass"] == ["2.0000 ± 1.0000", "not recorded", "kg"]
+    assert rows["com_z"] == ["50.0000 ± 25.0000", "not recorded", "mm"]
+    assert rows["izz"] == ["4.0000 ± 2.0000", "not recorded", "g m²"]
+
+
+def test_the_tracking_table_lists_joints_1_to_3_each_in_its_own_row_and_each_segment_in_its_column():
+    seg = {"label": "pick/lift", "law": "torque", "start_s": 0.0, "duration_s": 2.0,
+           "tracking": {"samples": 2001, "rms_deg": [0.1, 0.2, 0.3, 0.4, 0.5, 0.6],
+                        "max_deg": [1.1, 1.2, 1.3, 1.4, 1.5, 1.6]}}
+    table = tracking_table([seg, {"label": "pick/place", "law": "rate", "tracking": {"samples": 0}}])
+    assert table.header == ["segment", "lift", "place"]
+    rows = {row[0]: row[1:] for row in table.rows}
+    assert [rows[f"RMS θ{i} (deg)"] for i in (1, 2, 3)] == [["0.1000", "–"], ["0.2000", "–"], ["0.3000", "–"]]
+    assert [rows[f"max θ{i} (deg)"] for i in (1, 2, 3)] == [["1.1000", "–"], ["1.2000", "–"], ["1.3000", "–"]]
+    assert rows["law"] == ["torque", "rate"] and rows["samples"] == ["2001", "0"]
+
+
+def test_html_tables_escape_what_they_show():
+    page = html_table(Table(["a<b"], [["<script>x & y</script>"]], ["l"]))
+    assert "<script>" not in page
+    assert '<th class="l">a&lt;b</th>' in page
+    assert '<td class="l">&lt;script&gt;x &amp; y&lt;/script&gt;</td>' in page
