@@ -26,7 +26,7 @@ import threading
 import time
 from pathlib import Path
 
-from irb1200_bag.bag import Bag
+from irb1200_bag.reader import Bag
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN = ROOT / ".venv" / "bin"

@@ -190,19 +190,23 @@ FAULTS = [
     (T + "poses.py", "        q = robot.ikine(T, zero)\n", "        q = sols[-1]\n"),
 
     # -- irb1200_bag: the rosbag2/MCAP core ---------------------------------------------------
-    (B + "bag.py", "    return bool(profiles) and all(p[key] == value for p in profiles)",
+    # qos.py
+    (B + "qos.py", "    return bool(profiles) and all(p[key] == value for p in profiles)",
      "    return all(p[key] == value for p in profiles)"),
-    (B + "bag.py", "    if len(offers) == 1:\n", "    if offers:\n"),
-    (B + "bag.py", "        if not self._chunk_bytes:\n            self._chunk_opened = self._clock()",
+    (B + "qos.py", "    if len(offers) == 1:\n", "    if offers:\n"),
+    # writer.py
+    (B + "writer.py", "        if not self._chunk_bytes:\n            self._chunk_opened = self._clock()",
      "        self._chunk_opened = self._clock()"),
-    (B + "bag.py", "self._clock() - self._chunk_opened >= self._chunk_period_s",
+    (B + "writer.py", "self._clock() - self._chunk_opened >= self._chunk_period_s",
      "self._clock() - self._chunk_opened > self._chunk_period_s"),
-    (B + "bag.py", "if self._chunk_bytes >= self._chunk_size:", "if self._chunk_bytes > self._chunk_size:"),
-    (B + "bag.py", "t = max(time_ns, self._last.get(channel, 0))", "t = time_ns"),
-    (B + "bag.py", "due = started + (log_time - start_ns) / rate", "due = started + (log_time - start_ns) * rate"),
-    (B + "bag.py", "idle(min(start_ns + round((now - started) * rate), log_time - 1))",
+    (B + "writer.py", "if self._chunk_bytes >= self._chunk_size:", "if self._chunk_bytes > self._chunk_size:"),
+    # clocks.py
+    (B + "clocks.py", "t = max(time_ns, self._last.get(channel, 0))", "t = time_ns"),
+    (B + "clocks.py", "due = started + (log_time - start_ns) / rate", "due = started + (log_time - start_ns) * rate"),
+    (B + "clocks.py", "idle(min(start_ns + round((now - started) * rate), log_time - 1))",
      "idle(start_ns + round((now_ns() - started) * rate))"),
-    (B + "bag.py", "topics[topic.name].message_count += topic.message_count",
+    # recovery.py
+    (B + "recovery.py", "topics[topic.name].message_count += topic.message_count",
      "topics[topic.name].message_count = topic.message_count"),
 
     # -- irb1200_report -------------------------------------------------------------------

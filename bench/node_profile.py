@@ -52,7 +52,7 @@ def main() -> int:
         EXTRA.append("--no-view")
     os.environ.setdefault("ROS_DOMAIN_ID", str(80 + os.getpid() % 10))
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    from irb1200_bag.bag import Bag
+    from irb1200_bag.reader import Bag
 
     with tempfile.TemporaryDirectory() as tmp:
         wall_plain = run_mission(f"{tmp}/plain")

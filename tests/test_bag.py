@@ -1,6 +1,6 @@
 """Bag recorder and player (docs/design.md §7): rosbag2-compatible MCAP bags, crash safety, replay.
 
-The core (irb1200_bag.bag) is tested on its own; the nodes run as separate processes (their
+The bag modules (irb1200_bag.*) are tested on their own; the nodes run as separate processes (their
 console scripts) next to a separate publisher process (tests/bag_publisher.py, every message
 numbered per topic), all on this test process's own ROS_DOMAIN_ID (100-149). The bags are
 read back with three independent readers: rosbags (Jazzy typestore), mcap (CRCs validated)
@@ -27,7 +27,13 @@ import rclpy
 import yaml
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import WrenchStamped
-from irb1200_bag import bag as bagcore
+from irb1200_bag import BagError
+from irb1200_bag.clocks import LogClock, paced
+from irb1200_bag.message_definitions import message_definition, opens_with_stamp, type_hash
+from irb1200_bag.qos import qos_profile, qos_yaml, replay_qos, request_qos
+from irb1200_bag.reader import Bag
+from irb1200_bag.recovery import recover
+from irb1200_bag.writer import WRITE_BATCH, BagWriter, BagWriterProcess
 from mcap.reader import NonSeekingReader, make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rclpy.context import Context
@@ -176,7 +182,7 @@ def readers_agree(bag: Path, topics: list[str]) -> dict[str, list[int]]:
 
 
 def test_definition_text_is_rosbag2s_concatenation():
-    text = bagcore.message_definition("geometry_msgs/msg/WrenchStamped")
+    text = message_definition("geometry_msgs/msg/WrenchStamped")
     share = Path(sys.prefix) / "share"
     sections = text.split("\n" + "=" * 80 + "\n")
     assert sections[0] == (share / "geometry_msgs/msg/WrenchStamped.msg").read_text()
@@ -192,25 +198,25 @@ def test_definition_text_is_rosbag2s_concatenation():
 @pytest.mark.parametrize("type_name", ["sensor_msgs/msg/JointState", "geometry_msgs/msg/WrenchStamped",
                                        "std_msgs/msg/String", "std_msgs/msg/Float64", "rosgraph_msgs/msg/Clock"])
 def test_type_hash_is_the_rihs01_rosbags_computes(type_name):
-    assert bagcore.type_hash(type_name) == TYPESTORE.hash_rihs01(type_name)
+    assert type_hash(type_name) == TYPESTORE.hash_rihs01(type_name)
 
 
 def test_qos_yaml_reads_back_as_the_same_profiles():
-    profiles = [bagcore.qos_profile(QoSProfile(depth=7, reliability=ReliabilityPolicy.BEST_EFFORT)),
-                bagcore.qos_profile(QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1))]
+    profiles = [qos_profile(QoSProfile(depth=7, reliability=ReliabilityPolicy.BEST_EFFORT)),
+                qos_profile(QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1))]
     assert profiles[0]["reliability"] == "best_effort" and profiles[1]["history"] == "keep_all"
     # rosbags silently skips a channel whose QoS differs from metadata.yaml's
-    assert parse_qos(bagcore.qos_yaml(profiles)) == parse_qos(profiles)
-    assert bagcore.request_qos(profiles) == ("best_effort", "volatile")
-    assert bagcore.replay_qos(profiles) == ("reliable", "volatile")  # mixed offers: rosbag2's default
+    assert parse_qos(qos_yaml(profiles)) == parse_qos(profiles)
+    assert request_qos(profiles) == ("best_effort", "volatile")
+    assert replay_qos(profiles) == ("reliable", "volatile")  # mixed offers: rosbag2's default
 
 
 def test_log_clock_is_reception_time_or_last_sim_clock():
     clock = serialize_message(Clock(clock=Time(sec=12, nanosec=500)))
     assert clock == b"\x00\x01\x00\x00" + struct.pack("<iI", 12, 500)  # the layout LogClock reads
-    wall = bagcore.LogClock(False, lambda: 5)
+    wall = LogClock(False, lambda: 5)
     assert wall.stamp(1234) == 1234
-    sim = bagcore.LogClock(True, lambda: 7)
+    sim = LogClock(True, lambda: 7)
     assert sim.stamp(1234) == 7  # no /clock yet: the node clock
     sim.on_clock(clock)
     assert sim.stamp(99999) == 12_000_000_500
@@ -222,7 +228,7 @@ def test_log_times_are_header_stamps_on_sim_time_and_never_go_back_per_channel()
     def state(ns: int) -> bytes:
         return serialize_message(WrenchStamped(header=Header(stamp=Time(sec=ns // 10**9, nanosec=ns % 10**9))))
 
-    sim = bagcore.LogClock(True, lambda: 7)
+    sim = LogClock(True, lambda: 7)
     sim.on_clock(serialize_message(Clock(clock=Time(sec=1))))  # /clock every 10 ms: behind the stamps
     assert sim.log_time(0, 555, state(1_004_000_000)) == 1_004_000_000
     assert sim.log_time(0, 556, state(1_003_000_000)) == 1_004_000_000  # an older stamp: held
@@ -231,7 +237,7 @@ def test_log_times_are_header_stamps_on_sim_time_and_never_go_back_per_channel()
     assert sim.log_time(2, 559, state(0)) == 1_000_000_000
     assert sim.at(3, 0) == 0  # a stamp known to be one (a bus stream's): zero is tick 0
     assert sim.at(3, 2_000_000) == 2_000_000 and sim.at(3, 1_000_000) == 2_000_000
-    wall = bagcore.LogClock(False, lambda: 5)
+    wall = LogClock(False, lambda: 5)
     assert wall.log_time(0, 1234, state(1_004_000_000)) == 1234  # on wall time: reception time
 
 
@@ -258,7 +264,7 @@ def test_pacing_is_the_bags_time_over_rate_from_one_start_and_lateness_does_not_
     for late in ({}, {2: 40_000_000}):  # one sleep 40 ms late: that message is late, the others are not
         clock, idle = FakeClock(late), []
         started = clock.now()
-        sent = [(clock.now(), t, data) for _, t, data in bagcore.paced(
+        sent = [(clock.now(), t, data) for _, t, data in paced(
             messages, start, rate, lambda: False, idle.append, period, clock.now, clock.sleep)]
         assert [data for _, _, data in sent] == [data for _, _, data in messages]
         due = [started + (t - start) / rate for t in log_times]
@@ -277,8 +283,8 @@ def test_the_clock_between_messages_stays_short_of_the_next_message():
     the code takes between reading the clock and publishing: that message carries its own time."""
     log_times = [k * 10_000_000 for k in range(1, 40)]
     clock, events = FakeClock(per_read=3_000_000), []
-    for _, t, _ in bagcore.paced([("/t", t, b"") for t in log_times], 0, 1.0, lambda: False,
-                                 lambda bag_ns: events.append(("idle", bag_ns)), 4_000_000, clock.now, clock.sleep):
+    for _, t, _ in paced([("/t", t, b"") for t in log_times], 0, 1.0, lambda: False,
+                         lambda bag_ns: events.append(("idle", bag_ns)), 4_000_000, clock.now, clock.sleep):
         events.append(("message", t))
     idle = [(i, t) for i, (kind, t) in enumerate(events) if kind == "idle"]
     assert len(idle) >= len(log_times)
@@ -291,7 +297,7 @@ def test_pacing_stops_waiting_when_stopped():
     clock = FakeClock()
     messages = [("/t", t, b"") for t in (0, 10_000_000_000)]
     calls = iter([False] * 3 + [True] * 100)
-    sent = list(bagcore.paced(messages, 0, 1.0, lambda: next(calls), None, 10_000_000, clock.now, clock.sleep))
+    sent = list(paced(messages, 0, 1.0, lambda: next(calls), None, 10_000_000, clock.now, clock.sleep))
     assert len(sent) == 1 and clock.sleeps == 3  # three 10 ms waits, then stopped: the 10 s message never goes
 
 
@@ -299,10 +305,10 @@ def test_pacing_stops_waiting_when_stopped():
     ("sensor_msgs/msg/JointState", True), ("rosgraph_msgs/msg/Clock", True), ("geometry_msgs/msg/WrenchStamped", True),
     ("std_msgs/msg/String", False), ("diagnostic_msgs/msg/DiagnosticStatus", False)])
 def test_types_that_open_with_a_stamp(type_name, stamped):
-    assert bagcore.opens_with_stamp(type_name) is stamped
+    assert opens_with_stamp(type_name) is stamped
 
 
-def write_numbered(writer: bagcore.BagWriter, n: int) -> None:
+def write_numbered(writer: BagWriter, n: int) -> None:
     channel = writer.add_topic("/numbers", "std_msgs/msg/Float64", [])
     for i in range(n):
         writer.write(channel, 1_000_000_000 + i * MS, serialize_message(Float64(data=float(i))))
@@ -310,7 +316,7 @@ def write_numbered(writer: bagcore.BagWriter, n: int) -> None:
 
 @pytest.mark.cli
 def test_kill_leaves_closed_chunks_and_recover_rebuilds_the_bag(tmp_path):
-    writer = bagcore.BagWriter(tmp_path / "live", chunk_size=4096)
+    writer = BagWriter(tmp_path / "live", chunk_size=4096)
     file = tmp_path / "live" / "live_0.mcap"
     channel = writer.add_topic("/numbers", "std_msgs/msg/Float64", [])
     on_disk, size = 0, file.stat().st_size
@@ -326,7 +332,7 @@ def test_kill_leaves_closed_chunks_and_recover_rebuilds_the_bag(tmp_path):
         out.write(b"\x06" + struct.pack("<Q", 5000) + b"\x00" * 100)
     writer.close()
     assert run(BIN / "irb1200", "bag", "info", tmp_path / "killed").returncode != 0
-    info = bagcore.recover(tmp_path / "killed")
+    info = recover(tmp_path / "killed")
     assert info.message_count == on_disk
     assert readers_agree(tmp_path / "killed", ["/numbers"])["/numbers"] == list(range(on_disk))
 
@@ -335,22 +341,22 @@ def test_a_bag_written_by_a_child_process_is_the_bag_a_writer_writes(tmp_path):
     """bag.BagWriterProcess (the recorder's writer in a one-process graph): from the same calls,
     byte for byte the same files, also across its batches and an explicit flush."""
     written = {}
-    for kind, writer_class in (("here", bagcore.BagWriter), ("child", bagcore.BagWriterProcess)):
+    for kind, writer_class in (("here", BagWriter), ("child", BagWriterProcess)):
         writer = writer_class(tmp_path / kind / "bag")
         numbers = writer.add_topic("/numbers", "std_msgs/msg/Float64", [])
-        for i in range(3 * bagcore.WRITE_BATCH + 7):
+        for i in range(3 * WRITE_BATCH + 7):
             writer.write(numbers, 1_000_000_000 + i * MS, serialize_message(Float64(data=float(i))), i, i)
             if i == 100:
                 writer.maybe_flush()
         strings = writer.add_topic("/words", "std_msgs/msg/String", [])  # a topic that comes later
         writer.write(strings, 2_000_000_000, serialize_message(String(data="last")))
-        assert writer.info().message_count == 3 * bagcore.WRITE_BATCH + 8
+        assert writer.info().message_count == 3 * WRITE_BATCH + 8
         info = writer.close()
-        assert info.message_count == 3 * bagcore.WRITE_BATCH + 8
+        assert info.message_count == 3 * WRITE_BATCH + 8
         written[kind] = [(tmp_path / kind / "bag" / name).read_bytes() for name in ("bag_0.mcap", "metadata.yaml")]
     assert written["child"] == written["here"]
-    with pytest.raises(bagcore.BagError, match="already exists"):
-        bagcore.BagWriterProcess(tmp_path / "child" / "bag")
+    with pytest.raises(BagError, match="already exists"):
+        BagWriterProcess(tmp_path / "child" / "bag")
 
 
 @pytest.mark.cli
@@ -359,8 +365,8 @@ def test_a_bag_writer_process_closes_the_bag_when_its_parent_dies(tmp_path):
     in it, readable without recovery."""
     script = (
         "import os, signal, struct, sys\n"
-        "from irb1200_bag import bag\n"
-        "writer = bag.BagWriterProcess(sys.argv[1])\n"
+        "from irb1200_bag.writer import BagWriterProcess\n"
+        "writer = BagWriterProcess(sys.argv[1])\n"
         "channel = writer.add_topic('/numbers', 'std_msgs/msg/Float64', [])\n"
         "for i in range(1000):\n"
         "    writer.write(channel, 1_000_000_000 + i * 1_000_000, b'\\x00\\x01\\x00\\x00' + struct.pack('<d', i))\n"
@@ -372,19 +378,19 @@ def test_a_bag_writer_process_closes_the_bag_when_its_parent_dies(tmp_path):
     deadline = time.monotonic() + 30
     while not (tmp_path / "bag" / "metadata.yaml").exists() and time.monotonic() < deadline:
         time.sleep(0.1)
-    assert bagcore.Bag(tmp_path / "bag").info.message_count == 1000
+    assert Bag(tmp_path / "bag").info.message_count == 1000
     assert readers_agree(tmp_path / "bag", ["/numbers"])["/numbers"] == list(range(1000))
 
 
 def test_uncompressed_bags_read_back_and_unknown_compression_is_refused(tmp_path):
-    writer = bagcore.BagWriter(tmp_path / "plain", compression="none")
+    writer = BagWriter(tmp_path / "plain", compression="none")
     write_numbered(writer, 20)
     writer.close()
     with open(tmp_path / "plain" / "plain_0.mcap", "rb") as stream:
         assert {c.compression for c in make_reader(stream).get_summary().chunk_indexes} == {""}
     assert readers_agree(tmp_path / "plain", ["/numbers"])["/numbers"] == list(range(20))
-    with pytest.raises(bagcore.BagError, match="lz4"):
-        bagcore.BagWriter(tmp_path / "other", compression="lz4")
+    with pytest.raises(BagError, match="lz4"):
+        BagWriter(tmp_path / "other", compression="lz4")
     assert not (tmp_path / "other").exists()
 
 
@@ -393,7 +399,7 @@ def test_each_topics_messages_read_at_once_are_the_ones_messages_yields(tmp_path
     """Bag.topic_messages: every chunk read once, each topic's messages in the order Bag.messages
     gives them: log-time order, ties in file order, across the chunks (small here: many) and
     across two channels of one topic whose log times interleave."""
-    writer = bagcore.BagWriter(tmp_path / "bag", compression=compression, chunk_size=4096)
+    writer = BagWriter(tmp_path / "bag", compression=compression, chunk_size=4096)
     numbers = writer.add_topic("/numbers", "std_msgs/msg/Float64", [])
     words = writer.add_topic("/words", "std_msgs/msg/String", [])
     other = writer.add_topic("/numbers", "std_msgs/msg/Float64", [])  # a second publisher's channel
@@ -404,7 +410,7 @@ def test_each_topics_messages_read_at_once_are_the_ones_messages_yields(tmp_path
         if i % 11 == 0:  # a second channel of /numbers, half a millisecond apart from the first
             writer.write(other, 1_000_000_000 + (i // 3) * MS + MS // 2, serialize_message(Float64(data=-float(i))))
     writer.close()
-    bag = bagcore.Bag(tmp_path / "bag")
+    bag = Bag(tmp_path / "bag")
     with open(tmp_path / "bag" / "bag_0.mcap", "rb") as stream:
         assert len(make_reader(stream).get_summary().chunk_indexes) > 10
     read = bag.topic_messages(["/numbers", "/words", "/absent"])
@@ -415,12 +421,12 @@ def test_each_topics_messages_read_at_once_are_the_ones_messages_yields(tmp_path
 
 
 def test_recover_of_a_finished_bag_reproduces_its_metadata(tmp_path):
-    writer = bagcore.BagWriter(tmp_path / "bag")
+    writer = BagWriter(tmp_path / "bag")
     write_numbered(writer, 50)
     writer.close()
     original = yaml.safe_load((tmp_path / "bag" / "metadata.yaml").read_text())
     (tmp_path / "bag" / "metadata.yaml").unlink()
-    bagcore.recover(tmp_path / "bag")
+    recover(tmp_path / "bag")
     assert yaml.safe_load((tmp_path / "bag" / "metadata.yaml").read_text()) == original
 
 
@@ -459,7 +465,7 @@ def test_recorder_keeps_every_message_and_three_readers_agree(recorded):
         for channel in summary.channels.values():
             schema = summary.schemas[channel.schema_id]
             assert (schema.encoding, channel.message_encoding) == ("ros2msg", "cdr")
-            assert schema.data.decode() == bagcore.message_definition(schema.name)
+            assert schema.data.decode() == message_definition(schema.name)
             assert channel.metadata["topic_type_hash"] == TYPESTORE.hash_rihs01(schema.name)
             assert parse_qos(channel.metadata["offered_qos_profiles"]) == \
                 parse_qos(topics[channel.topic]["topic_metadata"]["offered_qos_profiles"])
@@ -474,7 +480,7 @@ def test_bag_info_lists_duration_counts_and_types(recorded):
     assert out.returncode == 0, out.stderr
     lines = out.stdout.splitlines()
     duration = float(next(line for line in lines if line.startswith("Duration:")).split()[1].rstrip("s"))
-    assert duration == pytest.approx(bagcore.Bag(bag).info.duration_ns / 1e9, abs=1e-9)
+    assert duration == pytest.approx(Bag(bag).info.duration_ns / 1e9, abs=1e-9)
     assert duration >= 4.99  # 5000 JointStates 1 ms apart
     for topic, n in counts.items():
         (line,) = [line for line in lines if f"Topic: {topic} " in line]
@@ -489,7 +495,7 @@ def test_sigterm_finalizes_a_filtered_sim_time_recording(tmp_path):
     counts = record(tmp_path / "bag", ["--prefix", "/bag_test2", "--duration", "2", "--clock", "1000",
                                        "--clock-subscribers", "2", "--float-every", "0", "--string-every", "0"],
                     {"topics": f"[{','.join(wanted)}]", "use_sim_time": "true"}, sig=signal.SIGTERM)
-    info = bagcore.Bag(tmp_path / "bag").info
+    info = Bag(tmp_path / "bag").info
     assert sorted(t.name for t in info.topics) == sorted(wanted)  # not /rosout, /parameter_events
     indices = readers_agree(tmp_path / "bag", wanted[:2])
     for topic in wanted[:2]:
@@ -536,7 +542,7 @@ def test_sigkill_then_recover_keeps_everything_up_to_the_last_chunk(tmp_path):
         # complete chunk on disk (read independently, below), nothing of the one cut short
         assert n == complete[topic] and n <= counts[topic], (topic, n, complete[topic], counts[topic])
         assert n > 0
-    assert bagcore.Bag(bag).info.message_count == sum(len(v) for v in indices.values())
+    assert Bag(bag).info.message_count == sum(len(v) for v in indices.values())
 
 
 def messages_in_complete_chunks(mcap_file: Path) -> dict[str, int]:
@@ -608,7 +614,7 @@ class Listener:
 
 
 def bag_messages(bag: Path, topic: str, start_ns: int = 0) -> list[tuple[int, bytes]]:
-    return [(t, data) for name, t, data in bagcore.Bag(bag).messages([topic], start_ns) if name == topic]
+    return [(t, data) for name, t, data in Bag(bag).messages([topic], start_ns) if name == topic]
 
 
 def play(bag: Path, listener: Listener, **params) -> str | None:
@@ -650,7 +656,7 @@ def test_player_reproduces_bytes_order_and_timing_at_rate_2(recorded):
 @pytest.mark.ros
 def test_player_topic_filter_start_offset_and_clock(recorded):
     bag, _ = recorded
-    info = bagcore.Bag(bag).info
+    info = Bag(bag).info
     topics = ["/bag_test/float64", "/bag_test/joint_states", "/clock"]
     listener = Listener(topics, {"/bag_test/float64": Float64, "/bag_test/joint_states": JointState, "/clock": Clock})
     start = info.start_ns + int(4.5e9)
@@ -701,7 +707,7 @@ def assert_one_line_error(result, names: Path, case: str = "") -> None:
 @pytest.mark.parametrize("tool", ["player", "info"])
 def test_missing_or_corrupt_bag_is_a_one_line_error(tool, tmp_path):
     good = tmp_path / "good"
-    writer = bagcore.BagWriter(good)
+    writer = BagWriter(good)
     write_numbered(writer, 10)
     writer.close()
     for name, (bag, names) in corrupt_bags(tmp_path, good).items():
@@ -714,7 +720,7 @@ def test_missing_or_corrupt_bag_is_a_one_line_error(tool, tmp_path):
 
 @pytest.mark.ros
 def test_player_rejects_a_rate_that_is_not_positive(tmp_path):
-    writer = bagcore.BagWriter(tmp_path / "bag")
+    writer = BagWriter(tmp_path / "bag")
     write_numbered(writer, 3)
     writer.close()
     assert_one_line_error(run(BIN / "bag_player", "--ros-args", "-p", f"bag:={tmp_path / 'bag'}", "-p", "rate:=0.0"),

@@ -15,7 +15,11 @@ import time
 import numpy as np
 import pinocchio as pin
 import pytest
-from irb1200_bag import bag as bagcore
+from irb1200_bag.message_definitions import message_definition, type_hash
+from irb1200_bag.metadata import BagInfo, TopicInfo
+from irb1200_bag.qos import replay_qos, request_qos
+from irb1200_bag.recovery import recover
+from irb1200_bag.writer import CHUNK_SIZE, COMPRESSIONS, MESSAGE_RECORD_OVERHEAD, BagWriter, McapFile
 from irb1200_control.encoder import Quantizer
 from irb1200_control.laws import Gains, JointController, Reference
 from irb1200_control.loop import run_closed_loop
@@ -358,7 +362,7 @@ def test_the_poses_report_gives_each_poses_nearest_solution_and_how_many_are_wit
         np.testing.assert_allclose(deg, np.degrees(q), atol=0.05)
 
 
-# -- irb1200_bag: bag.py (the rosbag2/MCAP core) -------------------------------------------
+# -- irb1200_bag: qos.py, writer.py, recovery.py -------------------------------------------
 
 FLOAT64 = "std_msgs/msg/Float64"
 
@@ -390,20 +394,20 @@ class _Clock:
 
 
 def test_qos_asked_for_and_replayed_follow_rosbag2s_rules_with_no_or_mixed_offers():
-    assert bagcore.request_qos([]) == ("best_effort", "volatile")  # nobody offers yet: match anyone
-    assert bagcore.request_qos([_offer("reliable", "transient_local")] * 2) == ("reliable", "transient_local")
+    assert request_qos([]) == ("best_effort", "volatile")  # nobody offers yet: match anyone
+    assert request_qos([_offer("reliable", "transient_local")] * 2) == ("reliable", "transient_local")
     mixed = [_offer("best_effort", "volatile"), _offer("reliable", "transient_local")]
-    assert bagcore.request_qos(mixed) == ("best_effort", "volatile")
+    assert request_qos(mixed) == ("best_effort", "volatile")
     for offers in (mixed, mixed[::-1]):
-        assert bagcore.replay_qos(offers) == ("reliable", "volatile")  # rosbag2's default, neither offer
-    assert bagcore.replay_qos([_offer("best_effort", "transient_local")] * 3) == ("best_effort", "transient_local")
+        assert replay_qos(offers) == ("reliable", "volatile")  # rosbag2's default, neither offer
+    assert replay_qos([_offer("best_effort", "transient_local")] * 3) == ("best_effort", "transient_local")
 
 
 def test_a_chunk_closes_chunk_period_s_after_its_first_message(tmp_path):
     """Crash safety (docs/design.md §7): a chunk goes to the OS at most chunk_period_s after its
     first message, however often messages come (exactly at the period counts)."""
     clock = _Clock()
-    writer = bagcore.BagWriter(tmp_path / "b", compression="none", chunk_period_s=2.0, clock=clock)
+    writer = BagWriter(tmp_path / "b", compression="none", chunk_period_s=2.0, clock=clock)
     channel = writer.add_topic("/x", FLOAT64, [])
     for k in range(7):  # a message every 0.5 s, the flush check after each
         clock.now = 0.5 * k
@@ -414,8 +418,8 @@ def test_a_chunk_closes_chunk_period_s_after_its_first_message(tmp_path):
 
 
 def test_a_chunk_closes_when_it_reaches_chunk_size_bytes(tmp_path):
-    size = len(_float64(0.0)) + bagcore.MESSAGE_RECORD_OVERHEAD
-    writer = bagcore.BagWriter(tmp_path / "b", compression="none", chunk_size=2 * size, clock=_Clock())
+    size = len(_float64(0.0)) + MESSAGE_RECORD_OVERHEAD
+    writer = BagWriter(tmp_path / "b", compression="none", chunk_size=2 * size, clock=_Clock())
     channel = writer.add_topic("/x", FLOAT64, [])
     for k in range(5):
         writer.write(channel, 1_000_000_000 + k, _float64(k))
@@ -425,20 +429,19 @@ def test_a_chunk_closes_when_it_reaches_chunk_size_bytes(tmp_path):
 
 def test_recover_adds_up_a_topics_messages_over_the_bags_files(tmp_path):
     path = tmp_path / "two"
-    writer = bagcore.BagWriter(path)
+    writer = BagWriter(path)
     channel = writer.add_topic("/x", FLOAT64, [])
     for k in range(3):
         writer.write(channel, 1_000_000_000 + k, _float64(k))
     writer.close()
-    second = bagcore._McapFile(path / "two_1.mcap", bagcore.COMPRESSIONS["zstd"], bagcore.CHUNK_SIZE, 1.0,
-                               time.monotonic)
-    topic = bagcore.TopicInfo("/x", FLOAT64, [], bagcore.type_hash(FLOAT64))
-    channel = second.add_channel(topic, "ros2msg", bagcore.message_definition(FLOAT64).encode(),
+    second = McapFile(path / "two_1.mcap", COMPRESSIONS["zstd"], CHUNK_SIZE, 1.0, time.monotonic)
+    topic = TopicInfo("/x", FLOAT64, [], type_hash(FLOAT64))
+    channel = second.add_channel(topic, "ros2msg", message_definition(FLOAT64).encode(),
                                  {"offered_qos_profiles": "", "topic_type_hash": topic.type_description_hash})
     for k in range(4):
         second.write(channel, 2_000_000_000 + k, _float64(k))
-    second.close(bagcore.metadata(bagcore.BagInfo(path, [second.info()], [topic])))
-    info = bagcore.recover(path)
+    second.close(BagInfo(path, [second.info()], [topic]))
+    info = recover(path)
     assert [(t.name, t.message_count) for t in info.topics] == [("/x", 7)]
     assert info.message_count == 7 and [f.message_count for f in info.files] == [3, 4]
 

@@ -147,7 +147,7 @@ class FoxgloveClient:
 
 
 def decode(payload: bytes, type_name: str):
-    from irb1200_bag.bag import message_class
+    from irb1200_bag.message_definitions import message_class
     from rclpy.serialization import deserialize_message
 
     return deserialize_message(payload, message_class(type_name))
@@ -177,7 +177,7 @@ def test_a_foxglove_client_watches_and_drives_irb1200_up(tmp_path):
     with rclpy's deserializer; a goal published on /task_goal through the same connection
     runs, and /task_status says it succeeded; a parameter set and read back; a publish on a
     topic the server does not take refused with a status."""
-    from irb1200_bag.bag import message_definition
+    from irb1200_bag.message_definitions import message_definition
 
     port = free_port()
     env = dict(os.environ, ROS_DOMAIN_ID=str(next_domain()), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import EXAMPLE_LOADS, MISSIONS
-from irb1200_bag import bag as bag_mod
+from irb1200_bag.reader import Bag
 from irb1200_description import params as params_mod
 from irb1200_description.kinematics import Kinematics
 from irb1200_description.load import Load
@@ -76,7 +76,7 @@ def test_encoder_output_is_quantized_truth(missions):
     from rclpy.serialization import deserialize_message
     from sensor_msgs.msg import JointState
 
-    bag = bag_mod.Bag(missions["torque"])
+    bag = Bag(missions["torque"])
     truth, enc = {}, {}
     for topic, _, data in bag.messages(["/joint_states", "/encoder/joint_states"]):
         msg = deserialize_message(data, JointState)
@@ -94,7 +94,7 @@ LOCKSTEP = ("/joint_states", "/encoder/joint_states", "/joint_commands", "/ft_se
 
 def lockstep_records(bag: Path) -> dict[str, list[tuple[int, bytes]]]:
     records = {topic: [] for topic in LOCKSTEP}
-    for topic, log_time, data in bag_mod.Bag(bag).messages(LOCKSTEP):
+    for topic, log_time, data in Bag(bag).messages(LOCKSTEP):
         records[topic].append((log_time, data))
     return records
 
@@ -123,7 +123,7 @@ def test_log_times_are_header_stamps_and_clock_follows_every_tenth_tick(missions
     records = lockstep_records(missions[name])
     for topic, messages in records.items():
         assert all(t == leading_stamp_ns(data) for t, data in messages), topic
-    clock = [t for _, t, _ in bag_mod.Bag(missions[name]).messages(["/clock"])]
+    clock = [t for _, t, _ in Bag(missions[name]).messages(["/clock"])]
     state_ticks = [t // 1_000_000 for t, _ in records["/joint_states"]]
     assert clock == sorted(set(clock)), "a tick's /clock twice, or out of order"
     ticks = {t // 1_000_000 for t in clock}
@@ -140,7 +140,7 @@ def pause_ticks(bag: Path) -> set[int]:
     from rclpy.serialization import deserialize_message
 
     ticks = set()
-    for _, _, data in bag_mod.Bag(bag).messages(["/plant/status"]):
+    for _, _, data in Bag(bag).messages(["/plant/status"]):
         msg = deserialize_message(data, DiagnosticStatus)
         if msg.message.startswith("paused"):
             ticks.add(int(next(kv.value for kv in msg.values if kv.key == "tick")))
@@ -246,7 +246,7 @@ def test_load_identified_from_the_encoders_in_the_mission(missions, name):
     from geometry_msgs.msg import InertiaStamped
     from rclpy.serialization import deserialize_message
 
-    published = [data for _, _, data in bag_mod.Bag(missions[name]).messages(["/payload/inertia"])]
+    published = [data for _, _, data in Bag(missions[name]).messages(["/payload/inertia"])]
     assert len(published) == 2, "one load data message per estimate: the mass, then the whole load"
     last = deserialize_message(published[-1], InertiaStamped)
     assert last.header.frame_id == "tool0"
@@ -502,7 +502,7 @@ def test_sigint_of_the_mission_cli_finalizes_everything(ros_env, tmp_path, mode)
     proc.send_signal(signal.SIGINT)
     out, _ = proc.communicate(timeout=60)
     assert proc.returncode == 130, out
-    info = bag_mod.Bag(bag).info  # finalized: metadata and summary are there
+    info = Bag(bag).info  # finalized: metadata and summary are there
     assert info.message_count > 1000
     # the nodes were started with this test's ROS domain in their environment
     marker = f"ROS_DOMAIN_ID={ros_env['ROS_DOMAIN_ID']}".encode()

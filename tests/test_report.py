@@ -4,7 +4,7 @@ The mission is the session's default one (conftest.py: `missions["torque_inproce
 process); the report is regenerated from the bag by the CLI in a separate process, and its
 metrics are checked against the bag's raw messages, decoded and reduced here by code that
 shares nothing with report.py but the bag reader: rclpy.serialization on the records of
-irb1200_bag.bag.Bag, a forward kinematics written out from the DH table, numpy for the rest.
+irb1200_bag.reader.Bag, a forward kinematics written out from the DH table, numpy for the rest.
 The figures themselves are also made from a synthetic run of a mission that stopped early.
 """
 
@@ -45,7 +45,7 @@ def tick(stamp) -> int:
 
 def read_bag(path: Path) -> dict:
     from diagnostic_msgs.msg import DiagnosticStatus
-    from irb1200_bag.bag import Bag
+    from irb1200_bag.reader import Bag
     from rclpy.serialization import deserialize_message
     from sensor_msgs.msg import JointState
     from std_msgs.msg import String
@@ -329,7 +329,7 @@ def test_batch_kinematics_matches_fkine():
 # -- the bag's streams in bulk, the clearance's skip, the decimated lines ------------------------
 @pytest.mark.mission
 def test_the_recorded_streams_read_in_bulk_are_read_as_each_message_is(mission_bag):
-    from irb1200_bag.bag import Bag
+    from irb1200_bag.reader import Bag
     from irb1200_plumbing import cdr
 
     messages = Bag(mission_bag).topic_messages(["/joint_states", "/ft_sensor/wrench"])

@@ -282,7 +282,7 @@ def test_local_sweep_keeps_bags_and_continues_where_it_stopped(tmp_path):
     than the sequencer allows — a failed run is a row with its reason, and the sweep says so
     in its exit code. The same command again on the same DIR runs nothing; another spec on
     it is refused."""
-    from irb1200_bag.bag import Bag
+    from irb1200_bag.reader import Bag
 
     spec = tmp_path / "spec.yaml"
     spec.write_text(yaml.safe_dump({"base": {"controller": "torque"},

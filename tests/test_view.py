@@ -149,7 +149,8 @@ def test_the_foxglove_layout_shows_what_a_mission_bag_records(missions):
     import json
     from pathlib import Path
 
-    from irb1200_bag import bag as bag_mod
+    from irb1200_bag.message_definitions import message_class
+    from irb1200_bag.reader import Bag
 
     layout = json.loads((Path(__file__).resolve().parents[1] / "ros2_ws" / "src" / "irb1200_foxglove" / "layouts"
                          / "irb1200_cell.json").read_text())
@@ -157,13 +158,13 @@ def test_the_foxglove_layout_shows_what_a_mission_bag_records(missions):
     three_d = next(v for k, v in panels.items() if k.startswith("3D!"))
     assert three_d["layers"]["urdf"]["topic"] == "/robot_description" and three_d["followTf"] == "base_link"
     assert three_d["topics"]["/cell/markers"]["visible"]
-    topics = {t.name: t.type for t in bag_mod.Bag(missions["torque"]).info.topics}
+    topics = {t.name: t.type for t in Bag(missions["torque"]).info.topics}
     plotted = message_paths({k: v for k, v in panels.items() if not k.startswith(("3D!", "Publish!"))})
     assert len(plotted) >= 9
     for text in plotted + ["/robot_description", "/cell/markers"]:
         topic, _, fields = text.partition(".")
         assert topic in topics, f"{topic} is not recorded"
-        value = bag_mod.message_class(topics[topic])()
+        value = message_class(topics[topic])()
         for field in filter(None, fields.split(".")):
             name, _, index = field.partition("[")
             value = getattr(value, name)  # AttributeError: no such field

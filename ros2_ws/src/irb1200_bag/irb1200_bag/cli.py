@@ -7,7 +7,10 @@ import datetime
 import math
 import sys
 
-from .bag import METADATA_FILE, STORAGE_ID, Bag, BagError, BagInfo, recover
+from . import BagError
+from .metadata import METADATA_FILE, STORAGE_ID, BagInfo
+from .reader import Bag
+from .recovery import recover
 
 
 def _size(n: int) -> str:

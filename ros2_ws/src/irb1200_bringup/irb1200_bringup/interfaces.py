@@ -114,7 +114,7 @@ def standalone(spec: GraphNode, context):
     """The node made as `ros2 run` makes it, in a scratch directory (a recorder creates its bag
     where it starts, a player is given an empty bag there), not spun; destroyed on leaving.
     Yields the node and the parameters it had to be given to be made at all."""
-    from irb1200_bag.bag import BagWriter
+    from irb1200_bag.writer import BagWriter
     from rclpy.parameter import Parameter
 
     cwd = os.getcwd()

@@ -10,7 +10,7 @@ import json
 import sys
 from pathlib import Path
 
-from irb1200_bag.bag import BagError
+from irb1200_bag import BagError
 from irb1200_description.load import Load
 
 from .metrics import load_comparison, metrics

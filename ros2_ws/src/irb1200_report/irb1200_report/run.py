@@ -9,7 +9,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from irb1200_bag import bag as bag_mod
+from irb1200_bag import BagError
+from irb1200_bag.message_definitions import message_class
+from irb1200_bag.reader import Bag
 from irb1200_description import params as params_mod
 from irb1200_plumbing import cdr
 from irb1200_plumbing.common import (
@@ -71,14 +73,14 @@ def load_run(path: str | Path) -> Run:
 
     p = params_mod.load()
     dt_ns = round(1e9 / float(p.tasks["rate"]))
-    bag = bag_mod.Bag(path)
+    bag = Bag(path)
     types = {t.name: t.type for t in bag.info.topics}
     view = (ROBOT_DESCRIPTION, TF_STATIC, TF, CELL_MARKERS)
     messages = bag.topic_messages((JOINT_STATES, TRAJECTORY, TASK_STATUS, PLANT_STATUS, FT_WRENCH, *view))
 
     def decoded(topic: str) -> Iterator[tuple[int, object]]:
         """(log time, message object) of each message of a topic."""
-        cls = bag_mod.message_class(types[topic]) if messages[topic].data else None
+        cls = message_class(types[topic]) if messages[topic].data else None
         for log_time, data in zip(messages[topic].log_times, messages[topic].data, strict=True):
             yield log_time, deserialize_message(data, cls)
 
@@ -87,7 +89,7 @@ def load_run(path: str | Path) -> Run:
         wrench_stamps, wrench_values = cdr.wrench_stamped_arrays(messages[FT_WRENCH].data)
         tf_messages = {topic: [cdr.read_tf_message(data) for data in messages[topic].data] for topic in (TF_STATIC, TF)}
     except cdr.CDRError as err:
-        raise bag_mod.BagError(f"{bag.path}: {err}") from None
+        raise BagError(f"{bag.path}: {err}") from None
     ticks = [stamp_ns_tick(stamp, dt_ns) for stamp in stamps.tolist()]
     wrench = {stamp_ns_tick(stamp, dt_ns): values for stamp, values in zip(wrench_stamps.tolist(), wrench_values,
                                                                            strict=True)}
@@ -147,7 +149,7 @@ def trajectory(data: bytes, type_name: str, dt_ns: int) -> tuple[int, np.ndarray
     except cdr.CDRError:
         from rclpy.serialization import deserialize_message
 
-        msg = deserialize_message(data, bag_mod.message_class(type_name))
+        msg = deserialize_message(data, message_class(type_name))
         return stamp_tick(msg.header.stamp, dt_ns), np.array([pt.positions for pt in msg.points])
     return stamp_ns_tick(stamp_ns, dt_ns), np.array(positions)
 

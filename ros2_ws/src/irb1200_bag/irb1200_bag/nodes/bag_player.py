@@ -22,7 +22,11 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
-from irb1200_bag.bag import CLOCK_TOPIC, Bag, BagError, message_class, paced, replay_qos
+from irb1200_bag import BagError
+from irb1200_bag.clocks import CLOCK_TOPIC, paced
+from irb1200_bag.message_definitions import message_class
+from irb1200_bag.qos import replay_qos
+from irb1200_bag.reader import Bag
 
 CLOCK_PERIOD_NS = 10_000_000  # /clock keeps ticking at least this often (wall time) between messages
 ACK_TIMEOUT = Duration(seconds=5)

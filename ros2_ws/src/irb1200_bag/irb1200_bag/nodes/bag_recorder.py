@@ -41,17 +41,11 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.subscription import Subscription
 from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
 
-from irb1200_bag.bag import (
-    CLOCK_TOPIC,
-    BagError,
-    BagWriter,
-    BagWriterProcess,
-    LogClock,
-    message_class,
-    opens_with_stamp,
-    qos_profile,
-    request_qos,
-)
+from irb1200_bag import BagError
+from irb1200_bag.clocks import CLOCK_TOPIC, LogClock
+from irb1200_bag.message_definitions import message_class, opens_with_stamp
+from irb1200_bag.qos import qos_profile, request_qos
+from irb1200_bag.writer import BagWriter, BagWriterProcess
 
 DISCOVERY_PERIOD_S = 0.1  # rosbag2's topic polling interval
 # An executor wake costs rclpy more than taking a message, so the loop wakes at

@@ -27,7 +27,9 @@ from dataclasses import dataclass
 
 import foxglove
 from foxglove.websocket import Capability, ServerListener
-from irb1200_bag.bag import LogClock, message_class, message_definition, opens_with_stamp, qos_profile, request_qos
+from irb1200_bag.clocks import LogClock
+from irb1200_bag.message_definitions import message_class, message_definition, opens_with_stamp
+from irb1200_bag.qos import qos_profile, request_qos
 from irb1200_plumbing.cdr import leading_stamp_ns
 from irb1200_plumbing.common import (
     CLOCK,
