@@ -29,6 +29,7 @@ UNIT = "not ros and not mission and not cli"
 
 D = "irb1200_description/irb1200_description/"
 C = "irb1200_control/irb1200_control/"
+P = "irb1200_plumbing/irb1200_plumbing/"
 T = "irb1200_tasks/irb1200_tasks/"
 B = "irb1200_bag/irb1200_bag/"
 R = "irb1200_report/irb1200_report/"
@@ -150,12 +151,12 @@ FAULTS = [
     (C + "payload.py", "A, b = A[:, driven], b[:, driven]", "A, b = A, b"),
     (C + "payload.py", "if trial < cost:", "if trial > cost:"),
     # cdr.py
-    (C + "cdr.py", "                offset += -(offset - 4) % 8\n                arrays.append",
+    (P + "cdr.py", "                offset += -(offset - 4) % 8\n                arrays.append",
      "                offset += -offset % 8\n                arrays.append"),
-    (C + "cdr.py", "out += _U32.pack(len(data) + 1)", "out += _U32.pack(len(data))"),
-    (C + "cdr.py", "return sec * 1_000_000_000 + nanosec\n", "return sec * 1_000_000 + nanosec\n"),
-    (C + "cdr.py", "if values[2] == a and values[3 + a] == b and values[4 + a + b] == c:", "if values[2] == a:"),
-    (C + "cdr.py", 'return "<" if data[1] & 1 else ">"', 'return "<"'),
+    (P + "cdr.py", "out += _U32.pack(len(data) + 1)", "out += _U32.pack(len(data))"),
+    (P + "cdr.py", "return sec * 1_000_000_000 + nanosec\n", "return sec * 1_000_000 + nanosec\n"),
+    (P + "cdr.py", "if values[2] == a and values[3 + a] == b and values[4 + a + b] == c:", "if values[2] == a:"),
+    (P + "cdr.py", 'return "<" if data[1] & 1 else ">"', 'return "<"'),
     # loop.py
     (C + "loop.py", "        y = quantize(plant.q)\n", "        y = plant.q.copy()\n"),
     (C + "loop.py", "    ticks = 0\n", "    ticks = 1\n"),
@@ -165,8 +166,8 @@ FAULTS = [
     # planning.py
     (T + "planning.py", "for turn in (2 * math.pi, -2 * math.pi):", "for turn in (-2 * math.pi, 2 * math.pi):"),
     (T + "planning.py", "traj.qd[:, 5] += sign * turn * sd", "traj.qd[:, 5] += turn * sd"),
-    (T + "planning.py", 'T[:3, 3] += float(cfg["retract"]) * normal(0.0)',
-     'T[:3, 3] -= float(cfg["retract"]) * normal(0.0)'),
+    (T + "planning.py", 'T[:3, 3] += cfg.retract * normal(0.0)',
+     'T[:3, 3] -= cfg.retract * normal(0.0)'),
     (T + "planning.py", "            if best is None or cond < best[0]:",
      "            if best is None or cond > best[0]:"),
     (T + "planning.py", "traj.qdd[:, j] += 3.0 * a * w * w * s * (2.0 * c * c - s * s)",
@@ -190,19 +191,23 @@ FAULTS = [
     (T + "poses.py", "        q = robot.ikine(T, zero)\n", "        q = sols[-1]\n"),
 
     # -- irb1200_bag: the rosbag2/MCAP core ---------------------------------------------------
-    (B + "bag.py", "    return bool(profiles) and all(p[key] == value for p in profiles)",
+    # qos.py
+    (B + "qos.py", "    return bool(profiles) and all(p[key] == value for p in profiles)",
      "    return all(p[key] == value for p in profiles)"),
-    (B + "bag.py", "    if len(offers) == 1:\n", "    if offers:\n"),
-    (B + "bag.py", "        if not self._chunk_bytes:\n            self._chunk_opened = self._clock()",
+    (B + "qos.py", "    if len(offers) == 1:\n", "    if offers:\n"),
+    # writer.py
+    (B + "writer.py", "        if not self._chunk_bytes:\n            self._chunk_opened = self._clock()",
      "        self._chunk_opened = self._clock()"),
-    (B + "bag.py", "self._clock() - self._chunk_opened >= self._chunk_period_s",
+    (B + "writer.py", "self._clock() - self._chunk_opened >= self._chunk_period_s",
      "self._clock() - self._chunk_opened > self._chunk_period_s"),
-    (B + "bag.py", "if self._chunk_bytes >= self._chunk_size:", "if self._chunk_bytes > self._chunk_size:"),
-    (B + "bag.py", "t = max(time_ns, self._last.get(channel, 0))", "t = time_ns"),
-    (B + "bag.py", "due = started + (log_time - start_ns) / rate", "due = started + (log_time - start_ns) * rate"),
-    (B + "bag.py", "idle(min(start_ns + round((now - started) * rate), log_time - 1))",
+    (B + "writer.py", "if self._chunk_bytes >= self._chunk_size:", "if self._chunk_bytes > self._chunk_size:"),
+    # clocks.py
+    (B + "clocks.py", "t = max(time_ns, self._last.get(channel, 0))", "t = time_ns"),
+    (B + "clocks.py", "due = started + (log_time - start_ns) / rate", "due = started + (log_time - start_ns) * rate"),
+    (B + "clocks.py", "idle(min(start_ns + round((now - started) * rate), log_time - 1))",
      "idle(start_ns + round((now_ns() - started) * rate))"),
-    (B + "bag.py", "topics[topic.name].message_count += topic.message_count",
+    # recovery.py
+    (B + "recovery.py", "topics[topic.name].message_count += topic.message_count",
      "topics[topic.name].message_count = topic.message_count"),
 
     # -- irb1200_report -------------------------------------------------------------------
@@ -231,11 +236,11 @@ FAULTS = [
     (R + "study.py", "if len(values) > 1 and all(", "if all("),
     (R + "study.py", "html.escape(str(row.get(c, '')))", "str(row.get(c, ''))"),
     # -- irb1200_control: watchdog.py ------------------------------------------------------
-    (C + "watchdog.py", "if now - self.last_check >= self.late:", "if False:"),
-    (C + "watchdog.py", "    def progress(self, now: float) -> None:\n        self.since = now",
+    (P + "watchdog.py", "if now - self.last_check >= self.late:", "if False:"),
+    (P + "watchdog.py", "    def progress(self, now: float) -> None:\n        self.since = now",
      "    def progress(self, now: float) -> None:\n        pass"),
-    (C + "watchdog.py", "return now - self.since > self.timeout", "return now - self.since >= self.timeout"),
-    (C + "watchdog.py", "if not timeout > 0:", "if timeout < 0:"),
+    (P + "watchdog.py", "return now - self.since > self.timeout", "return now - self.since >= self.timeout"),
+    (P + "watchdog.py", "if not timeout > 0:", "if timeout < 0:"),
     # -- irb1200_bringup: study.py (a sweep's spec and rows) -------------------------------------
     (G + "study.py", "or runs < 1:", "or runs < 0:"),
     (G + "study.py", "or not args[0] < args[1]):", "or not args[0] <= args[1]):"),
