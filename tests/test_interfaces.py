@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 from irb1200_bringup import interfaces
-from irb1200_bringup.registry import NODES, PLAYER, RECORDER
+from irb1200_bringup.registry import BY_NAME, NODES, PLAYER, RECORDER
 from irb1200_bringup.standalone import standalone
 from irb1200_plumbing.common import CLOCK
 
@@ -105,3 +105,20 @@ def test_every_gain_the_controller_applies_at_once_reaches_the_running_segment(r
             assert getattr(node.core.reference.gains, name) == value, name
     finally:
         node.destroy_node()
+
+
+def test_the_sequencers_default_controller_is_the_law_of_the_goals_after_it_and_refuses_what_is_no_law(ros_context):
+    """`default_controller` (irb1200 up --controller, the cell launch's `controller`): a goal
+    that names no controller runs under it, one that names its own keeps it, and a set that
+    is no law is refused with the reason and changes nothing."""
+    from rclpy.parameter import Parameter
+
+    with standalone(BY_NAME["task_sequencer"], ros_context) as (node, _):
+        assert node.parse("mission").controller == "torque"
+        assert node.set_parameters([Parameter("default_controller", value="rate")])[0].successful
+        assert node.parse("mission").controller == "rate"
+        assert node.parse('{"task": "pick"}').controller == "rate"
+        assert node.parse('{"task": "pick", "controller": "angle"}').controller == "angle"
+        result = node.set_parameters([Parameter("default_controller", value="stiff")])[0]
+        assert not result.successful and "'stiff' is no law" in result.reason
+        assert node.get_parameter("default_controller").value == "rate"

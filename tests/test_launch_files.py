@@ -51,8 +51,8 @@ def test_every_parameter_an_argument_sets_is_one_irb1200_up_sets_from_an_option(
     assert set_by_arguments == launch_files.NODE_ARGUMENTS
     assert set(set_by_arguments) <= set(cell.RESERVED)
     assert {arg["name"] for arg in entries("arg")} == {
-        "config_dir", "load", "payload_mass", "payload_com", "payload_inertia", "real_time_factor", "record", "bag",
-        "foxglove", "foxglove_port"}
+        "config_dir", "load", "payload_mass", "payload_com", "payload_inertia", "controller", "real_time_factor", "record",
+        "bag", "foxglove", "foxglove_port"}
 
 
 def test_the_plants_start_gate_is_the_registrys_for_each_graph_the_arguments_make():
@@ -102,3 +102,16 @@ def test_the_parameter_files_are_the_nodes_own_and_rcl_reads_them(ros_env):
         finally:
             rclpy.shutdown(context=context)
         assert {k: list(v) if isinstance(v, list | tuple) else v for k, v in held.items()} == values, spec.name
+
+
+def test_the_laws_the_command_line_and_the_launch_files_offer_are_the_sequencers():
+    """cell.py keeps the sequencer's default law without importing it (that would bring
+    Pinocchio to every sub-command): the two must agree, and every law offered be one."""
+    from irb1200_control.laws import LAWS
+    from irb1200_tasks.tasks import DEFAULT_CONTROLLER
+
+    assert cell.DEFAULT_CONTROLLER == DEFAULT_CONTROLLER
+    assert set(cell.CONTROLLERS) <= set(LAWS)
+    controller = next(arg for arg in entries("arg") if arg["name"] == "controller")
+    assert controller["default"] == DEFAULT_CONTROLLER
+    assert [c["value"] for c in controller["choice"]] == list(cell.CONTROLLERS)

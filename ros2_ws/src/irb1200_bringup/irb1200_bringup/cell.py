@@ -17,8 +17,13 @@ from . import launcher
 from .client import Progress, make_client_node
 from .registry import MISSION_CLIENT, GraphNode, graph, start_gate
 
+CONTROLLERS = ("angle", "rate", "torque")  # the laws a goal may name on the command line and in the launch files
+# the sequencer's own default (irb1200_tasks.tasks.DEFAULT_CONTROLLER, not imported here: it would
+# bring Pinocchio to every sub-command of the CLI; tests/test_launch_files.py holds the two equal)
+DEFAULT_CONTROLLER = "torque"
 # node parameters the mission sets from its own options (a --set of one is refused)
 RESERVED = {
+    ("task_sequencer", "default_controller"): "--controller",
     ("plant_simulator", "payload_mass"): "--payload-mass",
     ("plant_simulator", "payload_com"): "--payload-com",
     ("plant_simulator", "payload_inertia"): "--payload-inertia",
@@ -73,6 +78,7 @@ def node_parameters(args, bag: Path) -> dict[str, dict]:
         plant["belt_friction"] = float(args.belt_friction)
     params: dict[str, dict] = {node.name: {} for node in graph_nodes(args)}
     params["plant_simulator"] = plant
+    params["task_sequencer"] = {"default_controller": args.controller}
     if bag is not None:
         params["bag_recorder"] = {"output": str(bag), "use_sim_time": True}
     if args.foxglove is not None:
@@ -108,6 +114,9 @@ def add_graph_options(parser, real_time_factor: float) -> None:
                         help=f"the workpiece the plant carries: {WORKPIECE} (the config's cylinder) or one of the "
                              "config's payload.example_loads (--payload-mass/--payload-com/--payload-inertia change "
                              "it further)")
+    parser.add_argument("--controller", choices=CONTROLLERS, default=DEFAULT_CONTROLLER,
+                        help="the control law of goals that name none (the task sequencer's default_controller; "
+                             f"default {DEFAULT_CONTROLLER})")
     parser.add_argument("--payload-mass", type=float, help="true workpiece mass on the plant, kg (default: config)")
     parser.add_argument("--payload-com", type=float, nargs=3, metavar=("X", "Y", "Z"),
                         help="true workpiece COM in tool0, m (default: config)")

@@ -68,6 +68,7 @@ NODE_ARGUMENTS = {
     ("plant_simulator", "payload_inertia"): "payload_inertia",
     ("plant_simulator", "real_time_factor"): "real_time_factor",
     ("plant_simulator", "wait_for_subscribers"): GATE,
+    ("task_sequencer", "default_controller"): "controller",
     ("bag_recorder", "output"): "bag",
     ("foxglove_server", "port"): "foxglove_port",
 }
@@ -93,6 +94,8 @@ def arguments() -> list[dict]:
             _arg("payload_inertia", "$(var load_payload_inertia)",
                  "true workpiece inertia about its COM, tool0 axes, kg m^2: [IXX, IYY, IZZ, IXY, IXZ, IYZ] "
                  "(not scaled with payload_mass, as irb1200 up scales the cylinder's)"),
+            _arg("controller", cell.DEFAULT_CONTROLLER, "the control law of goals that name none",
+                 list(cell.CONTROLLERS)),
             _arg("real_time_factor", "1.0", "sim seconds per wall second; 0.0 = as fast as possible"),
             _arg("record", "false", "record everything to a bag (the bag_recorder node)", ["true", "false"]),
             _arg("bag", "", "bag directory to write (must not exist); empty: rosbag2_<date>-<time> here"),

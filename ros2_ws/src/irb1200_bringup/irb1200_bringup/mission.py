@@ -23,7 +23,6 @@ from . import cell, overrides
 from .client import Progress
 
 EXIT_INTERRUPTED = 130
-CONTROLLERS = ("angle", "rate", "torque")  # the laws a mission may run (mission.launch.py too)
 
 
 def options_record(args) -> dict:
@@ -141,7 +140,6 @@ def add_commands(commands) -> None:
     )
     parser.add_argument("--bag", help="bag directory to write (must not exist; default runs/<timestamp>/bag)")
     parser.add_argument("--report", help="directory for the report (metrics.json, plots)")
-    parser.add_argument("--controller", choices=CONTROLLERS, default="torque")
     parser.add_argument(
         "--payload-model", help="what the controller's model carries: estimate (default), none, or a mass in kg"
     )

@@ -75,6 +75,14 @@ launch:
     description: 'true workpiece inertia about its COM, tool0 axes, kg m^2: [IXX, IYY, IZZ, IXY, IXZ, IYZ] (not scaled with
       payload_mass, as irb1200 up scales the cylinder''s)'
 - arg:
+    name: controller
+    default: torque
+    description: the control law of goals that name none
+    choice:
+    - value: angle
+    - value: rate
+    - value: torque
+- arg:
     name: real_time_factor
     default: '1.0'
     description: sim seconds per wall second; 0.0 = as fast as possible
@@ -157,6 +165,8 @@ launch:
     exec: task_sequencer
     param:
     - from: $(var config_dir)/task_sequencer.yaml
+    - name: default_controller
+      value: $(var controller)
 - node:
     pkg: irb1200_control
     exec: state_publisher

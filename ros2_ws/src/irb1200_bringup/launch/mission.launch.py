@@ -6,8 +6,8 @@ listens. The launch ends when the goal does; the goal's statuses are printed as 
 
 from argparse import Namespace
 
-from irb1200_bringup.mission import CONTROLLERS, goal_text
-from irb1200_tasks.tasks import DEFAULT_CONTROLLER
+from irb1200_bringup.cell import CONTROLLERS, DEFAULT_CONTROLLER
+from irb1200_bringup.mission import goal_text
 from launch import LaunchDescription
 from launch.actions import (
     DeclareLaunchArgument,
@@ -36,6 +36,7 @@ def send_goal(context):
 def generate_launch_description():
     cell = PathJoinSubstitution([FindPackageShare("irb1200_bringup"), "launch", "cell.launch.yaml"])
     return LaunchDescription([
+        # before the cell's own declaration (which keeps a value already set): the goal names it too
         DeclareLaunchArgument("controller", default_value=DEFAULT_CONTROLLER, choices=list(CONTROLLERS),
                               description="the mission's control law"),
         DeclareLaunchArgument("payload_model", default_value="estimate",

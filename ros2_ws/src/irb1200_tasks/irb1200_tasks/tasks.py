@@ -66,7 +66,9 @@ def goal_label(text: str) -> str:
     return text.strip()[:40]
 
 
-def parse_goal(text: str) -> Goal:
+def parse_goal(text: str, default_controller: str = DEFAULT_CONTROLLER) -> Goal:
+    """The goal a /task_goal text asks for; a goal that names no controller runs under
+    `default_controller`. GoalError naming what is wrong."""
     if not isinstance(text, str):
         raise GoalError("goal must be a string")
     if len(text) > MAX_GOAL_LENGTH:
@@ -76,7 +78,7 @@ def parse_goal(text: str) -> Goal:
         if stripped == "move":
             raise GoalError('a move goal is a JSON object with "joints" or "pose"')
         if stripped in TASKS or stripped in COMMANDS:
-            return Goal(stripped)
+            return Goal(stripped, default_controller)
         try:
             json.loads(stripped)
         except (ValueError, RecursionError):
@@ -92,7 +94,7 @@ def parse_goal(text: str) -> Goal:
     task = obj.pop("task", None)
     if not isinstance(task, str) or task not in TASKS + COMMANDS:
         raise GoalError(f"unknown task {str(task)[:40]!r} (one of {', '.join(TASKS + COMMANDS)})")
-    controller = obj.pop("controller", DEFAULT_CONTROLLER)
+    controller = obj.pop("controller", default_controller)
     if not isinstance(controller, str) or controller not in LAWS:
         raise GoalError(f"unknown controller {str(controller)[:40]!r} (one of {', '.join(LAWS)})")
     options = {}

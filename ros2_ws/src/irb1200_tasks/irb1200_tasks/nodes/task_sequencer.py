@@ -25,7 +25,7 @@ import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
-from irb1200_control.laws import SEGMENT_GAINS
+from irb1200_control.laws import LAWS, SEGMENT_GAINS
 from irb1200_description import params as params_mod
 from irb1200_description.load import LOAD_KEYS, Load
 from irb1200_description.model import Robot
@@ -51,6 +51,7 @@ from irb1200_plumbing.common import (
 )
 from irb1200_plumbing.intra import IntraProcess
 from irb1200_plumbing.watchdog import Watchdog
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
@@ -60,6 +61,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from irb1200_tasks.planning import PlanError, Planner
 from irb1200_tasks.tasks import (
+    DEFAULT_CONTROLLER,
     AwaitEstimate,
     Context,
     GoalError,
@@ -108,6 +110,11 @@ class TaskSequencer(Node):
             self, "controller_node", "joint_controller", "node whose gains and payload model each segment names"
         )
         self.stall_timeout = declare(self, "stall_timeout", 5.0, "wall seconds without progress before a task fails")
+        default_controller = declare(self, "default_controller", DEFAULT_CONTROLLER,
+                                     f"control law of a goal that names none ({', '.join(LAWS)})", dynamic=True)
+        if default_controller not in LAWS:
+            raise ValueError(f"default_controller {default_controller!r} is no law (one of {', '.join(LAWS)})")
+        self.add_on_set_parameters_callback(self.check_parameters)
         # off the lockstep chain: /joint_states taken in batches, and whenever a goal or the
         # plant's status comes (an abort is stamped with the latest tick taken)
         self.batch_period = declare(
@@ -210,12 +217,24 @@ class TaskSequencer(Node):
         if self.waiting and self.waiting[0] == "estimate" and self.payload_tick == self.waiting[1]:
             self.advance()
 
+    def check_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """A default_controller set at run time (for the goals after it) must be a law."""
+        for param in params:
+            if param.name == "default_controller" and param.value not in LAWS:
+                reason = f"default_controller {param.value!r} is no law (one of {', '.join(LAWS)})"
+                return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+
+    def parse(self, text: str):
+        """The goal `text` asks for, under the default law if it names none (GoalError if none)."""
+        return parse_goal(text, self.get_parameter("default_controller").value)
+
     @guarded
     def on_goal(self, msg: String) -> None:
         self.poll()  # the latest state first: an abort is stamped with its tick
         text = msg.data
         try:
-            goal = parse_goal(text)
+            goal = self.parse(text)
         except GoalError as err:
             self.publish_status(goal_label(text), "rejected", str(err))
             return
@@ -236,7 +255,7 @@ class TaskSequencer(Node):
 
     # -- goal life -----------------------------------------------------------------
     def start_goal(self, text: str) -> None:
-        goal = parse_goal(text)
+        goal = self.parse(text)
         obs = self.observation()
         ctx = Context(self.planner, goal, obs.q, self.holding, self.workpiece)
         try:
