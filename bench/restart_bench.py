@@ -33,7 +33,15 @@ from pathlib import Path
 
 from irb1200_bringup.launcher import executable, ros_args, stop_processes
 from irb1200_bringup.registry import CLIENT, GraphNode, graph, start_gate
-from irb1200_plumbing.common import EVENT_QOS, LATCHED_QOS, PLANT_STATUS, TASK_GOAL, TASK_STATUS
+from irb1200_plumbing.common import (
+    ENCODER_STATES,
+    EVENT_QOS,
+    JOINT_COMMANDS,
+    LATCHED_QOS,
+    PLANT_STATUS,
+    TASK_GOAL,
+    TASK_STATUS,
+)
 
 TRANSPORTS = {"default": None, "udp": "UDPv4"}  # FASTDDS_BUILTIN_TRANSPORTS
 CHAIN = ("plant_simulator", "encoder_quantizer", "joint_controller")
@@ -84,6 +92,18 @@ class Probe:
         """Whether a /task_status from the `since`-th on has these fields within `timeout`."""
         return self.until(lambda: any(all(s.get(k) == v for k, v in fields.items()) for s in self.statuses[since:]),
                           timeout)
+
+    def endpoints(self, topics) -> str:
+        """Who writes and reads each topic as this probe's participant has discovered them (the
+        node and the endpoint's GID), to see whether a restarted node's endpoints are known."""
+        lines = []
+        for topic in topics:
+            for kind, found in (("writer", self.node.get_publishers_info_by_topic(topic)),
+                                ("reader", self.node.get_subscriptions_info_by_topic(topic))):
+                for info in found:
+                    gid = bytes(info.endpoint_gid[:16]).hex()
+                    lines.append(f"    {topic} {kind}: {info.node_name} {gid}")
+        return "\n".join(lines)
 
     def close(self) -> None:
         import rclpy
@@ -174,7 +194,8 @@ def cycles(transport: str, victim: str, count: int, timeout: float, domain: int)
                 nodes.start(victim)
                 while not probe.plant_says("paused", plant, timeout):
                     print(f"  {transport}/{victim} cycle {k + 1}: the restart did not answer; the plant said "
-                          f"{probe.plant[-3:]}\n" + nodes.stacks(CHAIN), flush=True)
+                          f"{probe.plant[-3:]}; the endpoints the probe knows:\n"
+                          + probe.endpoints((ENCODER_STATES, JOINT_COMMANDS)) + "\n" + nodes.stacks(CHAIN), flush=True)
                     failed.append(k)
                     retries += 1
                     nodes.kill(victim)
