@@ -11,6 +11,7 @@
   <exec_depend>irb1200_description</exec_depend>
   <exec_depend>irb1200_control</exec_depend>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>trajectory_msgs</exec_depend>
