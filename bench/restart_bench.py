@@ -122,10 +122,8 @@ class Graph:
     def start(self, name: str) -> None:
         self.starts += 1
         params = {"wait_for_subscribers": GATE} if name == "plant_simulator" else {}
-        # the chain's nodes log each change of their streams' matched endpoints (debug level)
-        levels = ["--log-level", f"{name}:=debug"] if name in CHAIN else []
         with open(self.log_dir / f"{name}.{self.starts}.log", "w") as log:
-            self.procs[name] = subprocess.Popen([executable(name), *ros_args(params), *levels], env=self.env,
+            self.procs[name] = subprocess.Popen([executable(name), *ros_args(params)], env=self.env,
                                                 stdout=log, stderr=log)
 
     def stacks(self, names) -> str:
@@ -136,7 +134,7 @@ class Graph:
         time.sleep(1.0)
         return "\n".join(f"--- {name}.{self.starts}\n" + max(self.log_dir.glob(f"{name}.*.log"),
                                                              key=lambda p: int(p.suffixes[0][1:])).read_text(
-            errors="replace")[-3000:] for name in names)
+            errors="replace")[-2000:] for name in names)
 
     def kill(self, name: str) -> None:
         self.procs[name].kill()

@@ -77,29 +77,16 @@ CLOCK_QOS = QoSProfile(
 
 
 class DDS:
-    """The plain rclpy path, with the bus's interface: what a node uses when it has no bus.
-    Each change of a stream's matched readers or writers is logged at debug level
-    (`--ros-args --log-level NODE:=debug`): which link of the chain never matched."""
+    """The plain rclpy path, with the bus's interface: what a node uses when it has no bus."""
 
     @staticmethod
     def create_publisher(node, msg_type, topic: str, qos):
-        from rclpy.event_handler import PublisherEventCallbacks
-
-        logger = node.get_logger()
-        matched = PublisherEventCallbacks(
-            matched=lambda info: logger.debug(f"{topic}: {info.current_count} reader(s) matched"))
-        return node.create_publisher(msg_type, topic, qos, event_callbacks=matched if topic in STREAMS else None)
+        return node.create_publisher(msg_type, topic, qos)
 
     @staticmethod
     def create_subscription(node, msg_type, topic: str, callback: Callable, qos):
         """On a stream the callback gets each message's CDR bytes."""
-        from rclpy.event_handler import SubscriptionEventCallbacks
-
-        logger = node.get_logger()
-        matched = SubscriptionEventCallbacks(
-            matched=lambda info: logger.debug(f"{topic}: {info.current_count} writer(s) matched"))
-        return node.create_subscription(msg_type, topic, callback, qos, raw=topic in STREAMS,
-                                        event_callbacks=matched if topic in STREAMS else None)
+        return node.create_subscription(msg_type, topic, callback, qos, raw=topic in STREAMS)
 
     @staticmethod
     def count_subscribers(node, topic: str) -> int:
