@@ -105,12 +105,14 @@ def test_the_parameter_files_are_the_nodes_own_and_rcl_reads_them(ros_env):
 
 
 def test_the_laws_the_command_line_and_the_launch_files_offer_are_the_sequencers():
-    """cell.py keeps the sequencer's default law without importing it (that would bring
-    Pinocchio to every sub-command): the two must agree, and every law offered be one."""
+    """The command line's and the launch files' default law is the sequencer's, and every law
+    they offer is one."""
+    from irb1200_bringup.cli import build_parser
     from irb1200_control.laws import LAWS
     from irb1200_tasks.tasks import DEFAULT_CONTROLLER
 
-    assert cell.DEFAULT_CONTROLLER == DEFAULT_CONTROLLER
+    for command in ("up", "mission"):
+        assert build_parser().parse_args([command]).controller == DEFAULT_CONTROLLER
     assert set(cell.CONTROLLERS) <= set(LAWS)
     controller = next(arg for arg in entries("arg") if arg["name"] == "controller")
     assert controller["default"] == DEFAULT_CONTROLLER

@@ -12,15 +12,13 @@ from pathlib import Path
 from irb1200_description import params as params_mod
 from irb1200_description.load import Load, LoadError
 from irb1200_plumbing.common import TASK_GOAL
+from irb1200_tasks.tasks import DEFAULT_CONTROLLER
 
 from . import launcher
 from .client import Progress, make_client_node
 from .registry import MISSION_CLIENT, GraphNode, graph, start_gate
 
 CONTROLLERS = ("angle", "rate", "torque")  # the laws a goal may name on the command line and in the launch files
-# the sequencer's own default (irb1200_tasks.tasks.DEFAULT_CONTROLLER, not imported here: it would
-# bring Pinocchio to every sub-command of the CLI; tests/test_launch_files.py holds the two equal)
-DEFAULT_CONTROLLER = "torque"
 # node parameters the mission sets from its own options (a --set of one is refused)
 RESERVED = {
     ("task_sequencer", "default_controller"): "--controller",

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import yaml
 from irb1200_description import params as params_mod
+from irb1200_tasks.tasks import DEFAULT_CONTROLLER
 
 from . import cell
 from .registry import NODES, RECORDER, SERVER, graph, start_gate
@@ -94,7 +95,7 @@ def arguments() -> list[dict]:
             _arg("payload_inertia", "$(var load_payload_inertia)",
                  "true workpiece inertia about its COM, tool0 axes, kg m^2: [IXX, IYY, IZZ, IXY, IXZ, IYZ] "
                  "(not scaled with payload_mass, as irb1200 up scales the cylinder's)"),
-            _arg("controller", cell.DEFAULT_CONTROLLER, "the control law of goals that name none",
+            _arg("controller", DEFAULT_CONTROLLER, "the control law of goals that name none",
                  list(cell.CONTROLLERS)),
             _arg("real_time_factor", "1.0", "sim seconds per wall second; 0.0 = as fast as possible"),
             _arg("record", "false", "record everything to a bag (the bag_recorder node)", ["true", "false"]),

@@ -6,8 +6,9 @@ listens. The launch ends when the goal does; the goal's statuses are printed as 
 
 from argparse import Namespace
 
-from irb1200_bringup.cell import CONTROLLERS, DEFAULT_CONTROLLER
+from irb1200_bringup.cell import CONTROLLERS
 from irb1200_bringup.mission import goal_text
+from irb1200_tasks.tasks import DEFAULT_CONTROLLER
 from launch import LaunchDescription
 from launch.actions import (
     DeclareLaunchArgument,
