@@ -110,10 +110,11 @@ class TaskSequencer(Node):
             self, "controller_node", "joint_controller", "node whose gains and payload model each segment names"
         )
         self.stall_timeout = declare(self, "stall_timeout", 5.0, "wall seconds without progress before a task fails")
-        default_controller = declare(self, "default_controller", DEFAULT_CONTROLLER,
-                                     f"control law of a goal that names none ({', '.join(LAWS)})", dynamic=True)
-        if default_controller not in LAWS:
-            raise ValueError(f"default_controller {default_controller!r} is no law (one of {', '.join(LAWS)})")
+        declare(self, "default_controller", DEFAULT_CONTROLLER,
+                f"control law of a goal that names none ({', '.join(LAWS)})", dynamic=True)
+        checked = self.check_parameters([self.get_parameter("default_controller")])  # as a run-time set is
+        if not checked.successful:
+            raise ValueError(checked.reason)
         self.add_on_set_parameters_callback(self.check_parameters)
         # off the lockstep chain: /joint_states taken in batches, and whenever a goal or the
         # plant's status comes (an abort is stamped with the latest tick taken)
