@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 
 from .registry import CHAIN, MISSION_CLIENT, NODES, PLAYER, RECORDER, SERVER, TASKS, VIEW, GraphNode
-from .standalone import standalone
+from .standalone import ros_context, standalone
 
 INFRASTRUCTURE = {"/rosout", "/parameter_events"}  # every rclpy node's
 RCLPY_PARAMETERS = {"start_type_description_service"}  # rclpy's own, on every node
@@ -198,16 +198,8 @@ def run(args) -> int:
     if args.graph:
         sys.stdout.write(mermaid())
         return 0
-    import rclpy
-    from irb1200_plumbing.common import use_discovery_profile
-
-    use_discovery_profile()
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    try:
+    with ros_context() as context:
         text = markdown(context)
-    finally:
-        rclpy.shutdown(context=context)
     if args.out:
         Path(args.out).write_text(text, encoding="utf-8")
     else:

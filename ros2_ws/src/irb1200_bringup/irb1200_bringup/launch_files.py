@@ -23,6 +23,7 @@ from irb1200_tasks.tasks import DEFAULT_CONTROLLER
 
 from . import cell
 from .registry import NODES, RECORDER, SERVER, graph, start_gate
+from .standalone import ros_context
 
 PACKAGE = "irb1200_bringup"
 LAUNCH_FILE = "launch/cell.launch.yaml"
@@ -194,16 +195,8 @@ def files(context) -> dict[str, str]:
 
 
 def run(args) -> int:
-    import rclpy
-    from irb1200_plumbing.common import use_discovery_profile
-
-    use_discovery_profile()
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    try:
+    with ros_context() as context:
         texts = files(context)
-    finally:
-        rclpy.shutdown(context=context)
     for path, text in texts.items():
         target = Path(args.out) / path
         target.parent.mkdir(parents=True, exist_ok=True)

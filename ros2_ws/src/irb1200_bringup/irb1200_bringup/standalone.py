@@ -14,6 +14,22 @@ from .registry import PLAYER, GraphNode
 
 
 @contextmanager
+def ros_context():
+    """An rclpy context of its own to make nodes alone in, on the project's discovery profile;
+    shut down on leaving."""
+    import rclpy
+    from irb1200_plumbing.common import use_discovery_profile
+
+    use_discovery_profile()
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        yield context
+    finally:
+        rclpy.shutdown(context=context)
+
+
+@contextmanager
 def standalone(spec: GraphNode, context):
     """The node made as `ros2 run` makes it, in a scratch directory (a recorder creates its bag
     where it starts, a player is given an empty bag there), not spun; destroyed on leaving.
