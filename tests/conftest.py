@@ -223,13 +223,15 @@ MISSIONS = {
     # gains set on the controller: a fifth of the stiffness, and a quarter of the force loop's gain
     "soft_gains": ("--set", "joint_controller.kp=400", "--set", "joint_controller.kd=40", "--inprocess"),
     "soft_force": ("--set", "joint_controller.force_kp=0.5", "--inprocess"),
+    # a batch of two parts, the second a quarter heavier than the first: placed, then set aside
+    "cycle": ("--parts", "2", "--part-masses", "0", "2.5", "--inprocess"),
 }
 EXAMPLE_LOADS = ("off_axis", "heavy", "products")  # the parameter file's payload.example_loads
 
 
 MISSIONS.update({name: ("--load", name, "--inprocess") for name in EXAMPLE_LOADS})
 ROUNDS = [["torque"], ["torque_inprocess", "torque_twin"], ["angle", "rate"], ["known_payload", "no_payload_model"],
-          ["off_axis", "heavy"], ["no_friction", "products"], ["soft_gains", "soft_force"]]
+          ["off_axis", "heavy"], ["no_friction", "products"], ["soft_gains", "soft_force"], ["cycle"]]
 
 
 @pytest.fixture(scope="session")

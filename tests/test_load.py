@@ -270,7 +270,7 @@ def test_the_gripped_workpiece_is_the_plants_load(robot):
     load = named_load(robot, "products")
     plant_robot = Robot()
     gripper = Gripper(plant_robot, load)
-    gripper.command(True, gripper.grip_pose)
+    gripper.command(True, gripper.grip_poses[0])
     assert gripper.holding
     expected = robot.payload_parameters(load.mass, load.com, load.inertia / load.mass)
     body6 = Robot().model.inertias[6].toDynamicParameters()

@@ -28,6 +28,8 @@ RESERVED = {
     ("plant_simulator", "belt_friction"): "--belt-friction",
     ("plant_simulator", "real_time_factor"): "--real-time-factor",
     ("plant_simulator", "wait_for_subscribers"): "nothing (the mission's start gate)",
+    ("plant_simulator", "parts"): "--parts",
+    ("plant_simulator", "part_masses"): "--part-masses",
     ("joint_controller", "law"): "--controller",
     ("joint_controller", "rate_gain"): "nothing (a mission's tasks name it: tasks.rate_gain in the config)",
     ("joint_controller", "segment_gains"): "nothing (the task sequencer names each segment's gains)",
@@ -74,6 +76,10 @@ def node_parameters(args, bag: Path) -> dict[str, dict]:
     plant.update(payload_mass=load.mass, payload_com=load.com.tolist(), payload_inertia=load.inertia_values())
     if args.belt_friction is not None:
         plant["belt_friction"] = float(args.belt_friction)
+    if args.parts is not None:
+        plant["parts"] = int(args.parts)
+    if args.part_masses:
+        plant["part_masses"] = [float(m) for m in args.part_masses]
     params: dict[str, dict] = {node.name: {} for node in graph_nodes(args)}
     params["plant_simulator"] = plant
     params["task_sequencer"] = {"default_controller": args.controller}
@@ -122,6 +128,11 @@ def add_graph_options(parser, real_time_factor: float) -> None:
                         help="true workpiece inertia about its COM, tool0 axes, kg m^2 (default: the config's "
                              "cylinder, scaled with --payload-mass)")
     parser.add_argument("--belt-friction", type=float, help="belt friction coefficient on the plant (default: config)")
+    parser.add_argument("--parts", type=int, metavar="N",
+                        help="parts in the input tray (default: config); `irb1200 mission --parts N` runs the "
+                             "cycle: each part picked, lasered, polished and placed on the output tray")
+    parser.add_argument("--part-masses", type=float, nargs="+", metavar="KG",
+                        help="true masses of the first parts, kg (0: the workpiece's): an odd part in a batch")
     parser.add_argument("--real-time-factor", type=float, default=real_time_factor,
                         help=f"sim seconds per wall second; 0 = as fast as possible (default {real_time_factor:g})")
     parser.add_argument("--inprocess", action="store_true", help="all nodes in this process on one executor")

@@ -37,6 +37,8 @@ def options_record(args) -> dict:
 
 def goal_text(args) -> str:
     goal = {"task": "mission", "controller": args.controller}
+    if args.parts is not None:
+        goal.update(task="cycle", parts=args.parts)
     model = args.payload_model
     if model is not None:
         goal["payload"] = model if model in ("estimate", "none") else float(model)
@@ -105,7 +107,8 @@ def run(args) -> int:
         return 2
     bag = Path(args.bag)
     stop = threading.Event()  # set by the final status, a dying node, or a signal
-    progress = Progress(stop)
+    goal = goal_text(args)
+    progress = Progress(stop, task=json.loads(goal)["task"])
     interrupted = threading.Event()
 
     def on_signal(*_):
@@ -118,7 +121,7 @@ def run(args) -> int:
     print(f"irb1200 mission: {args.controller} control, {mode}, recording to {bag}", flush=True)
     if args.foxglove is not None:
         print(cell.foxglove_hint(args.foxglove), flush=True)
-    cell.run(args, bag, progress, stop, goal_text(args))
+    cell.run(args, bag, progress, stop, goal)
     result = progress.result
     if args.report and (bag / "metadata.yaml").is_file():
         from irb1200_report.report import write_report

@@ -22,7 +22,7 @@ import numpy as np
 import pinocchio as pin
 from irb1200_description.load import Load
 from irb1200_description.model import PAYLOAD_JOINT, Robot
-from irb1200_description.scene import Guard, Scene
+from irb1200_description.scene import Guard, Scene, settled_grip_pose
 
 POSITION, VELOCITY, EFFORT = 0, 1, 2
 INTERFACES = ("position", "velocity", "effort")
@@ -105,11 +105,11 @@ class Plant:
         if self.guard is not None:
             self.guard.reset(self.q, self.holding)
 
-    def set_holding(self, holding: bool, grip_pose: np.ndarray | None = None) -> None:
-        """The gripper's state changed (grip_pose: where tool0 would grip a free workpiece)."""
+    def set_holding(self, holding: bool, grip_poses=None) -> None:
+        """The gripper's state changed (grip_poses: where tool0 would grip each free part)."""
         self.holding = holding
         if self.guard is not None:
-            self.guard.reset(self.q, holding, grip_pose)
+            self.guard.reset(self.q, holding, grip_poses)
 
     @property
     def time(self) -> float:
@@ -226,43 +226,55 @@ def _limit(kind: str, joints: list[int]) -> str:
 
 
 class Gripper:
-    """Closes on the workpiece when the tool is within `reach` of its top face, else on air.
+    """Closes on the part whose top face the tool is within `reach` of, else on air.
 
-    The workpiece stands on the desk until gripped; released, it stays where it was let go.
+    The parts stand in the input tray until gripped; released, a part stays where it was let go.
     """
 
-    def __init__(self, robot: Robot, payload: float | Load, reach: float = 0.002):
-        """payload: the workpiece's load data, or its mass (the configured cylinder's shape)."""
+    def __init__(self, robot: Robot, payload: float | Load, reach: float = 0.002, parts: int | None = None,
+                 part_masses=()):
+        """payload: every part's load data, or its mass (the configured cylinder's shape);
+        parts: how many stand in the input tray (the config's count unless given);
+        part_masses: the first parts' own masses, each the configured cylinder, 0 for the payload."""
         if not isinstance(payload, Load):
             if not np.isfinite(payload) or payload <= 0:
                 raise ValueError(f"payload_mass must be a positive number of kg, got {payload}")
             payload = robot.params.payload.load(payload)
         self.robot = robot
-        self.load = payload.checked()
-        self.payload_mass = self.load.mass
+        self.grip_poses = Scene.start_grip_poses(robot.params, parts)  # of the free parts, tool0 on their tops
+        self.loads = [payload.checked()] * len(self.grip_poses)
+        for k, mass in enumerate(part_masses):
+            if not (np.isfinite(mass) and mass >= 0.0):
+                raise ValueError(f"part {k + 1}'s mass must be a positive number of kg (or 0), got {mass}")
+            if mass and k >= len(self.loads):
+                raise ValueError(f"a mass for part {k + 1}, and only {len(self.loads)} parts in the tray")
+            if mass:
+                self.loads[k] = robot.params.payload.load(mass)
         self.reach = reach
-        # while not held: the tool0 pose that grips it (on its top face, z into it)
-        self.grip_pose = Scene.desk_grip_pose(robot.params)
         self.closed = False
-        self.holding = False
+        self.held: int | None = None  # the part in the gripper (its place in the parts' list)
 
     @property
-    def workpiece_top(self) -> np.ndarray:
-        """World position of the top-face centre while not held."""
-        return self.grip_pose[:3, 3]
+    def holding(self) -> bool:
+        return self.held is not None
+
+    def free_grip_poses(self) -> list[np.ndarray]:
+        """Where tool0 would grip each part not in the gripper."""
+        return [T for k, T in enumerate(self.grip_poses) if k != self.held]
 
     def command(self, close: bool, tool_pose: np.ndarray) -> None:
         if close and not self.closed:
             self.closed = True
-            self.holding = bool(np.linalg.norm(tool_pose[:3, 3] - self.workpiece_top) <= self.reach)
-            if self.holding:
-                self.robot.attach_load(self.load)
+            gaps = [np.linalg.norm(tool_pose[:3, 3] - T[:3, 3]) for T in self.grip_poses]
+            if gaps and min(gaps) <= self.reach:
+                self.held = int(np.argmin(gaps))
+                self.robot.attach_load(self.loads[self.held])
         elif not close and self.closed:
-            if self.holding:
-                self.grip_pose = np.array(tool_pose, dtype=float)
+            if self.held is not None:
+                self.grip_poses[self.held] = settled_grip_pose(self.robot.params, tool_pose)
                 self.robot.detach_payload()
             self.closed = False
-            self.holding = False
+            self.held = None
 
 
 def pulley_offset(point, centre, axis) -> tuple[float, tuple[float, float, float], float]:

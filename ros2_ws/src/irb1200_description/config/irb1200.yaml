@@ -83,9 +83,16 @@ payload:
 cell:
   desk:
     top_z: 0.35
-    size: [0.20, 0.15]        # x, y extent of the desk top; for collisions a solid block from the floor up
-    centre_xy: [0.45, -0.04]  # off-centre: the wrist passes over its +y edge at the low end of the polishing sweep
-  workpiece_base: [0.45, 0.0, 0.35]   # base centre of the upright workpiece on the desk
+    size: [0.25, 0.485]       # x, y extent of the desk top; for collisions a solid block from the floor up
+    centre_xy: [0.425, -0.2075]   # the wrist passes over its +y edge at the low end of the polishing sweep
+  # Slots on the desk top (x, y of a part's base centre, m): parts stand upright in them, the
+  # gripper (0.04 m radius) clears a neighbour 0.08 m away. A one-part mission's workpiece
+  # stands in the first input slot.
+  trays:
+    input: [[0.45, 0.0], [0.45, -0.08], [0.45, -0.16], [0.45, -0.24], [0.45, -0.32]]
+    output: [[0.36, -0.08], [0.36, -0.16], [0.36, -0.24], [0.36, -0.32], [0.36, -0.40]]   # off the polishing approach's path
+    reject: [0.45, -0.40]
+    parts: 1                # parts in the input tray at start (its first slots)
   laser:
     position: [0.400, 0.400, 0.600]
     direction: [-1.0, 0.0, 0.0]
@@ -160,3 +167,7 @@ tasks:
     seed: 0
   speed_margin: 0.95        # planned joint speeds stay below this share of the limits
   rate: 1000.0              # Hz, control and simulation rate
+  cycle:                    # a batch of parts through the cell (the cycle task)
+    place_drop: 0.001       # m: a part is let go this far above the desk top and settles onto it
+    clear_height: 0.20      # m: parts come to and leave a slot along this vertical, clear of their neighbours
+    mass_tolerance: 0.05    # kg: a later part whose estimated mass differs more from the first's goes to the reject slot

@@ -168,6 +168,14 @@ class Desk:
 
 
 @dataclass(frozen=True)
+class Trays:
+    input: np.ndarray  # (slots, 2): x, y of a part's base centre on the desk top
+    output: np.ndarray
+    reject: np.ndarray  # x, y
+    parts: int  # parts in the input tray at start
+
+
+@dataclass(frozen=True)
 class Laser:
     position: np.ndarray
     direction: np.ndarray
@@ -196,7 +204,7 @@ class Collision:
 @dataclass(frozen=True)
 class CellParams:
     desk: Desk
-    workpiece_base: np.ndarray
+    trays: Trays
     laser: Laser
     pulley: Pulley
     colours: dict[str, tuple[float, ...]]  # object name -> RGBA
@@ -261,6 +269,13 @@ class Identification:
 
 
 @dataclass(frozen=True)
+class Cycle:
+    place_drop: float  # m
+    clear_height: float  # m
+    mass_tolerance: float  # kg
+
+
+@dataclass(frozen=True)
 class TaskParams:
     pick_pose: np.ndarray  # 3 x 4 rows of the tool's pose in the world
     laser_pose: np.ndarray
@@ -278,6 +293,7 @@ class TaskParams:
     identification: Identification
     speed_margin: float
     rate: float  # Hz
+    cycle: Cycle
 
 
 def typed(cls, raw, where: str):
@@ -398,6 +414,8 @@ def _load_cached(path: str) -> Params:
         example_loads=dict(pl.get("example_loads", {})),
     )
     cell, tasks = typed(CellParams, raw["cell"], "cell"), typed(TaskParams, raw["tasks"], "tasks")
+    if not 0 <= cell.trays.parts <= len(cell.trays.input):
+        raise ValueError(f"cell.trays.parts: {cell.trays.parts} parts in {len(cell.trays.input)} input slots")
     return Params(_robot(raw["robot"]), payload, cell, tasks, Path(path))
 
 

@@ -29,6 +29,7 @@ import coal
 import numpy as np
 import pinocchio as pin
 
+from .frames import quaternion, quaternion_matrix
 from .kinematics import dh_fixed
 from .model import PAYLOAD_JOINT, Robot
 from .params import frame_along
@@ -96,22 +97,22 @@ class Scene:
                 self._add(prim.name, joint, X @ prim.pose, prim.kind, prim.size, prim.bounding_radius(), joint)
         for name, T, kind, size in cell_objects(p):
             self._add(name, STATIC, T, kind, size, math.inf)
-        # the workpiece: two geometries, one on the desk (static), one on tool0 (link_6)
+        # the workpieces: one geometry on tool0 (link_6) for the gripped one, and one static
+        # geometry per free part (more are added as parts are set)
         pl = p.payload
-        radius, height = 0.5 * pl.diameter, pl.height
+        self.part_shape = (0.5 * pl.diameter, pl.height)
         self.workpiece_in_tool = in_tool = workpiece_in_tool(p)
         tool = robot.tool_in_link6.homogeneous
-        wp_bound = float(np.linalg.norm(tool[:3, 3])) + math.hypot(radius, height)
-        self.free_index = self._add(WORKPIECE, STATIC, np.eye(4), "cylinder", (radius, height), math.inf)
-        self.held_index = self._add(
-            WORKPIECE, PAYLOAD_JOINT, tool @ in_tool, "cylinder", (radius, height), wp_bound, PAYLOAD_JOINT
-        )
-        self.set_workpiece(self.desk_grip_pose(p))
-        self.pairs = {False: self._pairs(held=False), True: self._pairs(held=True)}
+        wp_bound = float(np.linalg.norm(tool[:3, 3])) + math.hypot(*self.part_shape)
+        self.held_index = self._add(WORKPIECE, PAYLOAD_JOINT, tool @ in_tool, "cylinder", self.part_shape, wp_bound,
+                                    PAYLOAD_JOINT)
+        self.free_indices: list[int] = []
+        self.pairs: dict[tuple[bool, int], list[tuple[int, int]]] = {}  # by (held, free parts)
+        self.levers: dict[tuple[bool, int], np.ndarray] = {}
         self._views: dict = {}
-        self.levers = {held: self._levers(pairs) for held, pairs in self.pairs.items()}
         self.rest_tolerance = p.cell.collision.rest_tolerance
         self.path_tolerance = p.cell.collision.path_tolerance
+        self.set_parts(self.start_grip_poses(p))
 
     def _add(self, name, joint, T, kind, size, reach, link=None) -> int:
         obj = pin.GeometryObject(f"{name}#{len(self.names)}", joint, _se3(T), _shape(kind, size))
@@ -123,30 +124,54 @@ class Scene:
         return index
 
     @staticmethod
-    def desk_grip_pose(p) -> np.ndarray:
-        """Where tool0 meets the upright workpiece on the desk (its top face, z down)."""
+    def slot_grip_pose(p, xy) -> np.ndarray:
+        """Where tool0 meets an upright part standing at (x, y) on the desk (its top face, z down)."""
         T = np.diag([1.0, -1.0, -1.0, 1.0])
-        T[:3, 3] = p.cell.workpiece_base + np.array([0.0, 0.0, p.payload.height])
+        T[:3, 3] = (xy[0], xy[1], p.cell.desk.top_z + p.payload.height)
         return T
 
-    def set_workpiece(self, grip_pose: np.ndarray) -> None:
-        """Put the free workpiece where tool0 would grip it (e.g. where it was let go)."""
-        self.free_grip_pose = np.array(grip_pose, dtype=float)
-        # the placements are read from the model on every update: the data needs no rebuild
-        self.geom.geometryObjects[self.free_index].placement = _se3(self.free_grip_pose @ self.workpiece_in_tool)
+    @staticmethod
+    def start_grip_poses(p, parts: int | None = None) -> list[np.ndarray]:
+        """The parts in the input tray at start (the config's count unless `parts`), in its first slots."""
+        parts = p.cell.trays.parts if parts is None else parts
+        slots = p.cell.trays.input
+        if not 0 <= parts <= len(slots):
+            raise ValueError(f"{parts} parts do not fit the input tray's {len(slots)} slots")
+        return [Scene.slot_grip_pose(p, xy) for xy in slots[:parts]]
 
-    def _pairs(self, held: bool) -> list[tuple[int, int]]:
-        skip = self.held_index if not held else self.free_index
+    def set_parts(self, grip_poses) -> None:
+        """Put the free parts where tool0 would grip them (where they stand, or were let go)."""
+        while len(self.free_indices) < len(grip_poses):
+            self.free_indices.append(self._add(WORKPIECE, STATIC, np.eye(4), "cylinder", self.part_shape, math.inf))
+            self._views.clear()  # their GeometryData no longer fits the model
+        self.free_parts = len(grip_poses)
+        # the placements are read from the model on every update: the data needs no rebuild
+        for index, T in zip(self.free_indices, grip_poses, strict=False):
+            self.geom.geometryObjects[index].placement = _se3(np.asarray(T, dtype=float) @ self.workpiece_in_tool)
+
+    def _state(self, held: bool) -> tuple[bool, int]:
+        """The pairs' key of the scene as it stands: whether a part is held, how many are free."""
+        key = (held, self.free_parts)
+        if key not in self.pairs:
+            self.pairs[key] = self._pairs(held, self.free_parts)
+            self.levers[key] = self._levers(self.pairs[key])
+        return key
+
+    def _pairs(self, held: bool, free_parts: int) -> list[tuple[int, int]]:
+        skip = set(self.free_indices[free_parts:])
+        if not held:
+            skip.add(self.held_index)
         out = []
         for a in range(len(self.names)):
             for b in range(a + 1, len(self.names)):
-                if skip in (a, b):
+                if a in skip or b in skip:
                     continue
                 la, lb = self.link[a], self.link[b]
                 if self.body[a] == self.body[b] or (la is not None and lb is not None and abs(la - lb) == 1):
                     continue  # cannot move apart, or adjacent in the chain
                 if not self.geom.existCollisionPair(pin.CollisionPair(a, b)):
                     self.geom.addCollisionPair(pin.CollisionPair(a, b))
+                    self._views.clear()
                 out.append((a, b))
         return out
 
@@ -170,21 +195,23 @@ class Scene:
         """The pairs checked in this state, minus the allowed contacts and the resting ones
         (pair indices, watched one by one); made once per state."""
         allowed = frozenset(frozenset(pair) for pair in allowed)
-        key = (held, allowed, resting)
+        state = self._state(held)
+        key = (state, allowed, resting)
         if key not in self._views:
+            pairs = self.pairs[state]
             rows = [
                 k
-                for k, pair in enumerate(self.pairs[held])
+                for k, pair in enumerate(pairs)
                 if frozenset(self.names_of(pair)) not in allowed and self.pair_index(pair) not in resting
             ]
             data = pin.GeometryData(self.geom)
             data.deactivateAllCollisionPairs()
             for k in rows:
-                data.activateCollisionPair(self.pair_index(self.pairs[held][k]))
+                data.activateCollisionPair(self.pair_index(pairs[k]))
             for req in data.distanceRequests:
                 req.enable_signed_distance = True
-            lever = self.levers[held][rows].max(axis=0) if rows else np.zeros(self.robot.n)
-            self._views[key] = View([self.pairs[held][k] for k in rows], lever, data)
+            lever = self.levers[state][rows].max(axis=0) if rows else np.zeros(self.robot.n)
+            self._views[key] = View([pairs[k] for k in rows], lever, data)
         return self._views[key]
 
     def pair_index(self, pair: tuple[int, int]) -> int:
@@ -363,11 +390,11 @@ class Guard:
         self.checks = 0
         self.clearance = math.inf
 
-    def reset(self, q, held: bool, grip_pose: np.ndarray | None = None) -> None:
-        """A new state of the gripper (and where a free workpiece is): what touches now rests."""
+    def reset(self, q, held: bool, grip_poses=None) -> None:
+        """A new state of the gripper (and where the free parts are): what touches now rests."""
         self.held = held
-        if grip_pose is not None:
-            self.scene.set_workpiece(grip_pose)
+        if grip_poses is not None:
+            self.scene.set_parts(grip_poses)
         self.resting = self.scene.touching(q, held, self.ALLOWED[held])
         self.travel = 1.0  # check at the next tick
 
@@ -400,6 +427,52 @@ class Guard:
             self.weights = (view.lever / d).tolist()
             self.travel = 0.0
         return None
+
+
+def settled_grip_pose(p, T: np.ndarray) -> np.ndarray:
+    """Where a part let go with tool0 at T comes to rest (the grip pose it is found at): over
+    the desk, upright within the grip's angle and its base at most `place_drop` (and the
+    grip's position tolerance) above the desk top, it drops onto the desk; else it stays."""
+    desk = p.cell.desk
+    tilt = math.acos(min(1.0, max(-1.0, -float(T[2, 2]))))  # tool z from straight down
+    height = float(T[2, 3]) - p.payload.height - desk.top_z
+    over = np.all(np.abs(T[:2, 3] - desk.centre_xy) <= 0.5 * desk.size)
+    out = np.array(T, dtype=float)
+    tol = p.tasks.grip_tolerance
+    if over and tilt <= math.radians(tol.angle_deg) and 0.0 <= height <= p.tasks.cycle.place_drop + tol.position:
+        out[2, 3] -= height
+    return out
+
+
+HELD = "held"
+
+
+def parts_text(p, grip_poses) -> str:
+    """The parts as /plant/status gives them: each part's centre pose in the world (x y z qx
+    qy qz qw), or "held" for the part in the gripper (a grip pose of None), "; " between."""
+    in_tool = workpiece_in_tool(p)
+    return "; ".join(HELD if T is None else " ".join(f"{x:.6f}" for x in (*(T @ in_tool)[:3, 3],
+                                                                          *quaternion(T[:3, :3])))
+                     for T in grip_poses)
+
+
+def parse_parts_text(p, text: str) -> list[np.ndarray | None]:
+    """`parts_text` read back: per part, the tool0 pose that grips it (None: held); ValueError
+    naming an entry that is no pose."""
+    tool_in_part = np.linalg.inv(workpiece_in_tool(p))
+    out = []
+    for entry in filter(None, (e.strip() for e in text.split(";"))):
+        if entry == HELD:
+            out.append(None)
+            continue
+        try:
+            x, y, z, qx, qy, qz, qw = (float(v) for v in entry.split())
+        except ValueError:
+            raise ValueError(f"part {entry!r} is not x y z qx qy qz qw") from None
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = quaternion_matrix((qx, qy, qz, qw)), (x, y, z)
+        out.append(T @ tool_in_part)
+    return out
 
 
 def workpiece_in_tool(p) -> np.ndarray:

@@ -91,7 +91,8 @@ class Cell:
         beam_dir = beam_dir / np.linalg.norm(beam_dir)
         workpiece = Solid(
             "workpiece (on the desk)",
-            cylinder(p.cell.workpiece_base, [0, 0, 1], 0.5 * p.payload.diameter, p.payload.height),
+            cylinder([*p.cell.trays.input[0], p.cell.desk.top_z], [0, 0, 1], 0.5 * p.payload.diameter,
+                     p.payload.height),
             "tab:green",
             0.8,
         )

@@ -99,22 +99,19 @@ def clearance_metrics(run: Run) -> dict:
     """Per task, from the recorded joint states (every tick): the smallest distance between
     any two bodies of the cell outside the contacts the task plans, and that pair."""
     from irb1200_description.model import Robot
-    from irb1200_description.scene import Scene, pair_name
+    from irb1200_description.scene import Scene, pair_name, parse_parts_text
 
     robot = Robot()
     scene = Scene(robot)
-    workpiece = scene.desk_grip_pose(robot.params)
     out: dict = {}
-    held = False
     for seg in run.segments:
-        was_held = held
         held = next((h for tick, h in reversed(run.holding) if tick <= seg.start), False)
         ticks, q = run.states_between(seg.start, seg.end)
         if len(ticks) == 0:
             continue
-        if was_held and not held:
-            workpiece = robot.kin.fkine(q[0])  # let go where it was
-        scene.set_workpiece(workpiece)
+        parts = next((text for tick, text in reversed(run.parts) if tick <= seg.start), None)
+        if parts is not None:  # where the plant said the parts were
+            scene.set_parts([T for T in parse_parts_text(robot.params, parts) if T is not None])
         task = seg.label.split("/")[0]
         below = out.get(task, {}).get("clearance_mm", math.inf) / 1000  # what the task's earlier segments came to
         check = scene.trace(q, held, seg.allowed, below)  # the contacts its running status says it planned

@@ -53,6 +53,7 @@ class Run:
     statuses: list[dict] = field(default_factory=list)
     grip_tick: int | None = None  # tick at which the gripper first held the workpiece
     holding: list[tuple[int, bool]] = field(default_factory=list)  # (tick, holding) per plant status
+    parts: list[tuple[int, str]] = field(default_factory=list)  # (tick, its parts: scene.parts_text) per plant status
     # the 3-D view's topics, where the bag has them
     robot_description: str = ""
     tf_static: list = field(default_factory=list)  # transforms (frames.Transform)
@@ -101,10 +102,11 @@ def load_run(path: str | Path) -> Run:
         if status.get("segment"):
             segment_info.append(status)
     grip_tick = None
-    holding = []
+    holding, parts = [], []
     for _, msg in decoded(PLANT_STATUS):
         values = {kv.key: kv.value for kv in msg.values}
         holding.append((int(values["tick"]), values.get("holding") == "true"))
+        parts.append((holding[-1][0], values.get("parts", "")))
         if grip_tick is None and holding[-1][1]:
             grip_tick = holding[-1][0]
     description, tf_static, tf, markers = "", [], {}, []
@@ -133,6 +135,7 @@ def load_run(path: str | Path) -> Run:
         statuses=statuses,
         grip_tick=grip_tick,
         holding=holding,
+        parts=parts,
         wrench=wrench,
         robot_description=description,
         tf_static=tf_static,

@@ -86,16 +86,36 @@ class Planner:
         return self.check(tr.jtraj(q0, q1, T, self.rate), what)
 
     # -- tasks ---------------------------------------------------------------------
-    def pick(self, q: np.ndarray, duration: float | None = None) -> tr.JointTrajectory:
-        traj = self.cartesian(q, self.poses["pick"], duration or self.duration, "pick")
+    def pick(self, q: np.ndarray, duration: float | None = None, target: np.ndarray | None = None
+             ) -> tr.JointTrajectory:
+        """A straight line to where tool0 grips the part (`target`; the config's pick pose unless given)."""
+        target = self.poses["pick"] if target is None else target
+        traj = self.cartesian(q, target, duration or self.duration, "pick")
         return traj.then(self.hold(traj.q[-1], self.settle))
 
-    def lift(self, q: np.ndarray) -> tr.JointTrajectory:
-        """Straight up off the desk after the grip, so that nothing later drags the workpiece."""
+    def above(self, q: np.ndarray, target: np.ndarray, duration: float | None = None) -> tr.JointTrajectory:
+        """A joint path to tool0 `clear_height` straight above `target` (a grip pose on a slot),
+        at the IK solution nearest q: where a part is picked from or set down."""
+        T = np.array(target, dtype=float)
+        T[2, 3] += self.robot.params.tasks.cycle.clear_height
+        try:
+            q1 = self.robot.ikine(T, q)
+        except IKError as err:
+            raise PlanError(f"above a slot: {err}") from err
+        return self.joint(q, q1, duration, "above a slot")
+
+    def put_down(self, q: np.ndarray, target: np.ndarray) -> tr.JointTrajectory:
+        """Straight down to `target` (where tool0 lets a part go), then settle."""
+        traj = self.cartesian(q, target, self.duration, "place")
+        return traj.then(self.hold(traj.q[-1], self.settle))
+
+    def lift(self, q: np.ndarray, height: float | None = None) -> tr.JointTrajectory:
+        """Straight up off the desk after the grip (by the pick's lift height unless given), so
+        that nothing later drags the workpiece."""
         cfg = self.robot.params.tasks.pick_lift
         T = self.robot.kin.fkine(q)
-        T[2, 3] += cfg.height
-        traj = self.cartesian(q, T, cfg.duration, "pick lift")
+        T[2, 3] += cfg.height if height is None else height
+        traj = self.cartesian(q, T, cfg.duration if height is None else self.duration, "pick lift")
         return traj.then(self.hold(traj.q[-1], self.settle))
 
     def laser_approach(self, q: np.ndarray, duration: float | None = None) -> tr.JointTrajectory:

@@ -18,11 +18,11 @@ import numpy as np
 from irb1200_control.laws import GAIN_NAMES, LAWS, Gains
 from irb1200_description import trajectory as tr
 from irb1200_description.load import Load
-from irb1200_description.scene import Collision
+from irb1200_description.scene import Collision, settled_grip_pose
 
 from .planning import PlanError, Planner
 
-TASKS = ("pick", "estimate_payload", "identify_load", "laser", "polish", "home", "move", "mission")
+TASKS = ("pick", "estimate_payload", "identify_load", "laser", "polish", "place", "home", "move", "mission", "cycle")
 COMMANDS = ("abort",)
 MAX_GOAL_LENGTH = 4096
 # option name -> (type, lower bound, upper bound) for numbers
@@ -37,6 +37,8 @@ GOAL_GAINS = tuple(name for name in (*NUMBER_OPTIONS, *BOOL_OPTIONS) if name in 
 MOVE_PATHS = ("joint", "line")  # a pose goal: jtraj to the nearest IK solution, or ctraj
 PAYLOAD_CHOICES = ("estimate", "none")  # or a known mass in kg
 MAX_PAYLOAD = 20.0
+MAX_PARTS = 100  # a cycle goal's bound before the trays are asked
+WHOLE_RUNS = ("mission", "cycle")  # goals that identify the load themselves
 DEFAULT_CONTROLLER = "torque"
 
 
@@ -120,6 +122,10 @@ def parse_goal(text: str, default_controller: str = DEFAULT_CONTROLLER) -> Goal:
                 raise GoalError(f"{key} must be true or false")
             options[key] = value
         elif key in ("joints", "pose", "path") and task == "move":
+            options[key] = value
+        elif key == "parts" and task == "cycle":
+            if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= MAX_PARTS:
+                raise GoalError(f"parts must be a whole number from 1 to {MAX_PARTS}")
             options[key] = value
         else:
             raise GoalError(f"unknown option {str(key)[:40]!r}")
@@ -215,32 +221,62 @@ class Context:
     reference stands: each segment starts where the previous one's reference ended (the
     controller takes up the tracking error), so a goal's plans do not depend on how well
     the arm tracked, and the plans made by `dry_run` are the ones the run uses.
-    It also follows the gripper as planned (holding, and where a free workpiece stands:
-    `workpiece` is the tool0 pose that grips it), so that every path is checked against the
-    scene as it will be."""
+    It also follows the gripper and the parts as planned (`parts`: per part, the tool0 pose
+    that grips it where it stands, None while it is held; `held`: which one the gripper
+    holds), so that every path is checked against the scene as it will be."""
 
-    def __init__(
-        self, planner: Planner, goal: Goal, q: np.ndarray, holding: bool = False, workpiece: np.ndarray | None = None
-    ):
+    def __init__(self, planner: Planner, goal: Goal, q: np.ndarray, holding: bool = False, parts=None):
         self.planner = planner
         self.goal = goal
         self.q_ref = np.array(q, dtype=float)
+        p = planner.robot.params
+        self.parts = [None if T is None else np.array(T, dtype=float)
+                      for T in (planner.scene.start_grip_poses(p) if parts is None else parts)]
+        self.held = next((k for k, T in enumerate(self.parts) if T is None), None) if holding else None
+        if holding and self.held is None and self.parts:  # the part that stood nearest the tool
+            tool = planner.robot.kin.fkine(self.q_ref)[:3, 3]
+            self.held = int(np.argmin([np.linalg.norm(T[:3, 3] - tool) for T in self.parts]))
+            self.parts[self.held] = None
         self.holding = holding
-        self.workpiece = planner.scene.desk_grip_pose(planner.robot.params) if workpiece is None else workpiece
         self._plans: dict = {}
         self._checks: dict = {}
         # what the controller's model carries: a goal may name a mass (or "none"); a mission
         # always identifies the payload, then carries the estimate unless told otherwise
         self.payload_choice = goal.options.get("payload", "estimate")
         known = self.payload_choice if isinstance(self.payload_choice, float) else 0.0
-        self.payload_params = planner.robot.params.payload
-        self.payload = self.payload_params.load(known) if known > 0.0 and goal.task != "mission" else None
+        self.payload_params = p.payload
+        self.payload = self.payload_params.load(known) if known > 0.0 and goal.task not in WHOLE_RUNS else None
         self.identification_condition = math.nan  # of the load identification's motion, once planned
-        p = planner.robot.params
+        self.summary: dict = {}  # what a task adds to its goal's final status
         self.rate_gains = p.tasks.rate_gain
         tol = p.tasks.grip_tolerance
         self.grip_position = tol.position
         self.grip_angle = math.radians(tol.angle_deg)
+
+    def free_parts(self) -> list[np.ndarray]:
+        return [T for T in self.parts if T is not None]
+
+    def slot_taken(self, xy) -> bool:
+        """Whether a free part stands on (or over) the slot at xy."""
+        reach = self.payload_params.diameter
+        return any(math.dist(T[:2, 3], xy) < reach for T in self.free_parts())
+
+    def free_slot(self, tray: str) -> np.ndarray:
+        """The grip pose of the first free slot of a tray ("output", or "reject": one slot)."""
+        p = self.planner.robot.params
+        slots = p.cell.trays.output if tray == "output" else [p.cell.trays.reject]
+        for xy in slots:
+            if not self.slot_taken(xy):
+                return self.planner.scene.slot_grip_pose(p, xy)
+        raise PlanError(f"the {tray} tray is full")
+
+    def waiting_parts(self) -> list[int]:
+        """The parts standing in input slots, in the slots' order."""
+        out = []
+        for xy in self.planner.robot.params.cell.trays.input:
+            out += [k for k, T in enumerate(self.parts)
+                    if T is not None and math.dist(T[:2, 3], xy) < self.grip_position and k not in out]
+        return out
 
     @property
     def duration(self) -> float | None:
@@ -248,7 +284,7 @@ class Context:
 
     def plan(self, method: str, *args) -> tr.JointTrajectory | list[tr.JointTrajectory]:
         """planner.<method>(q_ref, *args), made once per start point."""
-        key = (method, self.q_ref.tobytes(), args)
+        key = (method, self.q_ref.tobytes(), tuple(a.tobytes() if isinstance(a, np.ndarray) else a for a in args))
         if key not in self._plans:
             self._plans[key] = getattr(self.planner, method)(self.q_ref.copy(), *args)
         return self._plans[key]
@@ -257,10 +293,11 @@ class Context:
              torque_joints: int | None = None) -> Move:
         """The segment, checked for collisions along its whole path: only the `allowed`
         contacts (pairs of names) may happen (PlanError names the pair and the time)."""
-        key = (label, id(traj), self.holding, self.workpiece.tobytes(), tuple(allowed))
+        free = self.free_parts()
+        key = (label, id(traj), self.holding, b"".join(T.tobytes() for T in free), tuple(allowed))
         if key not in self._checks:
             scene = self.planner.scene
-            scene.set_workpiece(self.workpiece)
+            scene.set_parts(free)
             try:
                 self._checks[key] = scene.check_path(traj.q, 1.0 / self.planner.rate, self.holding, allowed)
             except Collision as err:
@@ -280,10 +317,19 @@ class Context:
             self.payload = None if choice == "none" else self.payload_params.load(choice)
 
     def grip(self, close: bool) -> Grip:
-        """The gripper action; what the plan assumes from here on (a release leaves the
-        workpiece where the tool is)."""
-        if not close and self.holding:
-            self.workpiece = self.planner.robot.kin.fkine(self.q_ref)
+        """The gripper action; what the plan assumes from here on: a close holds the part
+        whose top the tool is at, a release leaves it where the tool is (settled onto the
+        desk, as the plant's gripper does) and the model carrying nothing."""
+        T = self.planner.robot.kin.fkine(self.q_ref)
+        if close and not self.holding:
+            gaps = [math.inf if P is None else float(np.linalg.norm(P[:3, 3] - T[:3, 3])) for P in self.parts]
+            if gaps and min(gaps) <= self.grip_position:
+                self.held = int(np.argmin(gaps))
+                self.parts[self.held] = None
+        elif not close and self.held is not None:
+            self.parts[self.held] = settled_grip_pose(self.planner.robot.params, T)
+            self.held = None
+            self.payload = None  # the controller's model carries nothing from here
         self.holding = close
         return Grip(close)
 
@@ -303,11 +349,15 @@ class Context:
         return named
 
 
-def pick(ctx: Context, obs: Observation) -> Task:
-    """To the workpiece's top (the gripper may touch it), close, lift it off the desk."""
+def pick(ctx: Context, obs: Observation, target: np.ndarray | None = None, lift: float | None = None) -> Task:
+    """To the part's top (the gripper may touch it), close, lift it off the desk. `target`:
+    where tool0 grips it (the config's pick pose unless given: the one-part mission's);
+    `lift`: how high (the pick's lift height unless given)."""
+    target_pose = ctx.planner.poses["pick"] if target is None else target
     obs = yield ctx.grip(False)
-    obs = yield ctx.move("pick", ctx.plan("pick", ctx.duration), "pick", allowed=[("gripper", "workpiece")])
-    dp, da = ctx.planner.pose_error(obs.q, ctx.planner.poses["pick"])
+    traj = ctx.plan("pick", ctx.duration) if target is None else ctx.plan("pick", None, target)
+    obs = yield ctx.move("pick", traj, "pick", allowed=[("gripper", "workpiece")])
+    dp, da = ctx.planner.pose_error(obs.q, target_pose)
     if dp > ctx.grip_position or da > ctx.grip_angle:
         raise TaskFailed(
             f"tool is {1000 * dp:.2f} mm / {math.degrees(da):.2f} deg from the pick pose "
@@ -316,7 +366,7 @@ def pick(ctx: Context, obs: Observation) -> Task:
     obs = yield ctx.grip(True)
     if not obs.holding:
         raise TaskFailed("gripper closed but holds no workpiece")
-    obs = yield ctx.move("pick/lift", ctx.plan("lift"), "pick")
+    obs = yield ctx.move("pick/lift", ctx.plan("lift") if lift is None else ctx.plan("lift", lift), "pick")
     return obs
 
 
@@ -367,6 +417,28 @@ def polish(ctx: Context, obs: Observation) -> Task:
     return obs
 
 
+def place(ctx: Context, obs: Observation, target: np.ndarray | None = None) -> Task:
+    """Set the held part down on `target` (a slot's grip pose; the output tray's first free
+    slot unless given): above it, straight down to `place_drop` above the desk, checked like
+    the pick, let go (it settles onto the desk), straight up."""
+    if not ctx.holding:
+        raise PlanError("place: the gripper holds no part")
+    p = ctx.planner.robot.params
+    drop = np.array(ctx.free_slot("output") if target is None else target)
+    drop[2, 3] += p.tasks.cycle.place_drop
+    obs = yield ctx.move("place/approach", ctx.plan("above", drop, ctx.duration), "place")
+    obs = yield ctx.move("place", ctx.plan("put_down", drop), "place")
+    dp, da = ctx.planner.pose_error(obs.q, drop)
+    if dp > ctx.grip_position or da > ctx.grip_angle:
+        raise TaskFailed(
+            f"tool is {1000 * dp:.2f} mm / {math.degrees(da):.2f} deg from the place pose "
+            f"(allowed {1000 * ctx.grip_position:.1f} mm / {math.degrees(ctx.grip_angle):.1f} deg): part kept"
+        )
+    obs = yield ctx.grip(False)
+    obs = yield ctx.move("place/lift", ctx.plan("lift", p.tasks.cycle.clear_height - p.tasks.cycle.place_drop), "place")
+    return obs
+
+
 def home(ctx: Context, obs: Observation) -> Task:
     obs = yield ctx.move("home", ctx.plan("home", ctx.duration), "home")
     return obs
@@ -391,33 +463,100 @@ TASK_FUNCTIONS = {
     "identify_load": identify_load,
     "laser": laser,
     "polish": polish,
+    "place": place,
     "home": home,
     "move": move,
 }
 
 
+def task_extra(ctx: Context, name: str, obs: Observation) -> dict:
+    """What a task's final status carries: the estimate of a payload task."""
+    extra = {}
+    if name in ("estimate_payload", "identify_load"):
+        extra = {"mass": round(obs.payload[0], 6), "mass_std": round(obs.payload[1], 6)}
+    if name == "identify_load":
+        extra["load"] = obs.load_status or {}
+        extra["condition"] = round(ctx.identification_condition, 4)
+    return extra
+
+
+def subtask(ctx: Context, name: str, obs: Observation, *args, times: dict | None = None) -> Task:
+    """A task of a whole run, with its own running / succeeded (or failed) status; its sim
+    seconds added to `times`."""
+    yield Report(name, "running")
+    start = obs.tick
+    try:
+        obs = yield from TASK_FUNCTIONS[name](ctx, obs, *args)
+    except (TaskFailed, PlanError) as err:
+        yield Report(name, "failed", str(err))
+        raise
+    if times is not None:
+        times[name] = times.get(name, 0.0) + (obs.tick - start) / ctx.planner.rate
+    yield Report(name, "succeeded", extra=task_extra(ctx, name, obs))
+    return obs
+
+
+def cycle(ctx: Context, obs: Observation) -> Task:
+    """`parts` parts from the input tray, in its slots' order: each picked, lasered, polished
+    and placed on the output tray's first free slot. The first part's whole load is
+    identified and carried for the rest; each later part's mass is checked (estimate_payload)
+    and one whose mass differs from the first's by more than `mass_tolerance` is set on the
+    reject slot instead, the reason in its status. Then home."""
+    p = ctx.planner.robot.params
+    count = ctx.goal.options.get("parts", 1)
+    waiting = ctx.waiting_parts()
+    if len(waiting) < count:
+        raise PlanError(f"the input tray holds {len(waiting)} parts, the goal asks for {count}")
+    start, first, placed, rejected = obs.tick, None, 0, 0
+    for n, k in enumerate(waiting[:count], start=1):
+        yield Report("part", "running", extra={"part": n})
+        part_start, times = obs.tick, {}
+        target = ctx.parts[k]
+        obs = yield ctx.move("pick/approach", ctx.plan("above", target, ctx.duration), "pick")
+        obs = yield from subtask(ctx, "pick", obs, target, p.tasks.cycle.clear_height, times=times)
+        reason = ""
+        if first is None:
+            obs = yield from subtask(ctx, "identify_load", obs, times=times)
+            first = (obs.payload[0], ctx.payload)
+        else:
+            obs = yield from subtask(ctx, "estimate_payload", obs, times=times)
+            if abs(obs.payload[0] - first[0]) > p.tasks.cycle.mass_tolerance:
+                reason = (f"part {n}: mass {obs.payload[0]:.3f} kg, the first part's {first[0]:.3f} kg "
+                          f"(tolerance {p.tasks.cycle.mass_tolerance} kg): set aside")
+            ctx.payload = first[1]  # the batch's load; a rejected part is carried as the mass found
+            if reason:
+                ctx.payload = ctx.payload_params.load(obs.payload[0])
+        if not reason:
+            obs = yield from subtask(ctx, "laser", obs, times=times)
+            obs = yield from subtask(ctx, "polish", obs, times=times)
+        obs = yield from subtask(ctx, "place", obs, ctx.free_slot("reject") if reason else None, times=times)
+        placed, rejected = placed + (not reason), rejected + bool(reason)
+        seconds = (obs.tick - part_start) / ctx.planner.rate
+        yield Report("part", "rejected" if reason else "succeeded", reason,
+                     extra={"part": n, "cycle_time": round(seconds, 3),
+                            "tasks": {name: round(t, 3) for name, t in times.items()}})
+    obs = yield from subtask(ctx, "home", obs)
+    seconds = (obs.tick - start) / ctx.planner.rate
+    ctx.summary = {"parts": placed, "rejected": rejected, "cycle_time": round(seconds, 3),
+                   "parts_per_hour": round(3600.0 * placed / seconds, 2)}
+    return obs
+
+
 def run_task(ctx: Context, obs: Observation) -> Task:
-    """The goal's task, with a Report for it (and for each sub-task of a mission)."""
-    names = MISSION if ctx.goal.task == "mission" else (ctx.goal.task,)
-    yield Report(ctx.goal.task, "running")
-    for name in names:
-        if len(names) > 1:
-            yield Report(name, "running")
-        try:
-            obs = yield from TASK_FUNCTIONS[name](ctx, obs)
-        except (TaskFailed, PlanError) as err:
-            if len(names) > 1:
-                yield Report(name, "failed", str(err))
-            raise
-        extra = {}
-        if name in ("estimate_payload", "identify_load"):
-            extra = {"mass": round(obs.payload[0], 6), "mass_std": round(obs.payload[1], 6)}
-        if name == "identify_load":
-            extra["load"] = obs.load_status or {}
-            extra["condition"] = round(ctx.identification_condition, 4)
-        if len(names) > 1:
-            yield Report(name, "succeeded", extra=extra)
-    yield Report(ctx.goal.task, "succeeded", extra=extra if len(names) == 1 else {})
+    """The goal's task, with a Report for it (and for each sub-task of a whole run)."""
+    task = ctx.goal.task
+    yield Report(task, "running")
+    extra = {}
+    if task == "mission":
+        for name in MISSION:
+            obs = yield from subtask(ctx, name, obs)
+    elif task == "cycle":
+        obs = yield from cycle(ctx, obs)
+        extra = ctx.summary
+    else:
+        obs = yield from TASK_FUNCTIONS[task](ctx, obs)
+        extra = task_extra(ctx, task, obs)
+    yield Report(task, "succeeded", extra=extra)
 
 
 def dry_run(ctx: Context, obs: Observation) -> list[Move | Grip]:
@@ -426,6 +565,7 @@ def dry_run(ctx: Context, obs: Observation) -> list[Move | Grip]:
     returns its moves and grips in order. Plays on a copy of ctx that shares its plan cache:
     ctx is left as it was, its plans made."""
     ctx = copy.copy(ctx)
+    ctx.parts = list(ctx.parts)  # the plan moves them: its own list
     task = run_task(ctx, obs)
     action = next(task)
     tick, q = obs.tick, obs.q.copy()

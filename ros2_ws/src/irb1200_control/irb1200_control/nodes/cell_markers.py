@@ -2,9 +2,9 @@
 
 The desk, the sanding-belt pulley and its belt, the laser head and its beam, from the same
 parameter file and shapes as the collision scene (irb1200_description/scene.py), in the
-URDF's root frame; and the workpiece: where /plant/status says it stands while it is free,
+URDF's root frame; and the parts: where /plant/status says each stands while it is free,
 in tool0 (frame_locked, so it rides with the arm) while it is gripped. Published again
-whenever the gripper's state changes.
+whenever a part moves.
 """
 
 from __future__ import annotations
@@ -13,8 +13,8 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Point
 from irb1200_description import params as params_mod
-from irb1200_description.frames import quaternion, quaternion_matrix
-from irb1200_description.scene import Scene, cell_objects, workpiece_in_tool
+from irb1200_description.frames import quaternion
+from irb1200_description.scene import Scene, cell_objects, parse_parts_text, workpiece_in_tool
 from irb1200_plumbing.common import CELL_MARKERS, LATCHED_QOS, PLANT_STATUS, declare, run_node
 from rclpy.node import Node
 from std_msgs.msg import ColorRGBA
@@ -66,43 +66,46 @@ class CellMarkers(Node):
         beam.pose.orientation.w = 1.0
         beam.color = ColorRGBA(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3])
         self.markers.append(beam)
-        pl = p.payload
-        self.in_tool = workpiece_in_tool(p)
-        on_desk = Scene.desk_grip_pose(p) @ self.in_tool
-        self.workpiece = shape_marker(
-            len(self.markers), "workpiece", "cylinder", (0.5 * pl.diameter, pl.height), on_desk, colours["workpiece"]
-        )
-        self.markers.append(self.workpiece)
+        self.params = p
+        self.part_markers: list[Marker] = []
         self.pub = self.create_publisher(MarkerArray, CELL_MARKERS, LATCHED_QOS)
         self.create_subscription(DiagnosticStatus, PLANT_STATUS, self.on_plant_status, LATCHED_QOS)
-        self.shown: tuple | None = None
+        self.shown = ""
+        self.show_parts(Scene.start_grip_poses(p))
+
+    def show_parts(self, grip_poses) -> None:
+        """A marker per part (namespace "workpiece", one id each): where it stands, or in tool0
+        (frame_locked, so it rides with the arm) while it is gripped."""
+        pl, colours = self.params.payload, self.params.cell.colours
+        in_tool = workpiece_in_tool(self.params)
+        while len(self.part_markers) < len(grip_poses):
+            self.part_markers.append(shape_marker(len(self.markers) + len(self.part_markers), "workpiece", "cylinder",
+                                                  (0.5 * pl.diameter, pl.height), np.eye(4), colours["workpiece"]))
+        for m, T in zip(self.part_markers, grip_poses, strict=False):
+            if T is None:
+                m.header.frame_id, m.frame_locked = TOOL_FRAME, True
+                pose_into(m, in_tool)
+            else:
+                m.header.frame_id, m.frame_locked = ROOT_FRAME, False
+                pose_into(m, T @ in_tool)
+        del self.part_markers[len(grip_poses):]
         self.publish()
 
     def on_plant_status(self, msg: DiagnosticStatus) -> None:
         values = {kv.key: kv.value for kv in msg.values}
-        held = values.get("holding") == "true"
-        where = values.get("workpiece", "")
-        if (held, where) == self.shown:
+        text = values.get("parts", "")
+        if text == self.shown:
             return
-        self.shown = (held, where)
-        m = self.workpiece
-        if held:
-            m.header.frame_id, m.frame_locked = TOOL_FRAME, True
-            pose_into(m, self.in_tool)
-        elif where:
-            try:
-                x, y, z, qx, qy, qz, qw = (float(v) for v in where.split())
-            except ValueError:
-                self.get_logger().error(f"plant status: workpiece {where!r} is not x y z qx qy qz qw")
-                return
-            T = np.eye(4)
-            T[:3, :3], T[:3, 3] = quaternion_matrix((qx, qy, qz, qw)), (x, y, z)
-            m.header.frame_id, m.frame_locked = ROOT_FRAME, False
-            pose_into(m, T)
-        self.publish()
+        try:
+            grip_poses = parse_parts_text(self.params, text)
+        except ValueError as err:
+            self.get_logger().error(f"plant status: {err}")
+            return
+        self.shown = text
+        self.show_parts(grip_poses)
 
     def publish(self) -> None:
-        self.pub.publish(MarkerArray(markers=self.markers))
+        self.pub.publish(MarkerArray(markers=self.markers + self.part_markers))
 
 
 def main(args=None) -> int:

@@ -21,10 +21,9 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from irb1200_description import params as params_mod
-from irb1200_description.frames import quaternion
 from irb1200_description.load import Load
 from irb1200_description.model import Robot
-from irb1200_description.scene import Guard, Scene, pair_name, workpiece_in_tool
+from irb1200_description.scene import Guard, Scene, pair_name, parts_text
 from irb1200_plumbing.cdr import (
     CDRError,
     joint_state_head,
@@ -110,7 +109,10 @@ class PlantSimulator(Node):
             self, "start_grace", 0.3, "wall seconds from every reader being there to the first tick"
         )
         self.ready_since: float | None = None
-        reach = declare(self, "gripper_reach", 0.002, "grip succeeds within this distance of the workpiece top, m")
+        reach = declare(self, "gripper_reach", 0.002, "grip succeeds within this distance of a part's top, m")
+        parts = declare(self, "parts", p.cell.trays.parts, "parts standing in the input tray's first slots at start")
+        part_masses = declare(self, "part_masses", [0.0], "true masses of the first parts, kg, each "
+                              "the configured cylinder (0: the payload's load, as every other part)")
         collisions = declare(self, "collision_check", True, "brake on any contact the cell does not simulate")
         if self.rtf < 0:
             raise ValueError("real_time_factor must be >= 0")
@@ -122,8 +124,10 @@ class PlantSimulator(Node):
         self.plant.contact = PulleyContact(self.robot)
         friction = declare(self, "belt_friction", self.plant.contact.mu, "belt friction coefficient mu")
         self.plant.contact.mu = float(friction)
-        self.gripper = Gripper(self.robot, load, reach)
-        self.workpiece_in_tool = workpiece_in_tool(p)
+        self.gripper = Gripper(self.robot, load, reach, parts, part_masses)
+        if self.plant.guard is not None:
+            self.plant.guard.reset(self.plant.q, False, self.gripper.free_grip_poses())
+        self.params = p
         self.dt_ns = round(1e9 / rate)
         self.joint_names = list(p.robot.joint_names)
 
@@ -267,7 +271,7 @@ class PlantSimulator(Node):
 
     def on_gripper(self, msg: Bool) -> None:
         self.gripper.command(bool(msg.data), self.robot.kin.fkine(self.plant.q))
-        self.plant.set_holding(self.gripper.holding, self.gripper.grip_pose)
+        self.plant.set_holding(self.gripper.holding, self.gripper.free_grip_poses())
         self.publish_status()
 
     def publish_status(self) -> None:
@@ -283,10 +287,10 @@ class PlantSimulator(Node):
             "holding": str(self.gripper.holding).lower(),
             "limits": self.limits,
         }
-        if not self.gripper.holding:
-            # where the free workpiece is (its centre, base_link): a viewer draws it there
-            T = self.gripper.grip_pose @ self.workpiece_in_tool
-            values["workpiece"] = " ".join(f"{x:.6f}" for x in (*T[:3, 3], *quaternion(T[:3, :3])))
+        # where each part is (its centre, base_link; "held" in the gripper): a viewer draws it there
+        values["held_part"] = "" if self.gripper.held is None else str(self.gripper.held + 1)
+        values["parts"] = parts_text(self.params, [None if k == self.gripper.held else T
+                                                   for k, T in enumerate(self.gripper.grip_poses)])
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         self.status_pub.publish(status)
 

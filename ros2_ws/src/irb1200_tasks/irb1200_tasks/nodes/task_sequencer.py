@@ -29,7 +29,7 @@ from irb1200_control.laws import LAWS, SEGMENT_GAINS
 from irb1200_description import params as params_mod
 from irb1200_description.load import LOAD_KEYS, Load
 from irb1200_description.model import Robot
-from irb1200_description.scene import pair_name
+from irb1200_description.scene import pair_name, parse_parts_text
 from irb1200_plumbing.cdr import joint_state_head, read_joint_state, write_joint_trajectory
 from irb1200_plumbing.common import (
     EVENT_QOS,
@@ -146,8 +146,9 @@ class TaskSequencer(Node):
         self.load: Load | None = None  # the estimate's load data
         self.load_status: dict | None = None  # its values and standard errors
         self.payload_tick = -1  # last tick of the batch behind self.payload
-        # where tool0 would grip the workpiece while it is not held (moved by a release)
-        self.workpiece = self.planner.scene.desk_grip_pose(p)
+        # per part, where tool0 would grip it (None: held), as the plant's status says; until
+        # it has: the parts the config puts in the input tray
+        self.parts = self.planner.scene.start_grip_poses(p)
         self.goal = None  # the running goal's name
         self.task = None  # its generator
         self.waiting = None  # what the running action waits for: ("move", end_tick) | ("grip", bool) | ("params",)
@@ -193,6 +194,8 @@ class TaskSequencer(Node):
         values = {kv.key: kv.value for kv in msg.values}
         self.gripper_closed = values.get("gripper") == "closed"
         self.holding = values.get("holding") == "true"
+        if "parts" in values:
+            self.parts = parse_parts_text(self.robot.params, values["parts"])
         if msg.level != DiagnosticStatus.OK and msg.message.startswith("braking"):
             if self.goal is not None:
                 self.finish(f"plant {msg.message}")
@@ -258,7 +261,7 @@ class TaskSequencer(Node):
     def start_goal(self, text: str) -> None:
         goal = self.parse(text)
         obs = self.observation()
-        ctx = Context(self.planner, goal, obs.q, self.holding, self.workpiece)
+        ctx = Context(self.planner, goal, obs.q, self.holding, self.parts)
         try:
             dry_run(ctx, obs)
         except (PlanError, TaskFailed, ValueError) as err:
@@ -297,8 +300,6 @@ class TaskSequencer(Node):
                 obs = self.observation()
                 continue
             if isinstance(action, Grip):
-                if not action.close and self.holding:
-                    self.workpiece = self.robot.kin.fkine(self.position)  # let go where it is
                 self.grip_pub.publish(Bool(data=action.close))
                 if self.gripper_closed == action.close:
                     obs = self.observation()
