@@ -33,6 +33,9 @@ robot:
   position_limits_deg: [[-170, 170], [-100, 130], [-200, 70], [-270, 270], [-130, 130], [-400, 400]]
   # Max joint speeds, deg/s (converted to rad/s on load)
   velocity_limits_deg_s: [288, 240, 300, 400, 405, 600]
+  # Max joint accelerations, deg/s^2 (converted to rad/s^2 on load). ABB does not publish them:
+  # assumed, each axis reaching its top speed in about 0.24 s, as small arms of this class do
+  acceleration_limits_deg_s2: [1200, 1000, 1200, 1800, 1800, 2400]
   # Torque saturation of the simulated drives, N m
   effort_limit: [600.0, 600.0, 300.0, 100.0, 100.0, 100.0]
   gravity: [0.0, 0.0, -9.81]
@@ -160,3 +163,7 @@ tasks:
     seed: 0
   speed_margin: 0.95        # planned joint speeds stay below this share of the limits
   rate: 1000.0              # Hz, control and simulation rate
+  time_optimal:             # time-optimal time parameterization (TOPP-RA) of free-space segments
+    torque_margin: 0.8      # planned joint torques (inverse dynamics, load included) stay below this share of effort_limit
+    speed_scale: 1.0        # default speed override: scales the velocity and acceleration limits (0 < s <= 1)
+    grid_points: 200        # TOPP-RA's stations along a segment (constraints hold at each; the samples are checked)

@@ -118,6 +118,7 @@ class RobotParams:
     q_min: np.ndarray
     q_max: np.ndarray
     v_max: np.ndarray
+    a_max: np.ndarray
     tau_max: np.ndarray
     gravity: np.ndarray
     geometry: dict  # link name -> tuple of Primitive (base_link: world frame; link_i: DH frame i)
@@ -261,6 +262,13 @@ class Identification:
 
 
 @dataclass(frozen=True)
+class TimeOptimal:
+    torque_margin: float  # share of the effort limits
+    speed_scale: float  # default speed override, 0 < s <= 1
+    grid_points: int
+
+
+@dataclass(frozen=True)
 class TaskParams:
     pick_pose: np.ndarray  # 3 x 4 rows of the tool's pose in the world
     laser_pose: np.ndarray
@@ -278,6 +286,7 @@ class TaskParams:
     identification: Identification
     speed_margin: float
     rate: float  # Hz
+    time_optimal: TimeOptimal
 
 
 def typed(cls, raw, where: str):
@@ -378,6 +387,7 @@ def _robot(raw: dict) -> RobotParams:
         q_min=limits[:, 0],
         q_max=limits[:, 1],
         v_max=np.radians(arr(raw["velocity_limits_deg_s"])),
+        a_max=np.radians(arr(raw["acceleration_limits_deg_s2"])),
         tau_max=arr(raw["effort_limit"]),
         gravity=arr(raw["gravity"]),
         geometry={link: tuple(parse_primitive(e) for e in entries) for link, entries in raw["geometry"].items()},
