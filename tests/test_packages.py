@@ -33,7 +33,7 @@ ROS_PACKAGES = {"rclpy", "rcl_interfaces", "builtin_interfaces", "ament_index_py
 YAML_LAUNCH = {"launch", "launch_ros", "launch_yaml"}
 # no rosdep key: requirements-pip.txt (what pip adds to a ROS 2 install) and the README name them
 PIP_ONLY = {"mcap": "mcap", "zstandard": "zstandard", "dask": "dask", "distributed": "distributed",
-            "foxglove": "foxglove-sdk"}
+            "foxglove": "foxglove-sdk", "toppra": "toppra"}
 
 
 def modules(package: str) -> dict[str, Path]:

@@ -12,6 +12,7 @@
   <exec_depend>pinocchio</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <!-- also toppra (no rosdep key: pip, requirements.txt) -->
 
   <test_depend>python3-pytest</test_depend>
 
