@@ -399,7 +399,8 @@ def synthetic_run(failed_after_pick: bool):
     statuses = [{"task": "mission", "state": "running", "stamp": 0.0}]
     if failed_after_pick:
         statuses.append({"task": "mission", "state": "failed", "stamp": 0.6, "reason": "test"})
-    return Run(dt=1e-3, ticks=np.arange(n), q=actual, segments=[Segment("pick", "rate", 0, ref)],
+    return Run(dt=1e-3, ticks=np.arange(n), q=actual, effort=np.zeros_like(actual),
+               segments=[Segment("pick", "rate", 0, ref)],
                statuses=statuses, grip_tick=None)
 
 

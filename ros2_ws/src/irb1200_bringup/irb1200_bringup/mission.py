@@ -11,6 +11,7 @@ The chain is pinned to one CPU and the rest to the others unless --no-pin.
 from __future__ import annotations
 
 import json
+import math
 import signal
 import sys
 import threading
@@ -47,14 +48,14 @@ def goal_text(args) -> str:
 
 def summary_table(data: dict) -> str:
     """The closing summary: per segment tracking, then the task figures."""
-    lines = [f"{'segment':30s} {'law':7s} {'RMS err j1-3 (deg)':>24s} {'max err j1-3 (deg)':>24s}"]
+    lines = [f"{'segment':30s} {'law':7s} {'RMS err j1-3 (deg)':>24s} {'max err j1-3 (deg)':>24s} {'|tau|/max':>9s}"]
     for seg in data.get("segments", []):
         t = seg["tracking_after_50ms"]
         if not t.get("samples"):
             continue
         rms = " ".join(f"{x:7.3f}" for x in t["rms_deg"][:3])
         worst = " ".join(f"{x:7.3f}" for x in t["max_deg"][:3])
-        lines.append(f"{seg['label']:30s} {seg['law']:7s} {rms:>24s} {worst:>24s}")
+        lines.append(f"{seg['label']:30s} {seg['law']:7s} {rms:>24s} {worst:>24s} {seg['peak_torque_ratio']:9.3f}")
     if "grip" in data:
         g = data["grip"]
         lines.append(f"grip pose error: {g['position_error_mm']:.3f} mm, {g['angle_error_deg']:.3f} deg")
@@ -77,6 +78,19 @@ def summary_table(data: dict) -> str:
         cells = ", ".join(f"{task} {c['clearance_mm']:.1f} mm ({c['closest']})" for task, c in
                           data["clearance"].items())
         lines.append(f"clearance outside the planned contacts: {cells}")
+    for part in data.get("cycle", {}).get("parts", []):
+        shares = ", ".join(f"{task} {share:.0f} %" for task, share in part["share_pct"].items())
+        lines.append(f"part {part['part']}: {part['state']} in {part['cycle_time_s']:.3f} s ({shares}), "
+                     f"{part.get('place_error_mm', math.nan):.2f} mm from its slot"
+                     + (f": {part['reason']}" if part["reason"] else ""))
+    if "parts_per_hour" in data.get("cycle", {}):
+        c = data["cycle"]
+        lines.append(f"cycle: {c['placed']} placed, {c['rejected']} set aside in {c['cycle_time_s']:.3f} s: "
+                     f"{c['parts_per_hour']:.1f} parts per hour")
+    if "torque" in data:
+        t = data["torque"]
+        lines.append(f"largest |tau|/tau_max {t['peak_ratio']:.3f} ({t['peak_segment']}); "
+                     f"segments at a torque limit: {t['saturated_segments']}")
     m = data.get("mission", {})
     if "wall_time_s" in m:
         lines.append(

@@ -11,6 +11,7 @@ from irb1200_control.laws import Gains
 from irb1200_description import params as params_mod
 from irb1200_description.kinematics import Kinematics, rotation_error
 from irb1200_description.load import Load
+from irb1200_tasks.tasks import WHOLE_RUNS
 
 if TYPE_CHECKING:  # run imports ROS message code; the figures only need its data classes' shape
     from .run import Run, Segment
@@ -29,6 +30,60 @@ def tracking(run: Run, seg: Segment, skip: float = 0.0) -> dict:
         "rms_deg": [round(float(x), 5) for x in np.sqrt((err**2).mean(axis=0))],
         "max_deg": [round(float(x), 5) for x in np.abs(err).max(axis=0)],
     }
+
+
+def peak_torque_ratio(run: Run, seg: Segment, tau_max: np.ndarray) -> float | None:
+    """The largest |tau| / tau_max of any joint over a segment's ticks (1: at the drive's limit)."""
+    sel = (run.ticks >= seg.start) & (run.ticks <= seg.end)
+    if not sel.any():
+        return None
+    return round(float((np.abs(run.effort[sel]) / tau_max).max()), 4)
+
+
+def saturated(run: Run, seg: Segment) -> bool:
+    """Whether the plant said a joint was at its torque limit during the segment (its statuses
+    say when the limits hit change)."""
+    before = [text for tick, text in run.limits if tick <= seg.start]
+    during = [text for tick, text in run.limits if seg.start < tick <= seg.end]
+    return any("effort" in text for text in before[-1:] + during)
+
+
+def cycle_metrics(run: Run) -> dict | None:
+    """A cycle's figures: per part its result, cycle time and share per task, where it came to
+    rest (its distance from the nearest output or reject slot, how high above the desk, its
+    tilt), and the parts per hour."""
+    from irb1200_description.scene import parse_parts_text
+
+    final = next((s for s in reversed(run.statuses) if s.get("task") == "cycle" and s.get("state") == "succeeded"),
+                 None)
+    parts = [s for s in run.statuses if s.get("task") == "part" and s.get("state") in ("succeeded", "rejected")]
+    if final is None and not parts:
+        return None
+    p = params_mod.load()
+    slots = np.vstack([p.cell.trays.output, [p.cell.trays.reject]])
+    resting = parse_parts_text(p, run.parts[-1][1]) if run.parts else []
+    rows = []
+    for status in parts:
+        tasks = status.get("tasks", {})
+        total = float(status.get("cycle_time", 0.0))
+        row = {"part": status.get("part"), "state": status["state"], "reason": status.get("reason", ""),
+               "cycle_time_s": total, "tasks_s": tasks,
+               "share_pct": {k: round(100 * v / total, 2) for k, v in tasks.items()} if total else {}}
+        k = int(status.get("part", 0)) - 1
+        T = resting[k] if 0 <= k < len(resting) else None
+        if T is not None:
+            row["place_error_mm"] = round(1000 * float(np.min(np.linalg.norm(slots - T[:2, 3], axis=1))), 4)
+            row["height_above_desk_mm"] = round(1000 * (float(T[2, 3]) - p.payload.height - p.cell.desk.top_z), 4)
+            row["tilt_deg"] = round(math.degrees(math.acos(min(1.0, max(-1.0, -float(T[2, 2]))))), 4)
+        rows.append(row)
+    out = {"parts": rows}
+    if final is not None:
+        out.update(placed=final.get("parts"), rejected=final.get("rejected"), cycle_time_s=final.get("cycle_time"),
+                   parts_per_hour=final.get("parts_per_hour"))
+    done = [r["cycle_time_s"] for r in rows if r["state"] == "succeeded"]
+    if done:
+        out["mean_part_time_s"] = round(float(np.mean(done)), 3)
+    return out
 
 
 def polish_series(run: Run) -> dict | None:
@@ -133,8 +188,15 @@ def metrics(run: Run) -> dict:
                 "duration_s": round((seg.end - seg.start) * run.dt, 3),
                 "tracking": tracking(run, seg),
                 "tracking_after_50ms": tracking(run, seg, 0.05),
+                "peak_torque_ratio": peak_torque_ratio(run, seg, p.robot.tau_max),
+                "torque_saturated": saturated(run, seg),
             }
         )
+    ratios = [(s["peak_torque_ratio"], s["label"]) for s in out["segments"] if s["peak_torque_ratio"] is not None]
+    if ratios:
+        peak, label = max(ratios)
+        out["torque"] = {"peak_ratio": peak, "peak_segment": label,
+                         "saturated_segments": sum(s["torque_saturated"] for s in out["segments"])}
     if run.grip_tick is not None:
         ticks, q = run.states_between(run.grip_tick, run.grip_tick)
         if len(ticks):
@@ -155,7 +217,10 @@ def metrics(run: Run) -> dict:
         out["polish"] = polish
     if run.segments:
         out["clearance"] = clearance_metrics(run)
-    final = [s for s in run.statuses if s.get("task") == "mission" and s.get("state") in ("succeeded", "failed")]
+    cycle = cycle_metrics(run)
+    if cycle is not None:
+        out["cycle"] = cycle
+    final = [s for s in run.statuses if s.get("task") in WHOLE_RUNS and s.get("state") in ("succeeded", "failed")]
     if final:
         out["mission"] = {"state": final[-1]["state"], "sim_time_s": final[-1]["stamp"]}
     return out

@@ -28,7 +28,8 @@ TITLE = "IRB 1200 mission report"
 OPENING = ("outcome", "view")  # the page's first parts, side by side on a wide screen
 JOINT_COLUMNS = (1, 2, 3)  # joints whose tracking error the tracking tables list
 GRIP_TASK = "pick"  # the task that closes the gripper: its section shows the grip
-KNOWN_SECTIONS = ("segments", "grip", "mission", "clearance", "payload", "load")  # metrics.json's, placed by name
+# metrics.json's sections placed by name
+KNOWN_SECTIONS = ("segments", "grip", "mission", "clearance", "payload", "load", "cycle", "torque")
 
 
 @dataclass
@@ -125,12 +126,45 @@ def speed_row(metrics: dict) -> list[str] | None:
             f"in {_num(m['wall_time_s'])} s)", target, ""]
 
 
+def cycle_row(metrics: dict) -> list[str] | None:
+    c = metrics.get("cycle", {})
+    if "parts_per_hour" not in c:
+        return None
+    return ["parts per hour", f"{_num(c['parts_per_hour'], 1)} ({c['placed']} placed, {c['rejected']} set aside, "
+            f"{_num(c['cycle_time_s'])} s)", "", ""]
+
+
+def torque_row(metrics: dict) -> list[str] | None:
+    t = metrics.get("torque")
+    if t is None:
+        return None
+    return ["joint torques", f"largest |τ|/τ_max {_num(t['peak_ratio'])} ({t['peak_segment']}), "
+            f"{t['saturated_segments']} segments at a limit", "no segment at a limit",
+            _met(t["saturated_segments"] == 0)]
+
+
 def outcome_table(metrics: dict, statuses: list[dict], params: params_mod.Params) -> Table:
     """The outcome and the headline figures, each beside its target; "met" where the target is a bound."""
     rows = [mission_row(metrics, statuses)]
-    rows += [row for row in (grip_row(metrics, params), load_row(metrics, statuses), polish_row(metrics, params),
-                             clearance_row(metrics), speed_row(metrics)) if row is not None]
+    rows += [row for row in (cycle_row(metrics), grip_row(metrics, params), load_row(metrics, statuses),
+                             polish_row(metrics, params), clearance_row(metrics), torque_row(metrics),
+                             speed_row(metrics)) if row is not None]
     return Table(["", "result", "target", "met"], rows, ["l", "l", "l", "l"])
+
+
+def cycle_table(cycle: dict, params: params_mod.Params) -> Table:
+    """A cycle's parts, one column each: result, time, each task's share, where it came to rest."""
+    parts = cycle["parts"]
+    tasks = list(dict.fromkeys(task for part in parts for task in part["tasks_s"]))
+    rows = [["result"] + [part["state"] for part in parts],
+            ["cycle time (s)"] + [_num(part["cycle_time_s"]) for part in parts]]
+    rows += [[f"{task} (s, share)"] + [f"{_num(part['tasks_s'][task])} ({part['share_pct'][task]:.0f} %)"
+                                       if task in part["tasks_s"] else "–" for part in parts] for task in tasks]
+    tol = params.tasks.grip_tolerance
+    rows += [[f"from its slot (mm, ≤ {1000 * tol.position:g})"] + [_num(part.get("place_error_mm")) for part in parts],
+             ["above the desk (mm)"] + [_num(part.get("height_above_desk_mm")) for part in parts],
+             [f"tilt (deg, ≤ {tol.angle_deg:g})"] + [_num(part.get("tilt_deg")) for part in parts]]
+    return Table(["part"] + [str(part["part"]) for part in parts], rows, ["l"] + ["r"] * len(parts))
 
 
 # -- a task's numbers ----------------------------------------------------------------------
@@ -146,6 +180,8 @@ def tracking_table(segments: list[dict]) -> Table:
     for key, name in (("rms_deg", "RMS"), ("max_deg", "max")):
         rows += [[f"{name} θ{i} (deg)"] + [_num(tr[key][i - 1], 4) if key in tr else "–" for tr in tracks]
                  for i in JOINT_COLUMNS]
+    rows.append(["largest |τ|/τ_max"] + [_num(seg.get("peak_torque_ratio")) + (" (at the limit)"
+                                          if seg.get("torque_saturated") else "") for seg in segments])
     header = ["segment"] + [seg.get("label", "").split("/", 1)[-1] for seg in segments]
     return Table(header, rows, ["l"] + ["r"] * len(segments))
 
@@ -256,6 +292,13 @@ def sections(run, metrics: dict, figures: list[Path], params: params_mod.Params)
                                                              tracking_table(segs))])
              for name, segs in segments.items()}
     whole = Section("mission", "The whole mission in the cell")
+    cycle = Section("cycle", "The cycle, part by part")
+    if metrics.get("cycle", {}).get("parts"):
+        cycle.tables.append(("", cycle_table(metrics["cycle"], params)))
+        for part in metrics["cycle"]["parts"]:
+            if part["reason"]:
+                cycle.tables.append((f"Part {part['part']}", Table(["", ""], [["set aside", part["reason"]]],
+                                                                   ["l", "l"])))
 
     def section_of(task: str) -> Section:
         return tasks.get(task, whole)
@@ -272,7 +315,7 @@ def sections(run, metrics: dict, figures: list[Path], params: params_mod.Params)
     section_of(estimate["task"] if estimate else "").tables.extend(load_tables(metrics, run.statuses))
     for name, title, table in other_tables(metrics):
         section_of(name).tables.append((title, table))
-    return [s for s in (outcome, view, *tasks.values(), whole) if s.figures or s.tables]
+    return [s for s in (outcome, view, cycle, *tasks.values(), whole) if s.figures or s.tables]
 
 
 def lead(bag: str | None, metrics_link: str) -> str:

@@ -49,11 +49,13 @@ class Run:
     dt: float
     ticks: np.ndarray  # (T,) tick of each /joint_states message
     q: np.ndarray  # (T, 6) true joints
+    effort: np.ndarray  # (T, 6) the joints' applied torques, N m
     segments: list[Segment] = field(default_factory=list)
     statuses: list[dict] = field(default_factory=list)
     grip_tick: int | None = None  # tick at which the gripper first held the workpiece
     holding: list[tuple[int, bool]] = field(default_factory=list)  # (tick, holding) per plant status
     parts: list[tuple[int, str]] = field(default_factory=list)  # (tick, its parts: scene.parts_text) per plant status
+    limits: list[tuple[int, str]] = field(default_factory=list)  # (tick, the limits the plant hit) per plant status
     # the 3-D view's topics, where the bag has them
     robot_description: str = ""
     tf_static: list = field(default_factory=list)  # transforms (frames.Transform)
@@ -86,7 +88,7 @@ def load_run(path: str | Path) -> Run:
             yield log_time, deserialize_message(data, cls)
 
     try:
-        stamps, q, _, _ = cdr.joint_state_arrays(messages[JOINT_STATES].data)
+        stamps, q, _, effort = cdr.joint_state_arrays(messages[JOINT_STATES].data)
         wrench_stamps, wrench_values = cdr.wrench_stamped_arrays(messages[FT_WRENCH].data)
         tf_messages = {topic: [cdr.read_tf_message(data) for data in messages[topic].data] for topic in (TF_STATIC, TF)}
     except cdr.CDRError as err:
@@ -102,11 +104,12 @@ def load_run(path: str | Path) -> Run:
         if status.get("segment"):
             segment_info.append(status)
     grip_tick = None
-    holding, parts = [], []
+    holding, parts, limits = [], [], []
     for _, msg in decoded(PLANT_STATUS):
         values = {kv.key: kv.value for kv in msg.values}
         holding.append((int(values["tick"]), values.get("holding") == "true"))
         parts.append((holding[-1][0], values.get("parts", "")))
+        limits.append((holding[-1][0], values.get("limits", "")))
         if grip_tick is None and holding[-1][1]:
             grip_tick = holding[-1][0]
     description, tf_static, tf, markers = "", [], {}, []
@@ -131,11 +134,13 @@ def load_run(path: str | Path) -> Run:
         dt=dt_ns * 1e-9,
         ticks=np.asarray(ticks, dtype=int)[order],
         q=q.reshape(-1, 6)[order],
+        effort=effort.reshape(-1, 6)[order],
         segments=segments,
         statuses=statuses,
         grip_tick=grip_tick,
         holding=holding,
         parts=parts,
+        limits=limits,
         wrench=wrench,
         robot_description=description,
         tf_static=tf_static,

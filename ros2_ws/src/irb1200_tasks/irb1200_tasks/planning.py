@@ -8,17 +8,34 @@ are checked where the segments are made (tasks.Context.move), against `scene`.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
 from irb1200_description import trajectory as tr
 from irb1200_description.kinematics import IKError, rotation_error
+from irb1200_description.load import Load
 from irb1200_description.model import Robot
 from irb1200_description.scene import Scene
+from irb1200_description.time_optimal import Toppra
 
 
 class PlanError(ValueError):
     """A task that cannot be planned from here (unreachable, limits)."""
+
+
+@dataclass(frozen=True, eq=False)
+class Fastest:
+    """A free-space segment's timing, given where a duration would be: time-optimal
+    (irb1200_description.time_optimal) under the joints' speed and acceleration limits at
+    `speed_scale` and the torques with `load` (what the arm carries; None: nothing)."""
+
+    speed_scale: float
+    load: Load | None = None
+
+    def key(self) -> tuple:
+        """What the plan depends on, to cache it by."""
+        return ("fastest", self.speed_scale, None if self.load is None else self.load.vector().tobytes())
 
 
 def translate_tool(T: np.ndarray, dz: float) -> np.ndarray:
@@ -42,6 +59,7 @@ class Planner:
         self.stroke = p.tasks.laser_stroke
         self.excite = p.tasks.excitation
         self.identify = p.tasks.identification
+        self.timing = Toppra(robot)
 
     # -- checks --------------------------------------------------------------------
     def check(self, traj: tr.JointTrajectory, what: str) -> tr.JointTrajectory:
@@ -69,21 +87,37 @@ class Planner:
         zeros = np.zeros((len(t), len(q)))
         return tr.JointTrajectory(t, np.tile(q, (len(t), 1)), zeros, zeros.copy())
 
-    def cartesian(self, q0: np.ndarray, T_goal: np.ndarray, duration: float, what: str) -> tr.JointTrajectory:
-        """ctraj from the tool pose at q0 to T_goal, followed in joint space."""
+    def cartesian(self, q0: np.ndarray, T_goal: np.ndarray, duration: float | Fastest, what: str
+                  ) -> tr.JointTrajectory:
+        """ctraj from the tool pose at q0 to T_goal, followed in joint space; Fastest: the same
+        path (sampled over a segment's default duration) timed time-optimally."""
+        fastest = isinstance(duration, Fastest)
         try:
             self.robot.ikine(T_goal, q0)  # reject an unreachable goal before the path
-            path = tr.ctraj(self.robot.kin.fkine(q0), T_goal, duration, self.rate)
+            path = tr.ctraj(self.robot.kin.fkine(q0), T_goal, self.duration if fastest else duration, self.rate)
             traj = tr.cartesian_to_joint(self.robot, path, q0)
         except IKError as err:
             raise PlanError(f"{what}: {err}") from err
+        if fastest:
+            traj = self.timed(what, self.timing.path, traj.q, duration)
         return self.check(traj, what)
 
-    def joint(self, q0: np.ndarray, q1: np.ndarray, duration: float | None, what: str) -> tr.JointTrajectory:
-        """jtraj, stretched if needed so the quintic's peak speed (1.875 x mean) fits the limits."""
+    def joint(self, q0: np.ndarray, q1: np.ndarray, duration: float | Fastest | None, what: str
+              ) -> tr.JointTrajectory:
+        """jtraj, stretched if needed so the quintic's peak speed (1.875 x mean) fits the
+        limits; Fastest: the straight joint-space line timed time-optimally."""
+        if isinstance(duration, Fastest):
+            return self.check(self.timed(what, self.timing.joint, [q0, q1], duration), what)
         needed = float(np.max(1.875 * np.abs(np.asarray(q1) - q0) / (self.margin * self.r.v_max)))
         T = max(duration or self.duration, math.ceil(needed * 10) / 10)
         return self.check(tr.jtraj(q0, q1, T, self.rate), what)
+
+    @staticmethod
+    def timed(what: str, method, q, fastest: Fastest) -> tr.JointTrajectory:
+        try:
+            return method(q, fastest.load, fastest.speed_scale)
+        except ValueError as err:
+            raise PlanError(f"{what}: {err}") from err
 
     # -- tasks ---------------------------------------------------------------------
     def pick(self, q: np.ndarray, duration: float | None = None, target: np.ndarray | None = None
@@ -104,18 +138,20 @@ class Planner:
             raise PlanError(f"above a slot: {err}") from err
         return self.joint(q, q1, duration, "above a slot")
 
-    def put_down(self, q: np.ndarray, target: np.ndarray) -> tr.JointTrajectory:
+    def put_down(self, q: np.ndarray, target: np.ndarray, duration: float | Fastest | None = None
+                 ) -> tr.JointTrajectory:
         """Straight down to `target` (where tool0 lets a part go), then settle."""
-        traj = self.cartesian(q, target, self.duration, "place")
+        traj = self.cartesian(q, target, duration or self.duration, "place")
         return traj.then(self.hold(traj.q[-1], self.settle))
 
-    def lift(self, q: np.ndarray, height: float | None = None) -> tr.JointTrajectory:
-        """Straight up off the desk after the grip (by the pick's lift height unless given), so
-        that nothing later drags the workpiece."""
+    def lift(self, q: np.ndarray, height: float | None = None, duration: float | Fastest | None = None
+             ) -> tr.JointTrajectory:
+        """Straight up off the desk after the grip (by the pick's lift height and in its time
+        unless given), so that nothing later drags the workpiece."""
         cfg = self.robot.params.tasks.pick_lift
         T = self.robot.kin.fkine(q)
         T[2, 3] += cfg.height if height is None else height
-        traj = self.cartesian(q, T, cfg.duration if height is None else self.duration, "pick lift")
+        traj = self.cartesian(q, T, duration or (cfg.duration if height is None else self.duration), "pick lift")
         return traj.then(self.hold(traj.q[-1], self.settle))
 
     def laser_approach(self, q: np.ndarray, duration: float | None = None) -> tr.JointTrajectory:
@@ -169,11 +205,11 @@ class Planner:
             traj.qdd[:, j] = 2 * amplitude * w * w * np.cos(2 * w * t)
         return self.check(traj, "payload excitation")
 
-    def identification_pose(self, q: np.ndarray) -> tr.JointTrajectory:
+    def identification_pose(self, q: np.ndarray, duration: float | Fastest | None = None) -> tr.JointTrajectory:
         """From q to the load identification's pose (config `identification.pose_deg`)."""
         cfg = self.identify
         pose = np.radians(cfg.pose_deg)
-        return self.joint(q, pose, cfg.approach_time, "identification pose")
+        return self.joint(q, pose, duration or cfg.approach_time, "identification pose")
 
     def identification(self, q: np.ndarray) -> tuple[tr.JointTrajectory, float]:
         """The full load identification's motion from q and its condition number. Every joint

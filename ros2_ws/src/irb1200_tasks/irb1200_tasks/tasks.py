@@ -20,7 +20,7 @@ from irb1200_description import trajectory as tr
 from irb1200_description.load import Load
 from irb1200_description.scene import Collision, settled_grip_pose
 
-from .planning import PlanError, Planner
+from .planning import Fastest, PlanError, Planner
 
 TASKS = ("pick", "estimate_payload", "identify_load", "laser", "polish", "place", "home", "move", "mission", "cycle")
 COMMANDS = ("abort",)
@@ -39,6 +39,7 @@ PAYLOAD_CHOICES = ("estimate", "none")  # or a known mass in kg
 MAX_PAYLOAD = 20.0
 MAX_PARTS = 100  # a cycle goal's bound before the trays are asked
 WHOLE_RUNS = ("mission", "cycle")  # goals that identify the load themselves
+TIMINGS = ("optimal", "fixed")  # a cycle's free-space segments: time-optimal, or the config's durations
 DEFAULT_CONTROLLER = "torque"
 
 
@@ -123,6 +124,14 @@ def parse_goal(text: str, default_controller: str = DEFAULT_CONTROLLER) -> Goal:
             options[key] = value
         elif key in ("joints", "pose", "path") and task == "move":
             options[key] = value
+        elif key == "timing" and task == "cycle":
+            if value not in TIMINGS:
+                raise GoalError(f"timing must be one of {', '.join(TIMINGS)}")
+            options[key] = value
+        elif key == "speed_scale" and task == "cycle":
+            if isinstance(value, bool) or not isinstance(value, int | float) or not 0.0 < value <= 1.0:
+                raise GoalError("speed_scale must be a number in (0, 1]")
+            options[key] = float(value)
         elif key == "parts" and task == "cycle":
             if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= MAX_PARTS:
                 raise GoalError(f"parts must be a whole number from 1 to {MAX_PARTS}")
@@ -282,9 +291,19 @@ class Context:
     def duration(self) -> float | None:
         return self.goal.options.get("duration")
 
+    @property
+    def free(self) -> float | Fastest | None:
+        """A free-space segment's timing: a cycle's are time-optimal (unless its goal asks for
+        the fixed durations), with the load the arm carries now; others take `duration`."""
+        o = self.goal.options
+        if self.goal.task != "cycle" or o.get("timing", "optimal") == "fixed":
+            return self.duration
+        return Fastest(o.get("speed_scale", self.planner.robot.params.tasks.time_optimal.speed_scale), self.payload)
+
     def plan(self, method: str, *args) -> tr.JointTrajectory | list[tr.JointTrajectory]:
         """planner.<method>(q_ref, *args), made once per start point."""
-        key = (method, self.q_ref.tobytes(), tuple(a.tobytes() if isinstance(a, np.ndarray) else a for a in args))
+        key = (method, self.q_ref.tobytes(), tuple(a.tobytes() if isinstance(a, np.ndarray) else
+                                                   a.key() if isinstance(a, Fastest) else a for a in args))
         if key not in self._plans:
             self._plans[key] = getattr(self.planner, method)(self.q_ref.copy(), *args)
         return self._plans[key]
@@ -351,11 +370,14 @@ class Context:
 
 def pick(ctx: Context, obs: Observation, target: np.ndarray | None = None, lift: float | None = None) -> Task:
     """To the part's top (the gripper may touch it), close, lift it off the desk. `target`:
-    where tool0 grips it (the config's pick pose unless given: the one-part mission's);
-    `lift`: how high (the pick's lift height unless given)."""
+    where tool0 grips a part in a tray, reached from straight above (unless given: the
+    config's pick pose, the one-part mission's); `lift`: how high (the pick's lift height
+    unless given)."""
     target_pose = ctx.planner.poses["pick"] if target is None else target
     obs = yield ctx.grip(False)
-    traj = ctx.plan("pick", ctx.duration) if target is None else ctx.plan("pick", None, target)
+    if target is not None:  # a part in a tray: come down to it from straight above
+        obs = yield ctx.move("pick/approach", ctx.plan("above", target, ctx.free), "pick")
+    traj = ctx.plan("pick", ctx.free, target)
     obs = yield ctx.move("pick", traj, "pick", allowed=[("gripper", "workpiece")])
     dp, da = ctx.planner.pose_error(obs.q, target_pose)
     if dp > ctx.grip_position or da > ctx.grip_angle:
@@ -366,7 +388,7 @@ def pick(ctx: Context, obs: Observation, target: np.ndarray | None = None, lift:
     obs = yield ctx.grip(True)
     if not obs.holding:
         raise TaskFailed("gripper closed but holds no workpiece")
-    obs = yield ctx.move("pick/lift", ctx.plan("lift") if lift is None else ctx.plan("lift", lift), "pick")
+    obs = yield ctx.move("pick/lift", ctx.plan("lift", lift, ctx.free), "pick")
     return obs
 
 
@@ -389,7 +411,7 @@ def identify_load(ctx: Context, obs: Observation) -> Task:
     torque, and the estimator's ten parameters; later segments carry the identified load."""
     obs = yield from estimate_payload(ctx, obs, "identify_load/mass")
     mass_only = ctx.payload_params.load(obs.payload[0])
-    obs = yield ctx.move("identify_load/approach", ctx.plan("identification_pose"), "identify_load")
+    obs = yield ctx.move("identify_load/approach", ctx.plan("identification_pose", ctx.free), "identify_load")
     traj, condition = ctx.plan("identification")
     ctx.identification_condition = condition
     move = ctx.move("identify_load/excitation", traj, "identify_load", law="torque", torque_joints=6)
@@ -400,7 +422,7 @@ def identify_load(ctx: Context, obs: Observation) -> Task:
 
 
 def laser(ctx: Context, obs: Observation) -> Task:
-    obs = yield ctx.move("laser/approach", ctx.plan("laser_approach", ctx.duration), "laser")
+    obs = yield ctx.move("laser/approach", ctx.plan("laser_approach", ctx.free), "laser")
     out, back = ctx.plan("laser_strokes", ctx.duration)
     obs = yield ctx.move("laser/stroke", out, "laser")
     obs = yield ctx.move("laser/return", back, "laser")
@@ -410,10 +432,10 @@ def laser(ctx: Context, obs: Observation) -> Task:
 def polish(ctx: Context, obs: Observation) -> Task:
     """To a standoff short of the pulley, then the hybrid law approaches, presses with the
     polishing force and slides the workpiece over the arc; then retract."""
-    obs = yield ctx.move("polish/approach", ctx.plan("polish_approach", ctx.duration), "polish")
+    obs = yield ctx.move("polish/approach", ctx.plan("polish_approach", ctx.free), "polish")
     sweep = ctx.plan("polish_sweep")
     obs = yield ctx.move("polish/sweep", sweep, "polish", law="hybrid", allowed=[("workpiece", "pulley")])
-    obs = yield ctx.move("polish/retract", ctx.plan("polish_retract"), "polish")
+    obs = yield ctx.move("polish/retract", ctx.plan("polish_retract", ctx.free), "polish")
     return obs
 
 
@@ -426,8 +448,8 @@ def place(ctx: Context, obs: Observation, target: np.ndarray | None = None) -> T
     p = ctx.planner.robot.params
     drop = np.array(ctx.free_slot("output") if target is None else target)
     drop[2, 3] += p.tasks.cycle.place_drop
-    obs = yield ctx.move("place/approach", ctx.plan("above", drop, ctx.duration), "place")
-    obs = yield ctx.move("place", ctx.plan("put_down", drop), "place")
+    obs = yield ctx.move("place/approach", ctx.plan("above", drop, ctx.free), "place")
+    obs = yield ctx.move("place", ctx.plan("put_down", drop, ctx.free), "place")
     dp, da = ctx.planner.pose_error(obs.q, drop)
     if dp > ctx.grip_position or da > ctx.grip_angle:
         raise TaskFailed(
@@ -435,12 +457,13 @@ def place(ctx: Context, obs: Observation, target: np.ndarray | None = None) -> T
             f"(allowed {1000 * ctx.grip_position:.1f} mm / {math.degrees(ctx.grip_angle):.1f} deg): part kept"
         )
     obs = yield ctx.grip(False)
-    obs = yield ctx.move("place/lift", ctx.plan("lift", p.tasks.cycle.clear_height - p.tasks.cycle.place_drop), "place")
+    up = p.tasks.cycle.clear_height - p.tasks.cycle.place_drop
+    obs = yield ctx.move("place/lift", ctx.plan("lift", up, ctx.free), "place")
     return obs
 
 
 def home(ctx: Context, obs: Observation) -> Task:
-    obs = yield ctx.move("home", ctx.plan("home", ctx.duration), "home")
+    obs = yield ctx.move("home", ctx.plan("home", ctx.free), "home")
     return obs
 
 
@@ -512,7 +535,6 @@ def cycle(ctx: Context, obs: Observation) -> Task:
         yield Report("part", "running", extra={"part": n})
         part_start, times = obs.tick, {}
         target = ctx.parts[k]
-        obs = yield ctx.move("pick/approach", ctx.plan("above", target, ctx.duration), "pick")
         obs = yield from subtask(ctx, "pick", obs, target, p.tasks.cycle.clear_height, times=times)
         reason = ""
         if first is None:
