@@ -542,7 +542,8 @@ def test_every_mission_clears_the_cell_outside_its_planned_contacts(missions, na
     run = load_run(missions[name])
     clearance = metrics(run)["clearance"]
     print(f"\n{name}: {clearance}")
-    assert set(clearance) == {"pick", "identify_load", "laser", "polish", "home"}
+    tasks = {"pick", "identify_load", "laser", "polish", "home"}
+    assert set(clearance) == tasks | ({"estimate_payload", "place"} if name == "cycle" else set())
     for task, c in clearance.items():
         assert c["clearance_mm"] > 0.0, (task, c)
     running = [s for s in run.statuses if s.get("segment")]

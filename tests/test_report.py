@@ -644,7 +644,7 @@ def test_the_polishing_force_figures_start_0_3_s_after_first_contact(monkeypatch
     force[t > 2.85] = 3.0  # the ramp-down, within the last `ramp`
     series = {"t": t, "force": force, "angle_deg": np.zeros_like(t), "radius": np.full_like(t, 0.1),
               "target_force": 10.0, "target_radius": 0.1, "ramp": 0.2}
-    monkeypatch.setattr(metrics, "polish_series", lambda run: series)
+    monkeypatch.setattr(metrics, "polish_series", lambda run, seg=None: series)
     figures = metrics.polish_metrics(None)
     assert figures["first_contact_s"] == 0.5
     assert figures["force_min_n"] == figures["force_max_n"] == 10.0 and figures["force_rms_error_n"] == 0.0

@@ -18,7 +18,9 @@ import threading
 import time
 from pathlib import Path
 
+from irb1200_description import params as params_mod
 from irb1200_description.load import LoadError
+from irb1200_tasks.tasks import TIMINGS, GoalError, parse_goal
 
 from . import cell, overrides
 from .client import Progress
@@ -39,7 +41,9 @@ def options_record(args) -> dict:
 def goal_text(args) -> str:
     goal = {"task": "mission", "controller": args.controller}
     if args.parts is not None:
-        goal.update(task="cycle", parts=args.parts)
+        goal.update(task="cycle", parts=args.parts, timing=args.timing)
+        if args.speed_scale is not None:
+            goal["speed_scale"] = args.speed_scale
     model = args.payload_model
     if model is not None:
         goal["payload"] = model if model in ("estimate", "none") else float(model)
@@ -82,6 +86,8 @@ def summary_table(data: dict) -> str:
         shares = ", ".join(f"{task} {share:.0f} %" for task, share in part["share_pct"].items())
         lines.append(f"part {part['part']}: {part['state']} in {part['cycle_time_s']:.3f} s ({shares}), "
                      f"{part.get('place_error_mm', math.nan):.2f} mm from its slot"
+                     + (f", polish force RMS error {part['polish']['force_rms_error_n']:.3f} N, peak "
+                        f"{part['polish']['force_peak_n']:.2f} N" if part.get("polish") else "")
                      + (f": {part['reason']}" if part["reason"] else ""))
     if "parts_per_hour" in data.get("cycle", {}):
         c = data["cycle"]
@@ -112,6 +118,19 @@ def run(args) -> int:
     except LoadError as err:
         print(f"irb1200 mission: the payload given is refused: {err}", file=sys.stderr)
         return 2
+    slots = len(params_mod.load().cell.trays.input)
+    if args.parts is not None and not 1 <= args.parts <= slots:
+        print(f"irb1200 mission: --parts {args.parts}: the input tray has {slots} slots", file=sys.stderr)
+        return 2
+    if args.parts is None and (args.speed_scale is not None or args.timing != TIMINGS[0]):
+        print("irb1200 mission: --timing and --speed-scale time a cycle: give --parts N", file=sys.stderr)
+        return 2
+    goal = goal_text(args)
+    try:
+        parse_goal(goal)
+    except GoalError as err:
+        print(f"irb1200 mission: {err}", file=sys.stderr)
+        return 2
     try:
         args.overrides = overrides.check(args.set, [node.name for node in cell.graph_nodes(args)], cell.RESERVED)
     except overrides.OverrideError as err:
@@ -121,7 +140,6 @@ def run(args) -> int:
         return 2
     bag = Path(args.bag)
     stop = threading.Event()  # set by the final status, a dying node, or a signal
-    goal = goal_text(args)
     progress = Progress(stop, task=json.loads(goal)["task"])
     interrupted = threading.Event()
 
@@ -161,6 +179,12 @@ def add_commands(commands) -> None:
         "--payload-model", help="what the controller's model carries: estimate (default), none, or a mass in kg"
     )
     cell.add_graph_options(parser, real_time_factor=0.0)
+    parser.add_argument("--timing", choices=TIMINGS, default=TIMINGS[0],
+                        help="with --parts: the free-space segments time-optimal (default) or at the config's "
+                             "fixed durations")
+    parser.add_argument("--speed-scale", type=float, metavar="S",
+                        help="with --parts: the speed override of the time-optimal segments, 0 < S <= 1 (default: "
+                             "tasks.time_optimal.speed_scale)")
     parser.add_argument("--no-plots", dest="plots", action="store_false",
                         help="write only metrics.json to the report directory (no plots, no page)")
     parser.set_defaults(func=run)

@@ -239,6 +239,12 @@ FIGURES = {
     "moment_error_3_pct": ("load", "moment_error_pct", 2),
     "force_rms_error_n": ("polish", "force_rms_error_n"),
     "force_peak_n": ("polish", "force_peak_n"),
+    "parts_per_hour": ("cycle", "parts_per_hour"),
+    "mean_part_time_s": ("cycle", "mean_part_time_s"),
+    "place_error_max_mm": ("cycle", "place_error_max_mm"),
+    "tracking_max_deg": ("cycle", "tracking_max_deg"),
+    "peak_torque_ratio": ("torque", "peak_ratio"),
+    "saturated_segments": ("torque", "saturated_segments"),
     "sim_time_s": ("mission", "sim_time_s"),
     "real_time_factor": ("mission", "real_time_factor"),
 }

@@ -62,6 +62,7 @@ def cycle_metrics(run: Run) -> dict | None:
     p = params_mod.load()
     slots = np.vstack([p.cell.trays.output, [p.cell.trays.reject]])
     resting = parse_parts_text(p, run.parts[-1][1]) if run.parts else []
+    sweeps = iter([seg for seg in run.segments if seg.label == "polish/sweep"])  # one per part polished
     rows = []
     for status in parts:
         tasks = status.get("tasks", {})
@@ -69,6 +70,9 @@ def cycle_metrics(run: Run) -> dict | None:
         row = {"part": status.get("part"), "state": status["state"], "reason": status.get("reason", ""),
                "cycle_time_s": total, "tasks_s": tasks,
                "share_pct": {k: round(100 * v / total, 2) for k, v in tasks.items()} if total else {}}
+        if "polish" in tasks:
+            polish = polish_metrics(run, next(sweeps, None)) or {}
+            row["polish"] = {key: polish[key] for key in ("force_rms_error_n", "force_peak_n") if key in polish}
         k = int(status.get("part", 0)) - 1
         T = resting[k] if 0 <= k < len(resting) else None
         if T is not None:
@@ -83,15 +87,25 @@ def cycle_metrics(run: Run) -> dict | None:
     done = [r["cycle_time_s"] for r in rows if r["state"] == "succeeded"]
     if done:
         out["mean_part_time_s"] = round(float(np.mean(done)), 3)
+    placed = [r["place_error_mm"] for r in rows if "place_error_mm" in r]
+    if placed:
+        out["place_error_max_mm"] = max(placed)
     return out
 
 
-def polish_series(run: Run) -> dict | None:
-    """Along the polishing sweep: time, normal contact force, arc angle and the workpiece
-    centre's distance from the pulley axis (from the recorded joints and F/T readings)."""
+def tracking_max(segments: list[dict]) -> float | None:
+    """The largest tracking error of joints 1-3 after each segment's first 50 ms, deg."""
+    worst = [max(s["tracking_after_50ms"]["max_deg"][:3]) for s in segments if s["tracking_after_50ms"].get("samples")]
+    return max(worst) if worst else None
+
+
+def polish_series(run: Run, seg: Segment | None = None) -> dict | None:
+    """Along a polishing sweep (the run's first unless given): time, normal contact force, arc
+    angle and the workpiece centre's distance from the pulley axis (from the recorded joints
+    and F/T readings)."""
     from irb1200_tasks.planning import Planner
 
-    seg = next((s for s in run.segments if s.label == "polish/sweep"), None)
+    seg = seg or next((s for s in run.segments if s.label == "polish/sweep"), None)
     if seg is None:
         return None
     from irb1200_description.model import Robot
@@ -124,9 +138,10 @@ def polish_series(run: Run) -> dict | None:
     }
 
 
-def polish_metrics(run: Run) -> dict | None:
-    """The polishing figures: from 0.3 s after first contact until the ramp-down."""
-    s = polish_series(run)
+def polish_metrics(run: Run, seg: Segment | None = None) -> dict | None:
+    """The polishing figures of a sweep (the run's first unless given): from 0.3 s after first
+    contact until the ramp-down."""
+    s = polish_series(run, seg)
     if s is None:
         return None
     touching = np.flatnonzero(s["force"] > 0.0)
@@ -219,7 +234,7 @@ def metrics(run: Run) -> dict:
         out["clearance"] = clearance_metrics(run)
     cycle = cycle_metrics(run)
     if cycle is not None:
-        out["cycle"] = cycle
+        out["cycle"] = cycle | {"tracking_max_deg": tracking_max(out["segments"])}
     final = [s for s in run.statuses if s.get("task") in WHOLE_RUNS and s.get("state") in ("succeeded", "failed")]
     if final:
         out["mission"] = {"state": final[-1]["state"], "sim_time_s": final[-1]["stamp"]}

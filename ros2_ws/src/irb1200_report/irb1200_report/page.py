@@ -160,6 +160,9 @@ def cycle_table(cycle: dict, params: params_mod.Params) -> Table:
             ["cycle time (s)"] + [_num(part["cycle_time_s"]) for part in parts]]
     rows += [[f"{task} (s, share)"] + [f"{_num(part['tasks_s'][task])} ({part['share_pct'][task]:.0f} %)"
                                        if task in part["tasks_s"] else "–" for part in parts] for task in tasks]
+    polish = [part.get("polish", {}) for part in parts]
+    rows += [["polish force RMS error (N)"] + [_num(f.get("force_rms_error_n"), 4) for f in polish],
+             ["polish force peak (N)"] + [_num(f.get("force_peak_n"), 3) for f in polish]]
     tol = params.tasks.grip_tolerance
     rows += [[f"from its slot (mm, ≤ {1000 * tol.position:g})"] + [_num(part.get("place_error_mm")) for part in parts],
              ["above the desk (mm)"] + [_num(part.get("height_above_desk_mm")) for part in parts],

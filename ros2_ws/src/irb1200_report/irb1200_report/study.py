@@ -25,6 +25,9 @@ PLOTTED = {
     "force_peak_n": "polishing force peak (N)",
     "clearance_min_mm": "smallest clearance (mm)",
     "real_time_factor": "real-time factor",
+    "parts_per_hour": "parts per hour",
+    "tracking_max_deg": "largest tracking error, joints 1-3 (deg)",
+    "peak_torque_ratio": "largest |τ|/τ_max",
 }
 MAX_LINES = 8  # more combinations of the other axes than this: points, no lines
 
