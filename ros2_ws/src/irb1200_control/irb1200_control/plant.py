@@ -164,7 +164,7 @@ class Plant:
         if over:
             limited.append(_limit("speed", over))
         if sat:
-            limited.append(_limit("torque", sat))
+            limited.append(_limit(TORQUE_LIMIT, sat))
         h = dt / self.substeps
         # kinematic joints move at v_kin through the tick (so a position command is met
         # exactly); the dynamic joints feel the tick-average acceleration of that change
@@ -218,6 +218,7 @@ class Plant:
 
 
 _KINDS = (POSITION, VELOCITY, EFFORT)
+TORQUE_LIMIT = "torque"  # a StepReport's (and /plant/status's limits) name for a torque-saturated joint
 
 
 def _limit(kind: str, joints: list[int]) -> str:

@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 from irb1200_control.laws import Gains
+from irb1200_control.plant import TORQUE_LIMIT
 from irb1200_description import params as params_mod
 from irb1200_description.kinematics import Kinematics, rotation_error
 from irb1200_description.load import Load
@@ -45,7 +46,7 @@ def saturated(run: Run, seg: Segment) -> bool:
     say when the limits hit change)."""
     before = [text for tick, text in run.limits if tick <= seg.start]
     during = [text for tick, text in run.limits if seg.start < tick <= seg.end]
-    return any("effort" in text for text in before[-1:] + during)
+    return any(text.startswith(TORQUE_LIMIT) or f" {TORQUE_LIMIT}:" in text for text in before[-1:] + during)
 
 
 def cycle_metrics(run: Run) -> dict | None:

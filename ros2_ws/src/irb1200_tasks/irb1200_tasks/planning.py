@@ -205,10 +205,14 @@ class Planner:
             traj.qdd[:, j] = 2 * amplitude * w * w * np.cos(2 * w * t)
         return self.check(traj, "payload excitation")
 
-    def identification_pose(self, q: np.ndarray, duration: float | Fastest | None = None) -> tr.JointTrajectory:
-        """From q to the load identification's pose (config `identification.pose_deg`)."""
+    def identification_pose(self, q: np.ndarray, duration: float | Fastest | None = None, turned: bool = False
+                            ) -> tr.JointTrajectory:
+        """From q to the load identification's pose (config `identification.pose_deg`); `turned`:
+        with joint 6 turned as the identification leaves it."""
         cfg = self.identify
         pose = np.radians(cfg.pose_deg)
+        if turned:
+            pose[5] += math.radians(cfg.turn.angle_deg)
         return self.joint(q, pose, duration or cfg.approach_time, "identification pose")
 
     def identification(self, q: np.ndarray) -> tuple[tr.JointTrajectory, float]:

@@ -392,15 +392,22 @@ def pick(ctx: Context, obs: Observation, target: np.ndarray | None = None, lift:
     return obs
 
 
-def estimate_payload(ctx: Context, obs: Observation, label: str = "estimate_payload/excitation") -> Task:
+def estimate_payload(ctx: Context, obs: Observation, label: str = "estimate_payload/excitation",
+                     clear: bool = False) -> Task:
     """Identification motion under computed torque (the controller's model as it stands),
-    then the estimator's mass (on the grip's COM and shape); later segments carry it."""
+    then the estimator's mass (on the grip's COM and shape); later segments carry it. `clear`:
+    then to where the load identification ends, clear of the cell (where a cycle's first part
+    leaves for the laser: every part goes on from the same configuration)."""
     excitation = ctx.plan("excitation")
     # the wrist position-driven: computed torque on its light bodies would let the load the
     # model lacks throw it about
     obs = yield ctx.move(label, excitation, "estimate_payload", law="torque", torque_joints=3)
     obs = yield AwaitEstimate(obs.tick - 1)
     ctx.carry(ctx.payload_params.load(obs.payload[0]))
+    if clear:
+        moved = yield ctx.move("estimate_payload/approach", ctx.plan("identification_pose", ctx.free, True),
+                               "estimate_payload")
+        obs = replace(moved, payload=obs.payload, load=obs.load, load_status=obs.load_status)  # the estimate's
     return obs
 
 
@@ -541,7 +548,7 @@ def cycle(ctx: Context, obs: Observation) -> Task:
             obs = yield from subtask(ctx, "identify_load", obs, times=times)
             first = (obs.payload[0], ctx.payload)
         else:
-            obs = yield from subtask(ctx, "estimate_payload", obs, times=times)
+            obs = yield from subtask(ctx, "estimate_payload", obs, "estimate_payload/excitation", True, times=times)
             if abs(obs.payload[0] - first[0]) > p.tasks.cycle.mass_tolerance:
                 reason = (f"part {n}: mass {obs.payload[0]:.3f} kg, the first part's {first[0]:.3f} kg "
                           f"(tolerance {p.tasks.cycle.mass_tolerance} kg): set aside")
