@@ -140,6 +140,17 @@ def goals_section() -> list[str]:
     lines.append("| `pose` (move) | `{\"position\": [x, y, z], \"orientation\": [qx, qy, qz, qw]}`: tool0 in the base "
                  "frame, m |")
     lines.append(f"| `path` (move, with `pose`) | {', '.join(f'`{p}`' for p in tasks.MOVE_PATHS)} |")
+    lines.append(f"| `parts` (cycle) | how many parts of the input tray, 1 to {tasks.MAX_PARTS} (default 1; the tray "
+                 "must hold them) |")
+    lines.append(f"| `timing` (cycle) | {', '.join(f'`{t}`' for t in tasks.TIMINGS)}: the free-space segments "
+                 "time-optimal, or at the config's durations |")
+    lines.append("| `speed_scale` (cycle) | the time-optimal segments' speed override, in (0, 1] (default "
+                 "`tasks.time_optimal.speed_scale`) |")
+    lines += ["", "A cycle's statuses: per part a `part` status (`running`, then `succeeded` or `rejected` with the "
+              "reason) carrying `part`, `cycle_time` (s) and `tasks` (s per task); the cycle's final status carries "
+              "`parts` (placed), `rejected`, `cycle_time` and `parts_per_hour`. /plant/status's `parts` gives every "
+              "part's centre (x y z qx qy qz qw in base_link, \"held\" for the gripped one; \"; \" between) "
+              "and `held_part` its number."]
     return lines
 
 
