@@ -117,6 +117,8 @@ cell:
     laser: [0.25, 0.35, 0.55, 1.0]
     beam: [1.0, 0.1, 0.1, 0.8]
     workpiece: [0.62, 0.38, 0.22, 1.0]   # rusty steel
+    tray: [0.25, 0.45, 0.30, 0.6]        # the input and output trays' slots, marked on the desk top
+    reject: [0.75, 0.15, 0.10, 0.6]      # the reject slot
   # Collision checks: a contact the task does not plan is a collision (clearance <= 0).
   collision:
     rest_tolerance: 0.005     # m: a contact a state starts in (the workpiece just gripped on the desk) rests within this,

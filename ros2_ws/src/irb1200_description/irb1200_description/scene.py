@@ -429,6 +429,24 @@ class Guard:
         return None
 
 
+TRAY_MARK = 0.002  # m: the trays' marks on the desk top are this thin (they carry nothing: no collision body)
+
+
+def tray_marks(p) -> list[tuple[str, np.ndarray, tuple[float, float, float]]]:
+    """(colour name, world pose, box size) of each slot's mark on the desk top: a square a
+    part's diameter and a centimetre wide, the trays' in `tray`, the reject slot's in `reject`."""
+    side = p.payload.diameter + 0.01
+    top = p.cell.desk.top_z
+    trays = p.cell.trays
+    out = []
+    for colour, slots in (("tray", trays.input), ("tray", trays.output), ("reject", [trays.reject])):
+        for x, y in slots:
+            T = np.eye(4)
+            T[:3, 3] = (x, y, top + 0.5 * TRAY_MARK)
+            out.append((colour, T, (side, side, TRAY_MARK)))
+    return out
+
+
 def settled_grip_pose(p, T: np.ndarray) -> np.ndarray:
     """Where a part let go with tool0 at T comes to rest (the grip pose it is found at): over
     the desk, upright within the grip's angle and its base at most `place_drop` (and the

@@ -2,9 +2,9 @@
 
 The desk, the sanding-belt pulley and its belt, the laser head and its beam, from the same
 parameter file and shapes as the collision scene (irb1200_description/scene.py), in the
-URDF's root frame; and the parts: where /plant/status says each stands while it is free,
-in tool0 (frame_locked, so it rides with the arm) while it is gripped. Published again
-whenever a part moves.
+URDF's root frame; the trays' slots marked on the desk top; and the parts: where
+/plant/status says each stands while it is free, in tool0 (frame_locked, so it rides with
+the arm) while it is gripped. Published again whenever a part moves.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Point
 from irb1200_description import params as params_mod
 from irb1200_description.frames import quaternion
-from irb1200_description.scene import Scene, cell_objects, parse_parts_text, workpiece_in_tool
+from irb1200_description.scene import Scene, cell_objects, parse_parts_text, tray_marks, workpiece_in_tool
 from irb1200_plumbing.common import CELL_MARKERS, LATCHED_QOS, PLANT_STATUS, declare, run_node
 from rclpy.node import Node
 from std_msgs.msg import ColorRGBA
@@ -55,6 +55,8 @@ class CellMarkers(Node):
         self.markers = []
         for ident, (name, T, kind, size) in enumerate(cell_objects(p)):
             self.markers.append(shape_marker(ident, name, kind, size, T, colours[name]))
+        for colour, T, size in tray_marks(p):
+            self.markers.append(shape_marker(len(self.markers), "trays", "box", size, T, colours[colour]))
         beam = Marker(ns="beam", id=len(self.markers), type=Marker.ARROW, action=Marker.ADD)
         beam.header.frame_id = ROOT_FRAME
         start = p.cell.laser.position
