@@ -158,7 +158,10 @@ def run(args) -> int:
     if args.report and (bag / "metadata.yaml").is_file():
         from irb1200_report.report import write_report
 
-        data = write_report(bag, Path(args.report), result, cell.true_load(args), options=options_record(args),
+        truth = cell.true_load(args)
+        if args.part_masses and args.part_masses[0]:  # the load identified is the first part's
+            truth = params_mod.load().payload.load(args.part_masses[0])
+        data = write_report(bag, Path(args.report), result, truth, options=options_record(args),
                             with_plots=args.plots)
         print(summary_table(data))
         print(f"bag: {bag}\nreport: {Path(args.report) / ('report.md' if args.plots else 'metrics.json')}")

@@ -226,8 +226,10 @@ def metrics(run: Run) -> dict:
     estimates = [s for s in run.statuses if s.get("task") in ESTIMATING_TASKS and "mass" in s]
     if estimates:
         out["payload"] = {"mass": estimates[-1]["mass"], "mass_std": estimates[-1]["mass_std"]}
-        if estimates[-1].get("load"):
-            out["load"] = {"identified": estimates[-1]["load"], "condition": estimates[-1].get("condition")}
+        # the whole load: the last identification's (a cycle identifies its first part's, then checks masses)
+        identified = [s for s in estimates if s.get("load")]
+        if identified:
+            out["load"] = {"identified": identified[-1]["load"], "condition": identified[-1].get("condition")}
     polish = polish_metrics(run)
     if polish is not None:
         out["polish"] = polish
