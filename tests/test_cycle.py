@@ -26,11 +26,11 @@ def planner():
     return Planner(Robot())
 
 
-def play(planner, parts: int, masses) -> tuple[Context, list]:
+def play(planner, parts: int, masses, **options) -> tuple[Context, list]:
     """A cycle goal played against its own plans, the estimator saying `masses` (kg) in turn
     (the first part's identification asks twice: its mass, then its whole load)."""
-    ctx = Context(planner, parse_goal(json.dumps({"task": "cycle", "parts": parts})), np.zeros(6), False,
-                  Scene.start_grip_poses(P, parts))
+    goal = parse_goal(json.dumps({"task": "cycle", "parts": parts, **options}))
+    ctx = Context(planner, goal, np.zeros(6), False, Scene.start_grip_poses(P, parts))
     task = run_task(ctx, Observation(0, np.zeros(6)))
     tick, q, holding, said, actions = 0, np.zeros(6), False, list(masses), []
     action = next(task)
@@ -89,13 +89,39 @@ def test_the_plants_parts_read_back_as_grip_poses():
         parse_parts_text(P, "0.1 0.2; held")
 
 
-def test_cycle_goals_name_a_whole_number_of_parts():
+def test_cycle_goals_name_a_whole_number_of_parts_a_timing_and_a_speed_scale():
     assert parse_goal('{"task": "cycle", "parts": 3}').options["parts"] == 3
     assert parse_goal("cycle").task == "cycle"  # one part
+    goal = parse_goal('{"task": "cycle", "timing": "fixed", "speed_scale": 1}')
+    assert goal.options == {"timing": "fixed", "speed_scale": 1.0}
     for bad in ('{"task": "cycle", "parts": 0}', '{"task": "cycle", "parts": 2.5}', '{"task": "cycle", "parts": true}',
-                '{"task": "pick", "parts": 2}'):
+                '{"task": "pick", "parts": 2}', '{"task": "cycle", "timing": "slow"}',
+                '{"task": "cycle", "speed_scale": 0}', '{"task": "cycle", "speed_scale": 1.01}',
+                '{"task": "mission", "speed_scale": 0.5}'):
         with pytest.raises(GoalError):
             parse_goal(bad)
+
+
+PROCESS = ("identify_load/mass", "identify_load/excitation", "laser/stroke", "laser/return", "polish/sweep")
+
+
+def test_a_time_optimal_cycle_is_faster_where_it_moves_freely_and_keeps_the_process_speeds(planner):
+    durations = {}
+    for timing in ("fixed", "optimal"):
+        _, actions = play(planner, 1, [P.payload.mass] * 2, timing=timing)
+        durations[timing] = [(a.label, len(a.traj.t)) for a in actions if isinstance(a, Move)]
+    fixed, fastest = durations["fixed"], durations["optimal"]
+    assert [label for label, _ in fixed] == [label for label, _ in fastest]
+    for (label, n_fixed), (_, n_fast) in zip(fixed, fastest, strict=True):
+        if label in PROCESS:
+            assert n_fast == n_fixed, label
+        else:
+            assert n_fast < n_fixed, label
+    free = [(n_fixed, n_fast) for (label, n_fixed), (_, n_fast) in zip(fixed, fastest, strict=True)
+            if label not in PROCESS]
+    assert sum(a for a, _ in free) >= 2.0 * sum(b for _, b in free)  # the issue's 2x on free-space motion
+    _, slower = play(planner, 1, [P.payload.mass] * 2, speed_scale=0.5)
+    assert sum(len(a.traj.t) for a in slower if isinstance(a, Move)) > sum(n for _, n in fastest)
 
 
 def test_five_parts_plan_through_the_cell_and_fill_the_output_tray_in_order(planner):
