@@ -178,3 +178,30 @@ def test_a_two_part_cycle_places_the_first_and_sets_the_heavier_second_aside(mis
         assert T[2, 3] == pytest.approx(P.cell.desk.top_z + P.payload.height, abs=1e-6)  # on the desk (the status: µm)
         tilt = math.degrees(math.acos(min(1.0, -T[2, 2])))
         assert tilt <= P.tasks.grip_tolerance.angle_deg
+
+
+def test_the_next_pick_finds_the_part_where_the_last_place_left_it(planner):
+    ctx = Context(planner, parse_goal("place"), np.zeros(6), False, Scene.start_grip_poses(P, 1))
+    # the one-part mission's workpiece picked at the pick pose, then placed on the output tray
+    _, actions = play_goal(ctx, "pick")
+    assert ctx.held == 0
+    _, actions = play_goal(ctx, "place")
+    placed = ctx.parts[0]
+    assert np.allclose(placed[:2, 3], TRAYS.output[0], atol=1e-6)
+    _, actions = play_goal(ctx, "pick")
+    grip = next(a for a in actions if isinstance(a, Move) and a.label == "pick")
+    assert np.allclose(planner.robot.kin.fkine(grip.traj.q[-1])[:3, 3], placed[:3, 3], atol=1e-6)
+    assert ctx.held == 0
+
+
+def play_goal(ctx: Context, text: str) -> tuple[Context, list]:
+    """One goal played against its plans on `ctx`'s cell (the parts as the goals before left them)."""
+    ctx.goal = parse_goal(text)
+    task = run_task(ctx, Observation(0, ctx.q_ref.copy(), ctx.holding))
+    actions, action = [], next(task)
+    try:
+        while True:
+            actions.append(action)
+            action = task.send(Observation(0, ctx.q_ref.copy(), ctx.holding))
+    except StopIteration:
+        return ctx, actions

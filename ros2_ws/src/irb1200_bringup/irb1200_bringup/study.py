@@ -269,9 +269,17 @@ def figures(metrics: dict) -> dict[str, object]:
     out["com_error_mm"] = round(float(np.linalg.norm(com)), 4) if com else None
     clearances = [c["clearance_mm"] for c in metrics.get("clearance", {}).values()]
     out["clearance_min_mm"] = min(clearances) if clearances else None
+    parts = metrics.get("cycle", {}).get("parts", [])
+    out["parts"] = "; ".join(part_text(part) for part in parts) or None
     return out
 
 
+def part_text(part: dict) -> str:
+    """A cycle's part in a row: its number, result, cycle time and share per task."""
+    shares = ", ".join(f"{task} {share:.0f}" for task, share in part["share_pct"].items())
+    return f"{part['part']} {part['state']} {part['cycle_time_s']:.3f} s ({shares} %)"
+
+
 def columns(axes: list[str]) -> list[str]:
-    return [*RUN_COLUMNS[:1], *axes, *RUN_COLUMNS[1:], *FIGURES, "com_error_mm", "clearance_min_mm",
+    return [*RUN_COLUMNS[:1], *axes, *RUN_COLUMNS[1:], *FIGURES, "com_error_mm", "clearance_min_mm", "parts",
             *PLACE_COLUMNS]

@@ -371,9 +371,14 @@ class Context:
 def pick(ctx: Context, obs: Observation, target: np.ndarray | None = None, lift: float | None = None) -> Task:
     """To the part's top (the gripper may touch it), close, lift it off the desk. `target`:
     where tool0 grips a part in a tray, reached from straight above (unless given: the
-    config's pick pose, the one-part mission's); `lift`: how high (the pick's lift height
+    config's pick pose, the one-part mission's, or where the first part stands if none is
+    there, e.g. where the last place left it); `lift`: how high (the pick's lift height
     unless given)."""
-    target_pose = ctx.planner.poses["pick"] if target is None else target
+    configured = ctx.planner.poses["pick"]
+    if target is None and not any(np.linalg.norm(T[:3, 3] - configured[:3, 3]) <= ctx.grip_position
+                                  for T in ctx.free_parts()):
+        target = next(iter(ctx.free_parts()), None)  # no part at the pick pose: the first where it stands
+    target_pose = configured if target is None else target
     obs = yield ctx.grip(False)
     if target is not None:  # a part in a tray: come down to it from straight above
         obs = yield ctx.move("pick/approach", ctx.plan("above", target, ctx.free), "pick")
