@@ -375,9 +375,12 @@ def pick(ctx: Context, obs: Observation, target: np.ndarray | None = None, lift:
     there, e.g. where the last place left it); `lift`: how high (the pick's lift height
     unless given)."""
     configured = ctx.planner.poses["pick"]
-    if target is None and not any(np.linalg.norm(T[:3, 3] - configured[:3, 3]) <= ctx.grip_position
-                                  for T in ctx.free_parts()):
-        target = next(iter(ctx.free_parts()), None)  # no part at the pick pose: the first where it stands
+    p = ctx.planner.robot.params
+    first_slot = ctx.planner.scene.slot_grip_pose(p, p.cell.trays.input[0])
+    if target is None and not any(np.linalg.norm(T[:3, 3] - P[:3, 3]) <= ctx.grip_position
+                                  for T in ctx.free_parts() for P in (configured, first_slot)):
+        # the workpiece moved (by a place): the first part where it stands
+        target = next(iter(ctx.free_parts()), None)
     target_pose = configured if target is None else target
     obs = yield ctx.grip(False)
     if target is not None:  # a part in a tray: come down to it from straight above
