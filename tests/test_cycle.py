@@ -205,3 +205,29 @@ def play_goal(ctx: Context, text: str) -> tuple[Context, list]:
             action = task.send(Observation(0, ctx.q_ref.copy(), ctx.holding))
     except StopIteration:
         return ctx, actions
+
+
+@pytest.mark.mission
+def test_the_cycles_figures_give_each_part_its_time_its_tasks_and_where_it_rests(missions):
+    from irb1200_report.metrics import metrics
+    from irb1200_report.page import cycle_table
+
+    data = metrics(load_run(missions["cycle"]))
+    cycle = data["cycle"]
+    first, second = cycle["parts"]
+    assert (first["state"], second["state"]) == ("succeeded", "rejected")
+    assert set(first["tasks_s"]) == {"pick", "identify_load", "laser", "polish", "place"}
+    assert set(second["tasks_s"]) == {"pick", "estimate_payload", "place"}
+    for part in cycle["parts"]:
+        # the tasks are the whole of a part's time: each status spans its segments end to end
+        assert sum(part["tasks_s"].values()) == pytest.approx(part["cycle_time_s"], abs=1e-3)
+        assert part["place_error_mm"] <= 1000 * P.tasks.grip_tolerance.position
+        assert part["tilt_deg"] <= P.tasks.grip_tolerance.angle_deg and part["height_above_desk_mm"] == 0.0
+    assert first["polish"]["force_peak_n"] <= 5.5 and first["polish"]["force_rms_error_n"] <= 0.1
+    assert cycle["parts_per_hour"] == pytest.approx(3600 / cycle["cycle_time_s"], rel=1e-3)
+    # the time-optimal segments kept the drives within their limits, and the report says so per segment
+    assert data["torque"]["saturated_segments"] == 0 and data["torque"]["peak_ratio"] < 1.0
+    assert all(s["peak_torque_ratio"] is not None and not s["torque_saturated"] for s in data["segments"])
+    table = cycle_table(cycle, P)
+    assert table.header == ["part", "1", "2"]
+    assert {row[0]: row[1:] for row in table.rows}["result"] == ["succeeded", "rejected"]

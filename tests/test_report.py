@@ -339,7 +339,12 @@ def test_the_page_reads_outcome_first_then_the_mission_in_3d_then_each_task_besi
     outcome, *_ = page.of("table")
     assert outcome["section"] == "outcome" and outcome["header"] == ["", "result", "target", "met"]
     rows = {row[0]: row[1:] for row in outcome["rows"]}
-    assert list(rows) == ["mission", "grip error vs g_pick", "identified load mass", "polishing force", "clearance"]
+    assert list(rows) == ["mission", "grip error vs g_pick", "identified load mass", "polishing force", "clearance",
+                          "joint torques"]
+    torque = data["torque"]
+    assert rows["joint torques"] == [f"largest |τ|/τ_max {torque['peak_ratio']:.3f} ({torque['peak_segment']}), "
+                                     "0 segments at a limit", "no segment at a limit", "yes"]
+    assert 0.0 < torque["peak_ratio"] < 1.0  # the drives' limits never reached in the mission
     assert rows["mission"] == [f"succeeded at {data['mission']['sim_time_s']:.3f} s of sim time", "succeeded", "yes"]
     tolerance = CONFIG["tasks"]["grip_tolerance"]
     target = f"≤ {1000 * tolerance['position']:g} mm, ≤ {tolerance['angle_deg']:g} deg"
@@ -692,13 +697,15 @@ def test_the_load_table_gives_the_mass_in_kg_the_com_in_mm_and_the_inertia_in_g_
 def test_the_tracking_table_lists_joints_1_to_3_each_in_its_own_row_and_each_segment_in_its_column():
     seg = {"label": "pick/lift", "law": "torque", "start_s": 0.0, "duration_s": 2.0,
            "tracking": {"samples": 2001, "rms_deg": [0.1, 0.2, 0.3, 0.4, 0.5, 0.6],
-                        "max_deg": [1.1, 1.2, 1.3, 1.4, 1.5, 1.6]}}
+                        "max_deg": [1.1, 1.2, 1.3, 1.4, 1.5, 1.6]}, "peak_torque_ratio": 0.4321,
+           "torque_saturated": True}
     table = tracking_table([seg, {"label": "pick/place", "law": "rate", "tracking": {"samples": 0}}])
     assert table.header == ["segment", "lift", "place"]
     rows = {row[0]: row[1:] for row in table.rows}
     assert [rows[f"RMS θ{i} (deg)"] for i in (1, 2, 3)] == [["0.1000", "–"], ["0.2000", "–"], ["0.3000", "–"]]
     assert [rows[f"max θ{i} (deg)"] for i in (1, 2, 3)] == [["1.1000", "–"], ["1.2000", "–"], ["1.3000", "–"]]
     assert rows["law"] == ["torque", "rate"] and rows["samples"] == ["2001", "0"]
+    assert rows["largest |τ|/τ_max"] == ["0.432 (at the limit)", "–"]
 
 
 def test_html_tables_escape_what_they_show():
