@@ -39,7 +39,7 @@ PAYLOAD_CHOICES = ("estimate", "none")  # or a known mass in kg
 MAX_PAYLOAD = 20.0
 MAX_PARTS = 100  # a cycle goal's bound before the trays are asked
 WHOLE_RUNS = ("mission", "cycle")  # goals that identify the load themselves
-TIMINGS = ("optimal", "fixed")  # a cycle's free-space segments: time-optimal, or the config's durations
+TIMINGS = ("optimal", "fixed")  # a cycle's free-space segments: time-optimal (the default), or the config's durations
 DEFAULT_CONTROLLER = "torque"
 
 
@@ -296,7 +296,7 @@ class Context:
         """A free-space segment's timing: a cycle's are time-optimal (unless its goal asks for
         the fixed durations), with the load the arm carries now; others take `duration`."""
         o = self.goal.options
-        if self.goal.task != "cycle" or o.get("timing", "optimal") == "fixed":
+        if self.goal.task != "cycle" or o.get("timing", TIMINGS[0]) != TIMINGS[0]:
             return self.duration
         return Fastest(o.get("speed_scale", self.planner.robot.params.tasks.time_optimal.speed_scale), self.payload)
 
