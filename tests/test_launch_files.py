@@ -52,7 +52,7 @@ def test_every_parameter_an_argument_sets_is_one_irb1200_up_sets_from_an_option(
     assert set(set_by_arguments) <= set(cell.RESERVED)
     assert {arg["name"] for arg in entries("arg")} == {
         "config_dir", "load", "payload_mass", "payload_com", "payload_inertia", "controller", "real_time_factor",
-        "record", "bag", "foxglove", "foxglove_port"}
+        "parts", "part_masses", "record", "bag", "foxglove", "foxglove_port"}
 
 
 def test_the_plants_start_gate_is_the_registrys_for_each_graph_the_arguments_make():

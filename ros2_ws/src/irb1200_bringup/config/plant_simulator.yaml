@@ -8,8 +8,6 @@ plant_simulator:
     command_timeout: 0.5
     gripper_reach: 0.002
     initial_positions: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
-    part_masses: [0.0]
-    parts: 1
     start_grace: 0.3
     substeps: 1
     use_sim_time: false

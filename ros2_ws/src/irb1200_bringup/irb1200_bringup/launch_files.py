@@ -69,6 +69,8 @@ NODE_ARGUMENTS = {
     ("plant_simulator", "payload_com"): "payload_com",
     ("plant_simulator", "payload_inertia"): "payload_inertia",
     ("plant_simulator", "real_time_factor"): "real_time_factor",
+    ("plant_simulator", "parts"): "parts",
+    ("plant_simulator", "part_masses"): "part_masses",
     ("plant_simulator", "wait_for_subscribers"): GATE,
     ("task_sequencer", "default_controller"): "controller",
     ("bag_recorder", "output"): "bag",
@@ -99,6 +101,9 @@ def arguments() -> list[dict]:
             _arg("controller", DEFAULT_CONTROLLER, "the control law of goals that name none",
                  list(cell.CONTROLLERS)),
             _arg("real_time_factor", "1.0", "sim seconds per wall second; 0.0 = as fast as possible"),
+            _arg("parts", str(params_mod.load().cell.trays.parts), "parts in the input tray at start (its first "
+                 "slots; a cycle goal takes them)"),
+            _arg("part_masses", "[0.0]", "true masses of the first parts, kg (0: the workpiece's): [M1, M2, ...]"),
             _arg("record", "false", "record everything to a bag (the bag_recorder node)", ["true", "false"]),
             _arg("bag", "", "bag directory to write (must not exist); empty: rosbag2_<date>-<time> here"),
             _arg("foxglove", "false", "serve the graph to Foxglove (the foxglove_server node)", ["true", "false"]),

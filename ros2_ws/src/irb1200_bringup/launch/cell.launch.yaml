@@ -87,6 +87,14 @@ launch:
     default: '1.0'
     description: sim seconds per wall second; 0.0 = as fast as possible
 - arg:
+    name: parts
+    default: '1'
+    description: parts in the input tray at start (its first slots; a cycle goal takes them)
+- arg:
+    name: part_masses
+    default: '[0.0]'
+    description: 'true masses of the first parts, kg (0: the workpiece''s): [M1, M2, ...]'
+- arg:
     name: record
     default: 'false'
     description: record everything to a bag (the bag_recorder node)
@@ -143,6 +151,10 @@ launch:
       value: $(var payload_inertia)
     - name: real_time_factor
       value: $(var real_time_factor)
+    - name: parts
+      value: $(var parts)
+    - name: part_masses
+      value: $(var part_masses)
     - name: wait_for_subscribers
       value: $(var start_gate)
 - node:
