@@ -115,7 +115,8 @@ def test_nodes_start_and_stop_cleanly(ros_env, ros_context):
 def test_discovery_profile_is_the_projects_unless_the_user_brings_one(monkeypatch):
     from irb1200_plumbing.common import use_discovery_profile
 
-    for var in ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE", "RMW_IMPLEMENTATION"):
+    for var in ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE", "RMW_IMPLEMENTATION",
+                "ROS_AUTOMATIC_DISCOVERY_RANGE"):
         monkeypatch.delenv(var, raising=False)
     use_discovery_profile()
     profile = Path(os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"])
@@ -127,3 +128,30 @@ def test_discovery_profile_is_the_projects_unless_the_user_brings_one(monkeypatc
     monkeypatch.setenv("RMW_IMPLEMENTATION", "rmw_cyclonedds_cpp")
     use_discovery_profile()
     assert "FASTRTPS_DEFAULT_PROFILES_FILE" not in os.environ
+
+
+def test_discovery_profile_is_udpv4_alone_and_localhost_keeps_it_so():
+    """rmw_fastrtps's LOCALHOST adds shared memory to any profile, so the project's LOCALHOST is
+    its own localhost profile under SYSTEM_DEFAULT; a child that inherits both keeps them."""
+    from irb1200_plumbing.common import discovery_environment
+
+    general = discovery_environment({})
+    profile = Path(general["FASTRTPS_DEFAULT_PROFILES_FILE"])
+    assert general == {"FASTRTPS_DEFAULT_PROFILES_FILE": str(profile)}
+    local = discovery_environment({"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
+    assert local["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SYSTEM_DEFAULT"
+    localhost = Path(local["FASTRTPS_DEFAULT_PROFILES_FILE"])
+    for path in (profile, localhost):
+        text = path.read_text()
+        assert "<initialAnnouncements>" in text and "<useBuiltinTransports>false</useBuiltinTransports>" in text
+        assert "<type>UDPv4</type>" in text and "<type>SHM</type>" not in text
+    assert "<address>127.0.0.1</address>" in localhost.read_text()
+    assert discovery_environment(local) == local  # a child process of one that set them
+    assert discovery_environment({**local, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}) == local
+    assert discovery_environment({**local, "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}) == general
+    assert discovery_environment({"ROS_AUTOMATIC_DISCOVERY_RANGE": "SYSTEM_DEFAULT"}) == general
+    theirs = {"FASTRTPS_DEFAULT_PROFILES_FILE": "/theirs.xml", "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    assert discovery_environment(theirs) == {}
+    assert discovery_environment({"FASTDDS_DEFAULT_PROFILES_FILE": "/theirs.xml"}) == {}
+    cyclone = {"RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp", "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    assert discovery_environment(cyclone) == {}

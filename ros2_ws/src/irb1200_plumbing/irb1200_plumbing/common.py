@@ -197,17 +197,39 @@ def run_queued(executor) -> None:
     executor.spin_until_future_complete(marker)
 
 
+# Fast DDS participant profiles beside this module (discovery_environment)
+PROFILE = "fastdds.xml"
+LOCALHOST_PROFILE = "fastdds_localhost.xml"
+
+
+def discovery_environment(env) -> dict[str, str]:
+    """The variables use_discovery_profile sets, given the environment `env`: Fast DDS's
+    default profile, the project's (fastdds.xml: its announcements, UDPv4 alone), unless the
+    user has a profile of their own or another RMW. rmw_fastrtps's LOCALHOST discovery range
+    adds shared memory to any profile's transports, so under LOCALHOST it is
+    fastdds_localhost.xml, the same localhost-only discovery on UDPv4, with the range
+    SYSTEM_DEFAULT (which rmw_fastrtps leaves to the profile); a process that inherits both
+    keeps them."""
+    rmw = env.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+    if rmw != "rmw_fastrtps_cpp" or "FASTDDS_DEFAULT_PROFILES_FILE" in env:
+        return {}
+    general, localhost = (str(Path(__file__).with_name(name)) for name in (PROFILE, LOCALHOST_PROFILE))
+    current = env.get("FASTRTPS_DEFAULT_PROFILES_FILE")
+    if current not in (None, general, localhost):
+        return {}
+    scope = env.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "")
+    if scope == "LOCALHOST" or (scope == "SYSTEM_DEFAULT" and current == localhost):
+        chosen = {"FASTRTPS_DEFAULT_PROFILES_FILE": localhost, "ROS_AUTOMATIC_DISCOVERY_RANGE": "SYSTEM_DEFAULT"}
+    else:
+        chosen = {"FASTRTPS_DEFAULT_PROFILES_FILE": general}
+    return chosen if Path(chosen["FASTRTPS_DEFAULT_PROFILES_FILE"]).is_file() else {}
+
+
 def use_discovery_profile() -> None:
-    """Fast DDS with the project's participant profile (fastdds.xml beside this module: announce for 3 s,
-    so that nodes started together find each other at once), unless the user has a profile
-    of their own or another RMW. Call before rclpy.init; child processes inherit it."""
-    if os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") != "rmw_fastrtps_cpp":
-        return
-    if "FASTRTPS_DEFAULT_PROFILES_FILE" in os.environ or "FASTDDS_DEFAULT_PROFILES_FILE" in os.environ:
-        return
-    profile = Path(__file__).with_name("fastdds.xml")
-    if profile.is_file():
-        os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(profile)
+    """Fast DDS with the project's participant profile (discovery_environment: announce for 3
+    s, so that nodes started together find each other at once; UDPv4 alone, so that a
+    restarted node hears its writers). Call before rclpy.init; child processes inherit it."""
+    os.environ.update(discovery_environment(os.environ))
 
 
 def init_ros(args=None) -> threading.Event:
