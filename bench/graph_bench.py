@@ -11,7 +11,7 @@ second of sim time (its own process in the separate mission). Prints a table, th
 JSON line.
 
     .venv/bin/python bench/graph_bench.py [--runs 3] [--ticks 20000] [--skip-mission] [--skip-no-view]
-        [--no-pin] [--foxglove]
+        [--no-pin] [--foxglove] [--domain D]
 """
 
 from __future__ import annotations
@@ -248,8 +248,10 @@ def main() -> int:
     parser.add_argument("--no-pin", dest="pin", action="store_false", help="pin nothing, in the chains and missions")
     parser.add_argument("--foxglove", action="store_true",
                         help="also the missions served to a Foxglove client that reads everything")
+    parser.add_argument("--domain", type=int, default=60 + os.getpid() % 20,
+                        help="the first of the ROS domains the runs use (four in a row)")
     args = parser.parse_args()
-    base = 60 + os.getpid() % 20
+    base = args.domain
     cpus = sorted(os.sched_getaffinity(0))
     pin_cpu = cpus[0] if args.pin and len(cpus) > 1 else None
     floors, chains = [], []

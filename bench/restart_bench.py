@@ -1,4 +1,4 @@
-"""Kill a lockstep node and restart it, over and over, on each of Fast DDS's transports: how
+"""Kill a lockstep node and restart it, over and over, on each of two Fast DDS transports: how
 often the restarted node brings the graph back, and how long that takes.
 
 The graph (plant, encoder, controller, estimator, sequencer) runs as separate processes on a
@@ -9,12 +9,14 @@ answered its held ticks with a hold), within --timeout wall seconds, and the nex
 runs (the restarted node answers everything it serves: the controller's parameters too). A
 cycle passes when both hold the first time; one whose restart does not answer has its victim
 killed and started again until the graph answers, and a goal the graph fails is sent again. The
-transports: Fast DDS's default (shared memory and UDPv4) and UDPv4 alone
-(FASTDDS_BUILTIN_TRANSPORTS=UDPv4, the Fast DDS maintainers' workaround for shared-memory
-ports that do not recover after a SIGKILL). With --busy N, N busy loops keep the cores
+transports: `default`, the project's profile (irb1200_plumbing/fastdds_localhost.xml: UDPv4
+alone), and `shm`, rmw_fastrtps's own for ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (shared
+memory and UDPv4; the nodes get a profile of their own with the project's announcements
+alone, as the project's profile was before UDPv4 alone; FASTDDS_BUILTIN_TRANSPORTS does
+nothing under LOCALHOST, rmw_fastrtps sets the transports itself). With --busy N, N busy loops keep the cores
 loaded all along. Prints a table, then one JSON line.
 
-    .venv/bin/python bench/restart_bench.py [--cycles 100] [--busy 2] [--transports default,udp]
+    .venv/bin/python bench/restart_bench.py [--cycles 100] [--busy 2] [--transports default,shm]
         [--victims joint_controller,encoder_quantizer] [--timeout 30]
 """
 
@@ -43,7 +45,14 @@ from irb1200_plumbing.common import (
     TASK_STATUS,
 )
 
-TRANSPORTS = {"default": None, "udp": "UDPv4"}  # FASTDDS_BUILTIN_TRANSPORTS
+# the nodes' FASTRTPS_DEFAULT_PROFILES_FILE: the project's (None), or one with its announcements alone
+TRANSPORTS = {"default": None, "shm": """<?xml version="1.0" encoding="UTF-8" ?>
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <participant profile_name="announce_only" is_default_profile="true"><rtps><builtin><discovery_config>
+    <initialAnnouncements><count>30</count><period><nanosec>100000000</nanosec></period></initialAnnouncements>
+  </discovery_config></builtin></rtps></participant>
+</profiles>
+"""}
 CHAIN = ("plant_simulator", "encoder_quantizer", "joint_controller")
 NODES = graph(view=False, recorder=False)
 PROBE = GraphNode("restart_probe", "", CLIENT, reads=(TASK_STATUS, PLANT_STATUS), writes=(TASK_GOAL,))
@@ -145,12 +154,11 @@ class Graph:
 
 
 def cycles(transport: str, victim: str, count: int, timeout: float, domain: int) -> dict:
-    # the probe's participant (this process) is made with the same discovery and transport
+    # the probe's participant (this process) has rmw_fastrtps's localhost transports on every
+    # row (a process reads one profile): it hears nodes on UDPv4 alone over UDPv4
     os.environ.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    os.environ.pop("FASTDDS_BUILTIN_TRANSPORTS", None)
-    if TRANSPORTS[transport]:
-        os.environ["FASTDDS_BUILTIN_TRANSPORTS"] = TRANSPORTS[transport]
     env = dict(os.environ)
+    env.pop("FASTRTPS_DEFAULT_PROFILES_FILE", None)
     resumed, failed, refused, lost, retries = [], [], [], [], 0
 
     def started(logs: str) -> tuple[Graph, Probe]:
@@ -161,6 +169,9 @@ def cycles(transport: str, victim: str, count: int, timeout: float, domain: int)
         return nodes, probe
 
     with tempfile.TemporaryDirectory() as logs:
+        if TRANSPORTS[transport]:
+            env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(Path(logs) / "profile.xml")
+            Path(env["FASTRTPS_DEFAULT_PROFILES_FILE"]).write_text(TRANSPORTS[transport])
         nodes, probe = started(logs)
         try:
             for k in range(count):
@@ -224,7 +235,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cycles", type=int, default=100)
     parser.add_argument("--busy", type=int, default=2, help="busy loops beside it")
-    parser.add_argument("--transports", default="default,udp")
+    parser.add_argument("--transports", default="default,shm")
     parser.add_argument("--victims", default="joint_controller,encoder_quantizer")
     parser.add_argument("--timeout", type=float, default=30.0, help="wall seconds for a restart to resume")
     parser.add_argument("--domain", type=int, default=120)
