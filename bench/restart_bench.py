@@ -8,16 +8,17 @@ started again, and the cycle has resumed once the plant says `paused` (the resta
 answered its held ticks with a hold), within --timeout wall seconds, and the next goal
 runs (the restarted node answers everything it serves: the controller's parameters too). A
 cycle passes when both hold the first time; one whose restart does not answer has its victim
-killed and started again until the graph answers, and a goal the graph fails is sent again. The
-transports: `default`, the project's profile (irb1200_plumbing/fastdds_localhost.xml: UDPv4
-alone), and `shm`, rmw_fastrtps's own for ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (shared
-memory and UDPv4; the nodes get a profile of their own with the project's announcements
-alone, as the project's profile was before UDPv4 alone; FASTDDS_BUILTIN_TRANSPORTS does
-nothing under LOCALHOST, rmw_fastrtps sets the transports itself). With --busy N, N busy loops keep the cores
-loaded all along. Prints a table, then one JSON line.
+killed and started again until the graph answers, and a goal the graph fails is sent again.
+The transports: `default`, the project's profile (under LOCALHOST
+irb1200_plumbing/fastdds_localhost.xml: UDPv4 alone), and `shm`, rmw_fastrtps's own for
+ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, shared memory and UDPv4 (the nodes get a profile of
+their own with the project's announcements alone, the project's profile before UDPv4 alone;
+FASTDDS_BUILTIN_TRANSPORTS does nothing under LOCALHOST: rmw_fastrtps sets the transports
+itself). With --busy N, N busy loops keep the cores loaded all along. Prints a table, then
+one JSON line.
 
     .venv/bin/python bench/restart_bench.py [--cycles 100] [--busy 2] [--transports default,shm]
-        [--victims joint_controller,encoder_quantizer] [--timeout 30]
+        [--victims joint_controller,encoder_quantizer] [--timeout 30] [--domain D]
 """
 
 from __future__ import annotations
