@@ -246,3 +246,17 @@ def test_the_acceleration_limits_and_the_block_are_read_typed_and_misspelt_keys_
     path.write_text(text.replace("    torque_margin: 0.8", "    torque_margn: 0.8", 1), encoding="utf-8")
     with pytest.raises(ValueError, match="tasks.time_optimal: unknown torque_margn; missing torque_margin"):
         params_mod.load(path)
+
+
+def test_planning_imports_toppra_only_when_a_segment_is_timed_by_it():
+    """toppra (and SciPy) take about a second to import: the sequencer, the report and the CLI
+    that plan no time-optimal segment do not pay it."""
+    import subprocess
+    import sys
+
+    code = ("import sys, numpy as np; from irb1200_tasks.planning import Fastest, Planner; "
+            "from irb1200_description.model import Robot; p = Planner(Robot()); "
+            "p.home(np.full(6, 0.1)); print('toppra' in sys.modules); "
+            "p.home(np.full(6, 0.1), Fastest(1.0)); print('toppra' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    assert out == ["False", "True"]

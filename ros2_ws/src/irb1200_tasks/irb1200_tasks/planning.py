@@ -17,7 +17,6 @@ from irb1200_description.kinematics import IKError, rotation_error
 from irb1200_description.load import Load
 from irb1200_description.model import Robot
 from irb1200_description.scene import Scene
-from irb1200_description.time_optimal import Toppra
 
 
 class PlanError(ValueError):
@@ -59,7 +58,7 @@ class Planner:
         self.stroke = p.tasks.laser_stroke
         self.excite = p.tasks.excitation
         self.identify = p.tasks.identification
-        self.timing = Toppra(robot)
+        self._timing = None
 
     # -- checks --------------------------------------------------------------------
     def check(self, traj: tr.JointTrajectory, what: str) -> tr.JointTrajectory:
@@ -111,6 +110,17 @@ class Planner:
         needed = float(np.max(1.875 * np.abs(np.asarray(q1) - q0) / (self.margin * self.r.v_max)))
         T = max(duration or self.duration, math.ceil(needed * 10) / 10)
         return self.check(tr.jtraj(q0, q1, T, self.rate), what)
+
+    @property
+    def timing(self):
+        """The time-optimal parameterization (time_optimal.Toppra), made when first needed:
+        toppra and SciPy take a second to import, which a graph that never asks for a Fastest
+        timing (the one-part mission, the report) should not wait for."""
+        if self._timing is None:
+            from irb1200_description.time_optimal import Toppra
+
+            self._timing = Toppra(self.robot)
+        return self._timing
 
     @staticmethod
     def timed(what: str, method, q, fastest: Fastest) -> tr.JointTrajectory:
