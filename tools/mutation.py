@@ -103,8 +103,8 @@ FAULTS = [
     (C + "plant.py", "if delta <= 0.0 or overlap <= 0.0", "if delta <= 0.0 and overlap <= 0.0"),
     (C + "plant.py", "interface[j] = row if interface[j] == NONE else SEVERAL", "interface[j] = row"),
     (C + "plant.py", "self.v[:] = 0.0\n        self.tau", "self.tau"),
-    (C + "plant.py", "                self.robot.attach_load(self.load)\n",
-     "                self.robot.attach_payload(self.load.mass)\n"),
+    (C + "plant.py", "                self.robot.attach_load(self.loads[self.held])\n",
+     "                self.robot.attach_payload(self.loads[self.held].mass)\n"),
     # encoder.py
     (C + "encoder.py", "return [round(x / step) * step for x in q]", "return [int(x / step) * step for x in q]"),
     (C + "encoder.py", "if not (np.isfinite(step_rad) and step_rad > 0):", "if not np.isfinite(step_rad):"),
@@ -183,8 +183,8 @@ FAULTS = [
     (T + "tasks.py", "if not lo <= value <= hi:", "if not lo < value < hi:"),
     (T + "tasks.py", "if not 0.0 <= value <= MAX_PAYLOAD:", "if not 0.0 <= value <= 10 * MAX_PAYLOAD:"),
     (T + "tasks.py", "if abs(norm - 1.0) > 1e-3:", "if abs(norm - 1.0) > 0.1:"),
-    (T + "tasks.py", "if dp > ctx.grip_position or da > ctx.grip_angle:",
-     "if dp > ctx.grip_position and da > ctx.grip_angle:"),
+    (T + "tasks.py", "if dp > self.grip_position or da > self.grip_angle:",
+     "if dp > self.grip_position and da > self.grip_angle:"),
     # poses.py
     (T + "poses.py", "sols = robot.kin.ikine_solutions(T, zero)", "sols = robot.kin.ikine_all(T)"),
     (T + "poses.py", "for x in np.degrees(q)", "for x in q"),

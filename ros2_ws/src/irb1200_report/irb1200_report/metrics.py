@@ -12,12 +12,11 @@ from irb1200_control.plant import TORQUE_LIMIT
 from irb1200_description import params as params_mod
 from irb1200_description.kinematics import Kinematics, rotation_error
 from irb1200_description.load import Load
-from irb1200_tasks.tasks import WHOLE_RUNS
+from irb1200_tasks.tasks import ESTIMATING_TASKS, WHOLE_RUNS
 
 if TYPE_CHECKING:  # run imports ROS message code; the figures only need its data classes' shape
     from .run import Run, Segment
 
-ESTIMATING_TASKS = ("estimate_payload", "identify_load")  # the tasks whose statuses carry the load's estimate
 
 
 def tracking(run: Run, seg: Segment, skip: float = 0.0) -> dict:

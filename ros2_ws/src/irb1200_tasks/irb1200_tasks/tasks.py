@@ -39,6 +39,7 @@ PAYLOAD_CHOICES = ("estimate", "none")  # or a known mass in kg
 MAX_PAYLOAD = 20.0
 MAX_PARTS = 100  # a cycle goal's bound before the trays are asked
 WHOLE_RUNS = ("mission", "cycle")  # goals that identify the load themselves
+ESTIMATING_TASKS = ("estimate_payload", "identify_load")  # the tasks whose statuses carry the load's estimate
 TIMINGS = ("optimal", "fixed")  # a cycle's free-space segments: time-optimal (the default), or the config's durations
 DEFAULT_CONTROLLER = "torque"
 
@@ -256,11 +257,20 @@ class Context:
         self.payload_params = p.payload
         self.payload = self.payload_params.load(known) if known > 0.0 and goal.task not in WHOLE_RUNS else None
         self.identification_condition = math.nan  # of the load identification's motion, once planned
-        self.summary: dict = {}  # what a task adds to its goal's final status
         self.rate_gains = p.tasks.rate_gain
         tol = p.tasks.grip_tolerance
         self.grip_position = tol.position
         self.grip_angle = math.radians(tol.angle_deg)
+
+    def check_pose(self, q: np.ndarray, target: np.ndarray, what: str, otherwise: str) -> None:
+        """TaskFailed unless tool0 at q is within the grip tolerance of `target` (the `what`
+        pose); `otherwise` says what then stays as it is."""
+        dp, da = self.planner.pose_error(q, target)
+        if dp > self.grip_position or da > self.grip_angle:
+            raise TaskFailed(
+                f"tool is {1000 * dp:.2f} mm / {math.degrees(da):.2f} deg from the {what} pose (allowed "
+                f"{1000 * self.grip_position:.1f} mm / {math.degrees(self.grip_angle):.1f} deg): {otherwise}"
+            )
 
     def free_parts(self) -> list[np.ndarray]:
         return [T for T in self.parts if T is not None]
@@ -387,12 +397,7 @@ def pick(ctx: Context, obs: Observation, target: np.ndarray | None = None, lift:
         obs = yield ctx.move("pick/approach", ctx.plan("above", target, ctx.free), "pick")
     traj = ctx.plan("pick", ctx.free, target)
     obs = yield ctx.move("pick", traj, "pick", allowed=[("gripper", "workpiece")])
-    dp, da = ctx.planner.pose_error(obs.q, target_pose)
-    if dp > ctx.grip_position or da > ctx.grip_angle:
-        raise TaskFailed(
-            f"tool is {1000 * dp:.2f} mm / {math.degrees(da):.2f} deg from the pick pose "
-            f"(allowed {1000 * ctx.grip_position:.1f} mm / {math.degrees(ctx.grip_angle):.1f} deg): gripper left open"
-        )
+    ctx.check_pose(obs.q, target_pose, "pick", "gripper left open")
     obs = yield ctx.grip(True)
     if not obs.holding:
         raise TaskFailed("gripper closed but holds no workpiece")
@@ -465,12 +470,7 @@ def place(ctx: Context, obs: Observation, target: np.ndarray | None = None) -> T
     drop[2, 3] += p.tasks.cycle.place_drop
     obs = yield ctx.move("place/approach", ctx.plan("above", drop, ctx.free), "place")
     obs = yield ctx.move("place", ctx.plan("put_down", drop, ctx.free), "place")
-    dp, da = ctx.planner.pose_error(obs.q, drop)
-    if dp > ctx.grip_position or da > ctx.grip_angle:
-        raise TaskFailed(
-            f"tool is {1000 * dp:.2f} mm / {math.degrees(da):.2f} deg from the place pose "
-            f"(allowed {1000 * ctx.grip_position:.1f} mm / {math.degrees(ctx.grip_angle):.1f} deg): part kept"
-        )
+    ctx.check_pose(obs.q, drop, "place", "part kept")
     obs = yield ctx.grip(False)
     up = p.tasks.cycle.clear_height - p.tasks.cycle.place_drop
     obs = yield ctx.move("place/lift", ctx.plan("lift", up, ctx.free), "place")
@@ -510,7 +510,7 @@ TASK_FUNCTIONS = {
 def task_extra(ctx: Context, name: str, obs: Observation) -> dict:
     """What a task's final status carries: the estimate of a payload task."""
     extra = {}
-    if name in ("estimate_payload", "identify_load"):
+    if name in ESTIMATING_TASKS:
         extra = {"mass": round(obs.payload[0], 6), "mass_std": round(obs.payload[1], 6)}
     if name == "identify_load":
         extra["load"] = obs.load_status or {}
@@ -534,12 +534,13 @@ def subtask(ctx: Context, name: str, obs: Observation, *args, times: dict | None
     return obs
 
 
-def cycle(ctx: Context, obs: Observation) -> Task:
+def cycle(ctx: Context, obs: Observation) -> Generator[Move | Grip | AwaitEstimate | Report, Observation, dict]:
     """`parts` parts from the input tray, in its slots' order: each picked, lasered, polished
     and placed on the output tray's first free slot. The first part's whole load is
     identified and carried for the rest; each later part's mass is checked (estimate_payload)
     and one whose mass differs from the first's by more than `mass_tolerance` is set on the
-    reject slot instead, the reason in its status. Then home."""
+    reject slot instead, the reason in its status. Then home. Returns what the cycle's final
+    status carries: the parts placed and set aside, its time, the parts per hour."""
     p = ctx.planner.robot.params
     count = ctx.goal.options.get("parts", 1)
     waiting = ctx.waiting_parts()
@@ -560,9 +561,8 @@ def cycle(ctx: Context, obs: Observation) -> Task:
             if abs(obs.payload[0] - first[0]) > p.tasks.cycle.mass_tolerance:
                 reason = (f"part {n}: mass {obs.payload[0]:.3f} kg, the first part's {first[0]:.3f} kg "
                           f"(tolerance {p.tasks.cycle.mass_tolerance} kg): set aside")
-            ctx.payload = first[1]  # the batch's load; a rejected part is carried as the mass found
-            if reason:
-                ctx.payload = ctx.payload_params.load(obs.payload[0])
+            # the batch's load; a rejected part is carried as the mass found
+            ctx.payload = ctx.payload_params.load(obs.payload[0]) if reason else first[1]
         if not reason:
             obs = yield from subtask(ctx, "laser", obs, times=times)
             obs = yield from subtask(ctx, "polish", obs, times=times)
@@ -574,9 +574,8 @@ def cycle(ctx: Context, obs: Observation) -> Task:
                             "tasks": {name: round(t, 3) for name, t in times.items()}})
     obs = yield from subtask(ctx, "home", obs)
     seconds = (obs.tick - start) / ctx.planner.rate
-    ctx.summary = {"parts": placed, "rejected": rejected, "cycle_time": round(seconds, 3),
-                   "parts_per_hour": round(3600.0 * placed / seconds, 2)}
-    return obs
+    return {"parts": placed, "rejected": rejected, "cycle_time": round(seconds, 3),
+            "parts_per_hour": round(3600.0 * placed / seconds, 2)}
 
 
 def run_task(ctx: Context, obs: Observation) -> Task:
@@ -588,8 +587,7 @@ def run_task(ctx: Context, obs: Observation) -> Task:
         for name in MISSION:
             obs = yield from subtask(ctx, name, obs)
     elif task == "cycle":
-        obs = yield from cycle(ctx, obs)
-        extra = ctx.summary
+        extra = yield from cycle(ctx, obs)
     else:
         obs = yield from TASK_FUNCTIONS[task](ctx, obs)
         extra = task_extra(ctx, task, obs)
