@@ -32,9 +32,15 @@ class Fastest:
     speed_scale: float
     load: Load | None = None
 
-    def key(self) -> tuple:
-        """What the plan depends on, to cache it by."""
-        return ("fastest", self.speed_scale, None if self.load is None else self.load.vector().tobytes())
+    def _key(self) -> tuple:
+        return self.speed_scale, None if self.load is None else self.load.vector().tobytes()
+
+    # equal and hashed by value (a Load holds arrays): a plan is cached by its arguments
+    def __eq__(self, other) -> bool:
+        return isinstance(other, Fastest) and self._key() == other._key()
+
+    def __hash__(self) -> int:
+        return hash(self._key())
 
 
 def translate_tool(T: np.ndarray, dz: float) -> np.ndarray:

@@ -312,8 +312,7 @@ class Context:
 
     def plan(self, method: str, *args) -> tr.JointTrajectory | list[tr.JointTrajectory]:
         """planner.<method>(q_ref, *args), made once per start point."""
-        key = (method, self.q_ref.tobytes(), tuple(a.tobytes() if isinstance(a, np.ndarray) else
-                                                   a.key() if isinstance(a, Fastest) else a for a in args))
+        key = (method, self.q_ref.tobytes(), tuple(a.tobytes() if isinstance(a, np.ndarray) else a for a in args))
         if key not in self._plans:
             self._plans[key] = getattr(self.planner, method)(self.q_ref.copy(), *args)
         return self._plans[key]
