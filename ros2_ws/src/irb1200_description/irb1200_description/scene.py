@@ -447,17 +447,27 @@ def tray_marks(p) -> list[tuple[str, np.ndarray, tuple[float, float, float]]]:
     return out
 
 
+def part_tilt(T: np.ndarray) -> float:
+    """How far a part gripped at T leans from upright (tool z from straight down), rad."""
+    return math.acos(min(1.0, max(-1.0, -float(T[2, 2]))))
+
+
+def part_height(p, T: np.ndarray) -> float:
+    """How high above the desk top the base of a part gripped at T is, m."""
+    return float(T[2, 3]) - p.payload.height - p.cell.desk.top_z
+
+
 def settled_grip_pose(p, T: np.ndarray) -> np.ndarray:
     """Where a part let go with tool0 at T comes to rest (the grip pose it is found at): over
     the desk, upright within the grip's angle and its base at most `place_drop` (and the
     grip's position tolerance) above the desk top, it drops onto the desk; else it stays."""
     desk = p.cell.desk
-    tilt = math.acos(min(1.0, max(-1.0, -float(T[2, 2]))))  # tool z from straight down
-    height = float(T[2, 3]) - p.payload.height - desk.top_z
+    height = part_height(p, T)
     over = np.all(np.abs(T[:2, 3] - desk.centre_xy) <= 0.5 * desk.size)
     out = np.array(T, dtype=float)
     tol = p.tasks.grip_tolerance
-    if over and tilt <= math.radians(tol.angle_deg) and 0.0 <= height <= p.tasks.cycle.place_drop + tol.position:
+    upright = part_tilt(T) <= math.radians(tol.angle_deg)
+    if over and upright and 0.0 <= height <= p.tasks.cycle.place_drop + tol.position:
         out[2, 3] -= height
     return out
 

@@ -52,7 +52,7 @@ def cycle_metrics(run: Run) -> dict | None:
     """A cycle's figures: per part its result, cycle time and share per task, where it came to
     rest (its distance from the nearest output or reject slot, how high above the desk, its
     tilt), and the parts per hour."""
-    from irb1200_description.scene import parse_parts_text
+    from irb1200_description.scene import parse_parts_text, part_height, part_tilt
 
     final = next((s for s in reversed(run.statuses) if s.get("task") == "cycle" and s.get("state") == "succeeded"),
                  None)
@@ -77,8 +77,8 @@ def cycle_metrics(run: Run) -> dict | None:
         T = resting[k] if 0 <= k < len(resting) else None
         if T is not None:
             row["place_error_mm"] = round(1000 * float(np.min(np.linalg.norm(slots - T[:2, 3], axis=1))), 4)
-            row["height_above_desk_mm"] = round(1000 * (float(T[2, 3]) - p.payload.height - p.cell.desk.top_z), 4)
-            row["tilt_deg"] = round(math.degrees(math.acos(min(1.0, max(-1.0, -float(T[2, 2]))))), 4)
+            row["height_above_desk_mm"] = round(1000 * part_height(p, T), 4)
+            row["tilt_deg"] = round(math.degrees(part_tilt(T)), 4)
         rows.append(row)
     out = {"parts": rows}
     if final is not None:

@@ -125,8 +125,7 @@ class PlantSimulator(Node):
         friction = declare(self, "belt_friction", self.plant.contact.mu, "belt friction coefficient mu")
         self.plant.contact.mu = float(friction)
         self.gripper = Gripper(self.robot, load, reach, parts, part_masses)
-        if self.plant.guard is not None:
-            self.plant.guard.reset(self.plant.q, False, self.gripper.free_grip_poses())
+        self.plant.set_holding(self.gripper.holding, self.gripper.free_grip_poses())  # the parts it has
         self.params = p
         self.dt_ns = round(1e9 / rate)
         self.joint_names = list(p.robot.joint_names)
