@@ -45,13 +45,15 @@ def saturated(run: Run, seg: Segment) -> bool:
     say when the limits hit change)."""
     before = [text for tick, text in run.limits if tick <= seg.start]
     during = [text for tick, text in run.limits if seg.start < tick <= seg.end]
-    return any(text.startswith(TORQUE_LIMIT) or f" {TORQUE_LIMIT}:" in text for text in before[-1:] + during)
+    # a status's limits: "KIND:JOINTS" entries (plant._limit), space-separated
+    return any(entry.split(":")[0] == TORQUE_LIMIT for text in before[-1:] + during for entry in text.split())
 
 
-def cycle_metrics(run: Run) -> dict | None:
-    """A cycle's figures: per part its result, cycle time and share per task, where it came to
-    rest (its distance from the nearest output or reject slot, how high above the desk, its
-    tilt), and the parts per hour."""
+def cycle_metrics(run: Run, polished: list[dict | None]) -> dict | None:
+    """A cycle's figures: per part its result, cycle time and share per task, its polishing
+    force (`polished`: each sweep's polish_metrics, in order), where it came to rest (its
+    distance from the nearest output or reject slot, how high above the desk, its tilt), and
+    the parts per hour."""
     from irb1200_description.scene import parse_parts_text, part_height, part_tilt
 
     final = next((s for s in reversed(run.statuses) if s.get("task") == "cycle" and s.get("state") == "succeeded"),
@@ -62,7 +64,7 @@ def cycle_metrics(run: Run) -> dict | None:
     p = params_mod.load()
     slots = np.vstack([p.cell.trays.output, [p.cell.trays.reject]])
     resting = parse_parts_text(p, run.parts[-1][1]) if run.parts else []
-    sweeps = iter([seg for seg in run.segments if seg.label == "polish/sweep"])  # one per part polished
+    sweeps = iter(polished)  # one per part polished
     rows = []
     for status in parts:
         tasks = status.get("tasks", {})
@@ -71,7 +73,7 @@ def cycle_metrics(run: Run) -> dict | None:
                "cycle_time_s": total, "tasks_s": tasks,
                "share_pct": {k: round(100 * v / total, 2) for k, v in tasks.items()} if total else {}}
         if "polish" in tasks:
-            polish = polish_metrics(run, next(sweeps, None)) or {}
+            polish = next(sweeps, None) or {}
             row["polish"] = {key: polish[key] for key in ("force_rms_error_n", "force_peak_n") if key in polish}
         k = int(status.get("part", 0)) - 1
         T = resting[k] if 0 <= k < len(resting) else None
@@ -229,12 +231,12 @@ def metrics(run: Run) -> dict:
         identified = [s for s in estimates if s.get("load")]
         if identified:
             out["load"] = {"identified": identified[-1]["load"], "condition": identified[-1].get("condition")}
-    polish = polish_metrics(run)
-    if polish is not None:
-        out["polish"] = polish
+    polished = [polish_metrics(run, seg) for seg in run.segments if seg.label == "polish/sweep"]
+    if polished:
+        out["polish"] = polished[0]
     if run.segments:
         out["clearance"] = clearance_metrics(run)
-    cycle = cycle_metrics(run)
+    cycle = cycle_metrics(run, polished)
     if cycle is not None:
         out["cycle"] = cycle | {"tracking_max_deg": tracking_max(out["segments"])}
     final = [s for s in run.statuses if s.get("task") in WHOLE_RUNS and s.get("state") in ("succeeded", "failed")]
