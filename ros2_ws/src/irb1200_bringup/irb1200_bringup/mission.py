@@ -24,6 +24,7 @@ from irb1200_tasks.tasks import TIMINGS, GoalError, parse_goal
 
 from . import cell, overrides
 from .client import Progress
+from .study import part_text
 
 EXIT_INTERRUPTED = 130
 
@@ -83,9 +84,7 @@ def summary_table(data: dict) -> str:
                           data["clearance"].items())
         lines.append(f"clearance outside the planned contacts: {cells}")
     for part in data.get("cycle", {}).get("parts", []):
-        shares = ", ".join(f"{task} {share:.0f} %" for task, share in part["share_pct"].items())
-        lines.append(f"part {part['part']}: {part['state']} in {part['cycle_time_s']:.3f} s ({shares}), "
-                     f"{part.get('place_error_mm', math.nan):.2f} mm from its slot"
+        lines.append(f"{part_text(part)}, {part.get('place_error_mm', math.nan):.2f} mm from its slot"
                      + (f", polish force RMS error {part['polish']['force_rms_error_n']:.3f} N, peak "
                         f"{part['polish']['force_peak_n']:.2f} N" if part.get("polish") else "")
                      + (f": {part['reason']}" if part["reason"] else ""))

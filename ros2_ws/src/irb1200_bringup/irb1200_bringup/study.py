@@ -275,9 +275,10 @@ def figures(metrics: dict) -> dict[str, object]:
 
 
 def part_text(part: dict) -> str:
-    """A cycle's part in a row: its number, result, cycle time and share per task."""
-    shares = ", ".join(f"{task} {share:.0f}" for task, share in part["share_pct"].items())
-    return f"{part['part']} {part['state']} {part['cycle_time_s']:.3f} s ({shares} %)"
+    """A cycle's part in words (a row's, the mission's summary): its number, result, cycle time
+    and share per task."""
+    shares = ", ".join(f"{task} {share:.0f} %" for task, share in part["share_pct"].items())
+    return f"part {part['part']}: {part['state']} in {part['cycle_time_s']:.3f} s ({shares})"
 
 
 def columns(axes: list[str]) -> list[str]:
