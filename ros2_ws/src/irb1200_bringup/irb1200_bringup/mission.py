@@ -24,7 +24,6 @@ from irb1200_tasks.tasks import TIMINGS, GoalError, parse_goal
 
 from . import cell, overrides
 from .client import Progress
-from .study import part_text
 
 EXIT_INTERRUPTED = 130
 
@@ -83,6 +82,8 @@ def summary_table(data: dict) -> str:
         cells = ", ".join(f"{task} {c['clearance_mm']:.1f} mm ({c['closest']})" for task, c in
                           data["clearance"].items())
         lines.append(f"clearance outside the planned contacts: {cells}")
+    from irb1200_report.metrics import part_text
+
     for part in data.get("cycle", {}).get("parts", []):
         lines.append(f"{part_text(part)}, {part.get('place_error_mm', math.nan):.2f} mm from its slot"
                      + (f", polish force RMS error {part['polish']['force_rms_error_n']:.3f} N, peak "

@@ -270,15 +270,14 @@ def figures(metrics: dict) -> dict[str, object]:
     clearances = [c["clearance_mm"] for c in metrics.get("clearance", {}).values()]
     out["clearance_min_mm"] = min(clearances) if clearances else None
     parts = metrics.get("cycle", {}).get("parts", [])
-    out["parts"] = "; ".join(part_text(part) for part in parts) or None
+    if parts:
+        from irb1200_report.metrics import part_text
+
+        out["parts"] = "; ".join(part_text(part) for part in parts)
+    else:
+        out["parts"] = None
     return out
 
-
-def part_text(part: dict) -> str:
-    """A cycle's part in words (a row's, the mission's summary): its number, result, cycle time
-    and share per task."""
-    shares = ", ".join(f"{task} {share:.0f} %" for task, share in part["share_pct"].items())
-    return f"part {part['part']}: {part['state']} in {part['cycle_time_s']:.3f} s ({shares})"
 
 
 def columns(axes: list[str]) -> list[str]:

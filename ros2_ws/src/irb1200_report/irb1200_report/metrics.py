@@ -95,6 +95,13 @@ def cycle_metrics(run: Run, polished: list[dict | None]) -> dict | None:
     return out
 
 
+def part_text(part: dict) -> str:
+    """A cycle's part (one of cycle_metrics' rows) in words, as the mission's summary and a
+    study's row give it: its number, result, cycle time and share per task."""
+    shares = ", ".join(f"{task} {share:.0f} %" for task, share in part["share_pct"].items())
+    return f"part {part['part']}: {part['state']} in {part['cycle_time_s']:.3f} s ({shares})"
+
+
 def tracking_max(segments: list[dict]) -> float | None:
     """The largest tracking error of joints 1-3 after each segment's first 50 ms, deg."""
     worst = [max(s["tracking_after_50ms"]["max_deg"][:3]) for s in segments if s["tracking_after_50ms"].get("samples")]
