@@ -108,6 +108,28 @@ def test_a_reader_outside_the_bus_gets_the_stream_through_dds(graph):
     assert remote[-1] == 49 and outside_msgs[-1].position.tolist() == [0.049]  # the bytes decode as the message
 
 
+def test_a_reader_of_fields_gets_what_the_publisher_decoded_and_the_others_its_bytes(graph):
+    """The lockstep chain's hops in one process: a reader that takes fields gets the
+    publisher's own (what read_joint_state would decode from the bytes, which the other
+    readers get), and the bytes when a publisher hands over none."""
+    from irb1200_plumbing.cdr import read_joint_state
+
+    bus, node, executor = graph
+    plant, reader = node("plant"), node("reader")
+    pub = bus.create_publisher(plant, JointState, JOINT_STATES, STATE_QOS)
+    as_fields, as_bytes, of_both = [], [], []
+    bus.create_subscription(reader, JointState, JOINT_STATES, as_bytes.append, STATE_QOS)
+    bus.create_subscription(reader, JointState, JOINT_STATES, of_both.append, STATE_QOS, on_fields=as_fields.append)
+    data = state(7)
+    fields = read_joint_state(data, HEAD)
+    pub.publish(data, fields)
+    pub.publish(state(8))
+    assert spin_until(executor, lambda: len(as_bytes) == 2 and len(as_fields) + len(of_both) == 2)
+    assert as_bytes == [data, state(8)]
+    assert as_fields == [fields] and as_fields[0][2] == (0.007,)
+    assert of_both == [state(8)]
+
+
 def test_the_bus_refuses_anything_but_bytes(graph):
     bus, node, _ = graph
     pub = bus.create_publisher(node("plant"), JointState, JOINT_STATES, STATE_QOS)
@@ -129,7 +151,7 @@ def test_topics_outside_the_streams_stay_on_dds(graph):
 
 def test_a_bus_without_an_executor_turn_refuses_to_queue():
     bus = IntraProcess()
-    bus.readers[JOINT_STATES] = [lambda m: None]
+    bus.readers[JOINT_STATES] = [(lambda m: None, None)]
     with pytest.raises(RuntimeError, match="attach"):
         bus.wake()
 

@@ -76,16 +76,31 @@ CLOCK_QOS = QoSProfile(
 )
 
 
+class StreamPublisher:
+    """A stream's rclpy publisher with the bus's `publish(bytes, fields)`: DDS carries the bytes."""
+
+    def __init__(self, publisher):
+        self.publisher = publisher
+
+    def publish(self, msg: bytes, fields: tuple | None = None) -> None:
+        self.publisher.publish(msg)
+
+    def get_subscription_count(self) -> int:
+        return self.publisher.get_subscription_count()
+
+
 class DDS:
     """The plain rclpy path, with the bus's interface: what a node uses when it has no bus."""
 
     @staticmethod
     def create_publisher(node, msg_type, topic: str, qos):
-        return node.create_publisher(msg_type, topic, qos)
+        publisher = node.create_publisher(msg_type, topic, qos)
+        return StreamPublisher(publisher) if topic in STREAMS else publisher
 
     @staticmethod
-    def create_subscription(node, msg_type, topic: str, callback: Callable, qos):
-        """On a stream the callback gets each message's CDR bytes."""
+    def create_subscription(node, msg_type, topic: str, callback: Callable, qos, on_fields: Callable | None = None):
+        """On a stream the callback gets each message's CDR bytes (on_fields is the bus's: DDS
+        carries bytes alone)."""
         return node.create_subscription(msg_type, topic, callback, qos, raw=topic in STREAMS)
 
     @staticmethod

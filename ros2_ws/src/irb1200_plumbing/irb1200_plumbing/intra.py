@@ -6,7 +6,10 @@ The streams (STREAMS) travel as CDR bytes (irb1200_plumbing/cdr.py) on both path
 their readers take them raw, and on this bus a publisher's bytes go to the in-process readers
 as they are, in publication order, dispatched from one timer on the shared executor. They are
 also published through DDS whenever a reader outside the bus is matched (`ros2 topic echo`,
-another process's recorder), so the topics look the same from outside. Only topics whose one
+another process's recorder), so the topics look the same from outside. A publisher may hand
+over a message's fields beside its bytes (what `cdr.read_joint_state` would decode from them),
+and a reader that takes fields (`on_fields`) gets those instead of decoding the bytes again:
+the lockstep chain's three hops a tick decode nothing in one process. Only topics whose one
 publisher is in the process belong here: an external publisher on them would not be heard by
 the bus readers. Bytes are immutable, so a reader may keep what it was handed. A node off
 the lockstep chain reads a stream from a BusInbox instead (`create_inbox`): the publisher
@@ -54,7 +57,8 @@ class IntraPublisher:
     def on_matched(self, info) -> None:
         self.outside_readers = info.current_count
 
-    def publish(self, msg: bytes) -> None:
+    def publish(self, msg: bytes, fields: tuple | None = None) -> None:
+        """msg: the CDR bytes; fields: the same message decoded, for the readers that take fields."""
         if not isinstance(msg, bytes):
             raise TypeError(f"the bus carries CDR bytes, not {type(msg).__name__}")
         if self.outside_readers:
@@ -63,8 +67,8 @@ class IntraPublisher:
             messages.append(msg)
         if self.readers:
             queue = self.bus.queue
-            for reader in self.readers:
-                queue.append((reader, msg))
+            for on_bytes, on_fields in self.readers:
+                queue.append((on_bytes, msg) if on_fields is None or fields is None else (on_fields, fields))
             self.bus.wake()
 
     def get_subscription_count(self) -> int:
@@ -95,7 +99,8 @@ class BusInbox:
 
 class IntraProcess:
     def __init__(self):
-        self.readers: dict[str, list[Callable]] = {}
+        # per topic, its readers' callbacks: (on the bytes, on the fields or None)
+        self.readers: dict[str, list[tuple[Callable, Callable | None]]] = {}
         self.inboxes: dict[str, list[list[bytes]]] = {}  # per topic, the message lists of its BusInboxes
         self.queue: deque[tuple[Callable, object]] = deque()
         self.timer = None
@@ -113,10 +118,13 @@ class IntraProcess:
             return IntraPublisher(self, node, msg_type, topic, qos)
         return node.create_publisher(msg_type, topic, qos)
 
-    def create_subscription(self, node, msg_type, topic: str, callback: Callable, qos):
+    def create_subscription(self, node, msg_type, topic: str, callback: Callable, qos,
+                            on_fields: Callable | None = None):
+        """callback: a stream message's bytes; on_fields: its decoded fields instead, whenever
+        its publisher hands them over."""
         if topic not in STREAMS:
             return node.create_subscription(msg_type, topic, callback, qos)
-        self.readers.setdefault(topic, []).append(callback)
+        self.readers.setdefault(topic, []).append((callback, on_fields))
         return None
 
     def create_inbox(self, node, msg_type, topic: str, qos) -> BusInbox:
@@ -150,7 +158,7 @@ class IntraProcess:
             msg.clock.sec, msg.clock.nanosec = divmod(leading_stamp_ns(data), 1_000_000_000)
             feed_clock(shared, msg)
 
-        self.readers.setdefault(CLOCK, []).append(on_clock)
+        self.readers.setdefault(CLOCK, []).append((on_clock, None))
         return shared
 
     def wake(self) -> None:

@@ -21,18 +21,23 @@ class EncoderQuantizer(Node):
         self.quantize = Quantizer(math.radians(step))
         self.head: bytes | None = None  # frame_id and names of the latest state: passed on as they came
         self.pub = bus.create_publisher(self, JointState, ENCODER_STATES, STATE_QOS)
-        bus.create_subscription(self, JointState, JOINT_STATES, self.on_state, STATE_QOS)
+        bus.create_subscription(self, JointState, JOINT_STATES, self.on_state, STATE_QOS,
+                                on_fields=self.on_state_fields)
 
     def on_state(self, data: bytes) -> None:
-        """The state's CDR bytes in, the encoder's out: same stamp (the lockstep key), frame_id
-        and names, the angles quantized, no velocity or effort."""
         try:
-            stamp_ns, self.head, position, _, _ = read_joint_state(data, self.head)
+            fields = read_joint_state(data, self.head)
         except CDRError as err:
             self.get_logger().error(f"ignoring {JOINT_STATES} message: {err}", throttle_duration_sec=1.0)
             return
-        self.pub.publish(write_joint_state(stamp_ns, self.head, self.quantize.values(position)))
+        self.on_state_fields(fields)
 
+    def on_state_fields(self, fields: tuple) -> None:
+        """A state in (read_joint_state's fields), the encoder's out: same stamp (the lockstep
+        key), frame_id and names, the angles quantized, no velocity or effort."""
+        stamp_ns, self.head, position, _, _ = fields
+        angles = self.quantize.values(position)
+        self.pub.publish(write_joint_state(stamp_ns, self.head, angles), (stamp_ns, self.head, angles, (), ()))
 
 def main(args=None) -> int:
     return run_node(EncoderQuantizer, args)

@@ -132,7 +132,8 @@ class JointControllerNode(Node):
         if self.reference_period < 0:
             raise ValueError("reference_period must be >= 0")
         self.reference_pub = self.create_publisher(JointState, REFERENCE, STATE_QOS)
-        bus.create_subscription(self, JointState, ENCODER_STATES, self.on_state, STATE_QOS)
+        bus.create_subscription(self, JointState, ENCODER_STATES, self.on_state, STATE_QOS,
+                                on_fields=self.on_state_fields)
         self.create_subscription(JointTrajectory, TRAJECTORY, self.on_trajectory, EVENT_QOS, raw=True)
         self.create_subscription(InertiaStamped, PAYLOAD_INERTIA, self.on_payload, LATCHED_QOS)
         # the F/T reading matters to the hybrid law only: its bytes are kept, and decoded when
@@ -203,10 +204,15 @@ class JointControllerNode(Node):
     # -- inputs --------------------------------------------------------------------
     def on_state(self, data: bytes) -> None:
         try:
-            stamp_ns, head, position, _, _ = read_joint_state(data, self.head)
+            fields = read_joint_state(data, self.head)
         except CDRError as err:
             self.get_logger().error(f"ignoring encoder state: {err}", throttle_duration_sec=1.0)
             return
+        self.on_state_fields(fields)
+
+    def on_state_fields(self, fields: tuple) -> None:
+        """An encoder state (read_joint_state's fields): observed, then answered."""
+        stamp_ns, head, position, _, _ = fields
         if (names := other_names(head, self.head)) is not None or len(position) != len(self.joint_names):
             self.get_logger().error(f"ignoring encoder state with joints {(names or head_names(head)[1])[:8]}",
                                     throttle_duration_sec=1.0)
@@ -303,13 +309,13 @@ class JointControllerNode(Node):
         stamp_ns = self.latest_tick * self.dt_ns
         self.held_latest = cmd is None
         if cmd is None:
-            self.cmd_pub.publish(write_joint_state(stamp_ns, self.head))
+            fields = (stamp_ns, self.head, (), (), ())
         else:
             # per joint, its interface's array holds the value and the others NaN
             pairs = list(zip(cmd.interface.tolist(), cmd.value.tolist(), strict=True))
-            self.cmd_pub.publish(write_joint_state(
-                stamp_ns, self.head, [x if i == POSITION else NAN for i, x in pairs],
-                [x if i == VELOCITY else NAN for i, x in pairs], [x if i == EFFORT else NAN for i, x in pairs]))
+            fields = (stamp_ns, self.head, [x if i == POSITION else NAN for i, x in pairs],
+                      [x if i == VELOCITY else NAN for i, x in pairs], [x if i == EFFORT else NAN for i, x in pairs])
+        self.cmd_pub.publish(write_joint_state(*fields), fields)
         if cmd is not None and self.reference_period and self.latest_tick % self.reference_period == 0:
             k = self.latest_tick - ref.start
             self.reference_pub.publish(write_joint_state(stamp_ns, self.head, ref.q[k], ref.qd[k]))

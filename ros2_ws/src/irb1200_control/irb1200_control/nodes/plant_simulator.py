@@ -137,7 +137,8 @@ class PlantSimulator(Node):
         # the streams go out as CDR bytes (irb1200_plumbing/cdr.py), their heads written once
         self.state_head = joint_state_head(self.joint_names)
         self.wrench_head = wrench_stamped_head("tool0")
-        self.bus.create_subscription(self, JointState, JOINT_COMMANDS, self.on_command, STATE_QOS)
+        self.bus.create_subscription(self, JointState, JOINT_COMMANDS, self.on_command, STATE_QOS,
+                                     on_fields=self.on_command_fields)
         self.create_subscription(Bool, GRIPPER_COMMAND, self.on_gripper, EVENT_QOS)
 
         self.clock_tick: int | None = None  # the tick /clock last said
@@ -163,7 +164,8 @@ class PlantSimulator(Node):
         wrench = pl.sense_contact().tolist()
         # the wrench before the state: the controller needs both
         self.wrench_pub.publish(write_wrench_stamped(stamp_ns, self.wrench_head, wrench))
-        self.state_pub.publish(write_joint_state(stamp_ns, self.state_head, pl.q, pl.v, pl.tau))
+        fields = (stamp_ns, self.state_head, pl.q.tolist(), pl.v.tolist(), pl.tau.tolist())
+        self.state_pub.publish(write_joint_state(*fields), fields)
         self.last_publish_wall = time.monotonic()
         self.command_watch.progress(self.last_publish_wall)
 
@@ -197,11 +199,16 @@ class PlantSimulator(Node):
 
     def on_command(self, data: bytes) -> None:
         try:
-            stamp_ns, head, position, velocity, effort = read_joint_state(data, self.state_head)
+            fields = read_joint_state(data, self.state_head)
         except CDRError as err:
             if self.phase != STARTING:
                 self.set_phase(BRAKING, f"rejected command: {err}")
             return
+        self.on_command_fields(fields)
+
+    def on_command_fields(self, fields: tuple) -> None:
+        """A command (read_joint_state's fields): the answer to the state published last, integrated."""
+        stamp_ns, head, position, velocity, effort = fields
         tick = stamp_ns_tick(stamp_ns, self.dt_ns)
         held = self.phase == BRAKING and self.brake_tick <= tick <= self.plant.tick
         if self.phase == STARTING or (tick != self.plant.tick and not held):
