@@ -320,6 +320,28 @@ def test_command_decoding_names_the_problem(arrays, reason):
         Command.from_arrays(6, *arrays)
 
 
+def test_a_command_decodes_as_itself_exactly_when_its_encoding_decodes_to_it():
+    """On the bus the plant takes the controller's Command beside the arrays that encode it
+    (NaN off each joint's interface): only where decoding those arrays gives that command."""
+    nan = float("nan")
+
+    def encoded(cmd):
+        kinds, values = cmd.interface.tolist(), cmd.value.tolist()
+        return [[x if k == row else nan for k, x in zip(kinds, values, strict=True)] for row in range(3)]
+
+    good = Command(np.array([EFFORT] * 3 + [POSITION] * 3), np.array([1.0, -2.0, 3.0, 0.1, 0.2, 0.3]))
+    assert good.decodes_as_itself(6)
+    decoded = Command.from_arrays(6, *encoded(good))
+    assert decoded.interface.tolist() == good.interface.tolist() and decoded.value.tolist() == good.value.tolist()
+    for bad in (Command(good.interface, np.array([nan, -2.0, 3.0, 0.1, 0.2, 0.3])),
+                Command(good.interface, np.array([float("inf"), -2.0, 3.0, 0.1, 0.2, 0.3])),
+                Command(np.array([EFFORT, 7, EFFORT, POSITION, POSITION, POSITION]), good.value)):
+        assert not bad.decodes_as_itself(6)
+        with pytest.raises(CommandError):
+            Command.from_arrays(6, *encoded(bad))
+    assert not good.decodes_as_itself(5)
+
+
 def test_plant_saturates_at_exactly_the_limits(robot):
     """Torque saturates at tau_max itself; a joint driven past its position limit stops there
     with zero speed."""

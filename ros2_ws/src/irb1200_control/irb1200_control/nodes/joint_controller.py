@@ -309,13 +309,14 @@ class JointControllerNode(Node):
         stamp_ns = self.latest_tick * self.dt_ns
         self.held_latest = cmd is None
         if cmd is None:
-            fields = (stamp_ns, self.head, (), (), ())
+            self.cmd_pub.publish(write_joint_state(stamp_ns, self.head), (stamp_ns, self.head, (), (), ()))
         else:
             # per joint, its interface's array holds the value and the others NaN
             pairs = list(zip(cmd.interface.tolist(), cmd.value.tolist(), strict=True))
-            fields = (stamp_ns, self.head, [x if i == POSITION else NAN for i, x in pairs],
-                      [x if i == VELOCITY else NAN for i, x in pairs], [x if i == EFFORT else NAN for i, x in pairs])
-        self.cmd_pub.publish(write_joint_state(*fields), fields)
+            arrays = ([x if i == POSITION else NAN for i, x in pairs], [x if i == VELOCITY else NAN for i, x in pairs],
+                      [x if i == EFFORT else NAN for i, x in pairs])
+            # on the bus the plant gets the command these arrays encode as well, not to decode them again
+            self.cmd_pub.publish(write_joint_state(stamp_ns, self.head, *arrays), (stamp_ns, self.head, *arrays, cmd))
         if cmd is not None and self.reference_period and self.latest_tick % self.reference_period == 0:
             k = self.latest_tick - ref.start
             self.reference_pub.publish(write_joint_state(stamp_ns, self.head, ref.q[k], ref.qd[k]))

@@ -207,8 +207,9 @@ class PlantSimulator(Node):
         self.on_command_fields(fields)
 
     def on_command_fields(self, fields: tuple) -> None:
-        """A command (read_joint_state's fields): the answer to the state published last, integrated."""
-        stamp_ns, head, position, velocity, effort = fields
+        """A command (read_joint_state's fields; from the controller on the bus, followed by
+        the Command they encode): the answer to the state published last, integrated."""
+        stamp_ns, head, position, velocity, effort = fields[:5]
         tick = stamp_ns_tick(stamp_ns, self.dt_ns)
         held = self.phase == BRAKING and self.brake_tick <= tick <= self.plant.tick
         if self.phase == STARTING or (tick != self.plant.tick and not held):
@@ -221,8 +222,10 @@ class PlantSimulator(Node):
             return
         if self.phase == BRAKING:
             return  # out of a brake only through a hold: the controller must drop its old reference first
+        cmd = fields[5] if len(fields) > 5 else None
         try:
-            cmd = Command.from_arrays(self.plant.n, position, velocity, effort)
+            if cmd is None or not cmd.decodes_as_itself(self.plant.n):
+                cmd = Command.from_arrays(self.plant.n, position, velocity, effort)
         except CommandError as err:
             self.set_phase(BRAKING, f"rejected command: {err}")
             return
