@@ -10,8 +10,12 @@ everything: what the live view costs the in-process mission, and the server's CP
 second of sim time (its own process in the separate mission). Prints a table, then one
 JSON line.
 
+With --old-src OLD_TREE/ros2_ws/src, every mission also runs on that tree's packages and
+config (interleaved with this tree's, which then runs from its own source as well): old and
+new code compared in one run, beside one floor.
+
     .venv/bin/python bench/graph_bench.py [--runs 3] [--ticks 20000] [--skip-mission] [--skip-no-view]
-        [--no-pin] [--foxglove] [--domain D]
+        [--no-pin] [--foxglove] [--domain D] [--old-src DIR]
 """
 
 from __future__ import annotations
@@ -34,11 +38,17 @@ sys.path.insert(0, str(Path(__file__).parent))
 import bare_chain  # noqa: E402
 
 BIN = Path(sys.executable).parent
+ROOT_SRC = Path(__file__).resolve().parents[1] / "ros2_ws" / "src"
 NODES = {node.name for node in graph(server=True)}  # the processes whose CPU a separate mission reports
 
 
-def env(domain: int) -> dict:
-    return dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+def env(domain: int, src: Path | None = None) -> dict:
+    """The runs' environment; with `src`, running that source tree's packages and config."""
+    out = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    if src is not None:
+        out["PYTHONPATH"] = os.pathsep.join(sorted(str(setup.parent) for setup in src.glob("*/setup.py")))
+        out["IRB1200_CONFIG"] = str(src / "irb1200_description" / "config" / "irb1200.yaml")
+    return out
 
 
 def median_run(runs: list[dict], key: str) -> dict:
@@ -123,6 +133,18 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+def children(parent: int) -> list[int]:
+    """The processes `parent` started (not another run's nodes of the same names)."""
+    out = []
+    for entry in Path("/proc").glob("[0-9]*"):
+        try:
+            if int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1]) == parent:
+                out.append(int(entry.name))
+        except (OSError, ValueError, IndexError):
+            pass
+    return out
+
+
 def process_name(pid: int) -> str:
     argv = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
     # console scripts run as `python <script>`
@@ -181,10 +203,12 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def mission(inprocess: bool, pin: bool, domain: int, view: bool = True, foxglove: bool = False) -> dict:
-    """Run the mission CLI; the real-time factor from its progress lines, CPU per process
-    (sampled at every progress line, so a process's last sample is its CPU near its end);
-    with `foxglove`, served to a client that reads everything."""
+def mission(inprocess: bool, pin: bool, domain: int, view: bool = True, foxglove: bool = False,
+            src: Path | None = None) -> dict:
+    """Run the mission CLI (of the source tree `src`, else the installed one); the real-time
+    factor from its progress lines, CPU per process (sampled at every progress line, so a
+    process's last sample is its CPU near its end); with `foxglove`, served to a client that
+    reads everything."""
     viewer, seen, stop = None, {"frames": 0, "bytes": 0, "channels": 0}, threading.Event()
     with tempfile.TemporaryDirectory() as tmp:
         args = [str(BIN / "irb1200"), "mission", "--bag", f"{tmp}/bag", "--log-dir", f"{tmp}/logs"]
@@ -199,13 +223,12 @@ def mission(inprocess: bool, pin: bool, domain: int, view: bool = True, foxglove
             viewer.start()
         start, spawned = time.monotonic(), time.time()
         with open(f"{tmp}/stderr.log", "w") as stderr:
-            proc = subprocess.Popen(args, env=env(domain), stdout=subprocess.PIPE, stderr=stderr, text=True)
+            proc = subprocess.Popen(args, env=env(domain, src), stdout=subprocess.PIPE, stderr=stderr, text=True)
             cpu: dict[str, float] = {}
             lines = []
             for line in proc.stdout:
                 lines.append(line)
-                pids = [proc.pid] + [int(c.name) for c in Path("/proc").glob("[0-9]*")]
-                for pid in pids:
+                for pid in [proc.pid, *children(proc.pid)]:
                     try:
                         name = "irb1200 mission" if pid == proc.pid else process_name(pid)
                         if name in NODES or pid == proc.pid:
@@ -250,32 +273,43 @@ def main() -> int:
                         help="also the missions served to a Foxglove client that reads everything")
     parser.add_argument("--domain", type=int, default=60 + os.getpid() % 20,
                         help="the first of the ROS domains the runs use (four in a row)")
+    parser.add_argument("--old-src", type=Path,
+                        help="also every mission on this source tree (an older checkout's ros2_ws/src), interleaved")
     args = parser.parse_args()
+    trees = {"": ROOT_SRC if args.old_src else None, "_old": args.old_src} if args.old_src else {"": None}
     base = args.domain
     cpus = sorted(os.sched_getaffinity(0))
     pin_cpu = cpus[0] if args.pin and len(cpus) > 1 else None
     floors, chains = [], []
-    missions: dict[str, list] = {"mission_separate": [], "mission_inprocess": [],
-                                 "mission_separate_no_view": [], "mission_inprocess_no_view": [],
-                                 "mission_separate_foxglove": [], "mission_inprocess_foxglove": []}
+    kinds = ("mission_separate", "mission_inprocess", "mission_separate_no_view", "mission_inprocess_no_view",
+             "mission_separate_foxglove", "mission_inprocess_foxglove")
+    missions: dict[str, list] = {kind + tree: [] for tree in trees for kind in kinds}
     for _ in range(args.runs):  # interleaved, so that every figure sees the machine alike
         floors.append(bare_chain.measure(args.ticks, pin=pin_cpu, env=env(base)))
         chains.append(chain_tick(args.ticks, pin_cpu is not None, base + 1))
-        if not args.skip_mission:
-            missions["mission_separate"].append(mission(False, args.pin, base + 2))
-            missions["mission_inprocess"].append(mission(True, args.pin, base + 3))
+        if args.skip_mission:
+            continue
+        for tree, src in trees.items():
+            missions["mission_separate" + tree].append(mission(False, args.pin, base + 2, src=src))
+            missions["mission_inprocess" + tree].append(mission(True, args.pin, base + 3, src=src))
             if not args.skip_no_view:
-                missions["mission_separate_no_view"].append(mission(False, args.pin, base + 2, view=False))
-                missions["mission_inprocess_no_view"].append(mission(True, args.pin, base + 3, view=False))
+                missions["mission_separate_no_view" + tree].append(
+                    mission(False, args.pin, base + 2, view=False, src=src))
+                missions["mission_inprocess_no_view" + tree].append(
+                    mission(True, args.pin, base + 3, view=False, src=src))
             if args.foxglove:
-                missions["mission_separate_foxglove"].append(mission(False, args.pin, base + 2, foxglove=True))
-                missions["mission_inprocess_foxglove"].append(mission(True, args.pin, base + 3, foxglove=True))
+                missions["mission_separate_foxglove" + tree].append(
+                    mission(False, args.pin, base + 2, foxglove=True, src=src))
+                missions["mission_inprocess_foxglove" + tree].append(
+                    mission(True, args.pin, base + 3, foxglove=True, src=src))
     result = {"pinned": pin_cpu is not None, "bare_chain": median_run(floors, "tick_ms"),
               "chain": median_run(chains, "tick_ms")}
     result["chain"]["vs_bare_chain"] = round(result["chain"]["tick_ms"] / result["bare_chain"]["tick_ms"], 3)
     for key, runs in missions.items():
         if runs:
             result[key] = median_run(runs, "rtf_after_start")
+            # the mission's tick after start-up (ms: 1 / real-time factor) against the bare chain's
+            result[key]["tick_vs_chain"] = round(1.0 / result[key]["rtf_after_start"] / result["chain"]["tick_ms"], 3)
     for mode in ("separate", "inprocess"):
         with_view, without = result.get(f"mission_{mode}"), result.get(f"mission_{mode}_no_view")
         if with_view and without:
@@ -298,6 +332,7 @@ def main() -> int:
         m = result[key]
         print(f"{key + ': rtf after start':44s} {m['rtf_after_start']:9.3f}      "
               f"{', '.join(f'{x:.2f}' for x in m['every_run'])}")
+        print(f"{key + ': tick / project chain tick':44s} {m['tick_vs_chain']:9.3f}")
         print(f"{key + ': rtf with start-up':44s} {m['rtf_with_startup']:9.3f}")
         print(f"{key + ': start-up to first tick':44s} {m['startup_to_first_tick_s']:9.2f} s")
         for name, cpu in m["cpu_s_per_process"].items():
