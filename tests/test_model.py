@@ -126,6 +126,22 @@ def test_thousand_random_poses_all_solutions_reproduce(robot):
     assert generic > 800
 
 
+def test_a_path_s_branches_are_checked_as_ikine_checks_each(robot):
+    """ikine_path's check of every branch of every sample at once agrees with ikine's own
+    check of each (the DH product, position and rotation within the tolerance), also for
+    branches that do not reproduce their pose."""
+    rng = np.random.default_rng(5)
+    r = robot.params.robot
+    Ts = np.array([robot.kin.fkine(random_q(rng, r)) for _ in range(200)])
+    raw = robot.kin._branches(Ts)[0]
+    raw[::7, 3] += 1e-6  # some that miss their pose
+    for tol, some_miss in ((1e-9, True), (1e-5, False)):
+        every = robot.kin._reproduce_all(raw, Ts, tol)
+        each = [[robot.kin._reproduces(q, T, tol) for q in branches] for branches, T in zip(raw, Ts, strict=True)]
+        assert every.tolist() == each
+        assert every.any() and (not every.all()) == some_miss
+
+
 def test_ikine_selects_nearest_and_is_stable_along_ctraj(robot):
     T0 = robot.params.pose("pick_pose")
     T1 = robot.params.pose("laser_pose")

@@ -350,19 +350,31 @@ class Kinematics:
         return R
 
     def _reproduce_all(self, qs: np.ndarray, Ts: np.ndarray, tol: float) -> np.ndarray:
-        """_reproduces for branches qs (N, m, 6) of poses Ts (N, 4, 4), from the DH product."""
+        """_reproduces for branches qs (N, m, 6) of poses Ts (N, 4, 4), from the DH product.
+        Element by element (each entry of the rotation an (N, m) array): numpy's stacked 3x3
+        products cost more than the arithmetic."""
         a, d = self.p.a, self.p.d
-        R = np.broadcast_to(np.eye(3), qs.shape[:-1] + (3, 3))
-        p = np.zeros(qs.shape[:-1] + (3,))
+        one, zero = np.ones(qs.shape[:-1]), np.zeros(qs.shape[:-1])
+        R = [[one, zero, zero], [zero, one, zero], [zero, zero, one]]
+        px = py = pz = zero
         for i in range(6):
             th = qs[..., i] + self.p.offset[i]
             c, s = np.cos(th), np.sin(th)
-            p = p + (R @ np.stack([a[i] * c, a[i] * s, np.full_like(c, d[i])], axis=-1)[..., None])[..., 0]
-            R = R @ _rotz_all(c, s) @ self._rx[i]
-        position_ok = np.abs(p - Ts[:, None, :3, 3]).max(axis=-1) < tol
-        E = np.swapaxes(Ts[:, None, :3, :3], -1, -2) @ R  # the rotation error, as rotation_error
-        w = np.stack([E[..., 2, 1] - E[..., 1, 2], E[..., 0, 2] - E[..., 2, 0], E[..., 1, 0] - E[..., 0, 1]], axis=-1)
-        angle = np.arctan2(0.5 * np.linalg.norm(w, axis=-1), 0.5 * (np.trace(E, axis1=-2, axis2=-1) - 1.0))
+            # p += R [a c, a s, d]; R = R rotz(th) rotx(alpha): [[c, -s ca, s sa], [s, c ca, -c sa], [0, sa, ca]]
+            ac, as_ = a[i] * c, a[i] * s
+            px = px + R[0][0] * ac + R[0][1] * as_ + R[0][2] * d[i]
+            py = py + R[1][0] * ac + R[1][1] * as_ + R[1][2] * d[i]
+            pz = pz + R[2][0] * ac + R[2][1] * as_ + R[2][2] * d[i]
+            ca, sa = self._rx[i][1, 1], self._rx[i][2, 1]
+            R = [[r0 * c + r1 * s, (r1 * c - r0 * s) * ca + r2 * sa, (r0 * s - r1 * c) * sa + r2 * ca]
+                 for r0, r1, r2 in R]
+        target = Ts[:, None]
+        position_ok = np.maximum(np.maximum(np.abs(px - target[..., 0, 3]), np.abs(py - target[..., 1, 3])),
+                                 np.abs(pz - target[..., 2, 3])) < tol
+        # the rotation error E = T^T R, as rotation_error: its angle from the skew part and the trace
+        E = [[sum(target[..., k, r] * R[k][col] for k in range(3)) for col in range(3)] for r in range(3)]
+        wx, wy, wz = E[2][1] - E[1][2], E[0][2] - E[2][0], E[1][0] - E[0][1]
+        angle = np.arctan2(0.5 * np.sqrt(wx * wx + wy * wy + wz * wz), 0.5 * (E[0][0] + E[1][1] + E[2][2] - 1.0))
         return position_ok & (angle < tol)
 
     def _reproduces(self, q: np.ndarray, T: np.ndarray, tol: float) -> bool:

@@ -41,6 +41,7 @@ LITTLE = b"\x00\x01\x00\x00"  # CDR, little-endian, no options
 HEAD_OFFSET = 12  # the encapsulation header and the stamp (int32 sec, uint32 nanosec) come first
 _U32 = struct.Struct("<I")
 _STAMP = struct.Struct("<iI")
+_STAMP_BIG = struct.Struct(">iI")
 _WRENCH = struct.Struct("<6d")
 _TRANSFORM = struct.Struct("<7d")
 
@@ -56,7 +57,7 @@ def _endian(data: bytes) -> str:
 def leading_stamp_ns(data: bytes) -> int:
     """The stamp a serialized message opens with (int32 sec, uint32 nanosec): a header's
     stamp, or a rosgraph_msgs/Clock's time."""
-    sec, nanosec = struct.unpack_from(_endian(data) + "iI", data, 4)
+    sec, nanosec = (_STAMP if data[1] & 1 else _STAMP_BIG).unpack_from(data, 4)
     return sec * 1_000_000_000 + nanosec
 
 
