@@ -300,7 +300,7 @@ class Kinematics:
         cands = raw + two_pi * (k + np.array([-1.0, 0.0, 1.0])[:, None, None, None])  # (3, N, 8, 6)
         inside = (cands >= self.p.q_min - 1e-9) & (cands <= self.p.q_max + 1e-9)
         dist = np.where(inside, np.abs(cands - prev[:, None, :]), np.inf)
-        shifted = np.take_along_axis(cands, np.argmin(dist, axis=0)[None], axis=0)[0]  # (N, 8, 6)
+        shifted = raw + two_pi * (k + (np.argmin(dist, axis=0) - 1.0))  # the nearest candidate, as it was made
         usable = ok & inside.any(axis=0).all(axis=2)
         norms = np.where(usable, np.linalg.norm(shifted - prev[:, None, :], axis=2), np.inf)
         best = np.argmin(norms, axis=1)
