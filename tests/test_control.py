@@ -320,26 +320,32 @@ def test_command_decoding_names_the_problem(arrays, reason):
         Command.from_arrays(6, *arrays)
 
 
-def test_a_command_decodes_as_itself_exactly_when_its_encoding_decodes_to_it():
-    """On the bus the plant takes the controller's Command beside the arrays that encode it
-    (NaN off each joint's interface): only where decoding those arrays gives that command."""
+def test_the_plant_refuses_a_command_exactly_when_the_arrays_that_encode_it_do_not_decode(robot):
+    """On the bus the plant steps the controller's Command itself, beside the arrays that
+    encode it (NaN off each joint's interface): step refuses it, untouched, exactly where
+    decoding those arrays fails (which then names the problem), and a command it takes
+    integrates as its decoding does."""
     nan = float("nan")
 
     def encoded(cmd):
         kinds, values = cmd.interface.tolist(), cmd.value.tolist()
         return [[x if k == row else nan for k, x in zip(kinds, values, strict=True)] for row in range(3)]
 
-    good = Command(np.array([EFFORT] * 3 + [POSITION] * 3), np.array([1.0, -2.0, 3.0, 0.1, 0.2, 0.3]))
-    assert good.decodes_as_itself(6)
-    decoded = Command.from_arrays(6, *encoded(good))
-    assert decoded.interface.tolist() == good.interface.tolist() and decoded.value.tolist() == good.value.tolist()
+    good = Command(np.array([EFFORT] * 3 + [POSITION] * 3), np.array([1.0, -2.0, 3.0, 0.001, 0.002, 0.003]))
+    direct, decoded = Plant(robot, DT), Plant(robot, DT)
+    direct.step(good)
+    decoded.step(Command.from_arrays(6, *encoded(good)))
+    assert direct.q.tolist() == decoded.q.tolist() and direct.tau.tolist() == decoded.tau.tolist()
     for bad in (Command(good.interface, np.array([nan, -2.0, 3.0, 0.1, 0.2, 0.3])),
                 Command(good.interface, np.array([float("inf"), -2.0, 3.0, 0.1, 0.2, 0.3])),
-                Command(np.array([EFFORT, 7, EFFORT, POSITION, POSITION, POSITION]), good.value)):
-        assert not bad.decodes_as_itself(6)
+                Command(np.array([EFFORT, 7, EFFORT, POSITION, POSITION, POSITION]), good.value),
+                Command(good.interface[:5], good.value[:5])):
+        before = (direct.q.tolist(), direct.v.tolist(), direct.tick)
+        with pytest.raises(CommandError):
+            direct.step(bad)
+        assert (direct.q.tolist(), direct.v.tolist(), direct.tick) == before
         with pytest.raises(CommandError):
             Command.from_arrays(6, *encoded(bad))
-    assert not good.decodes_as_itself(5)
 
 
 def test_plant_saturates_at_exactly_the_limits(robot):

@@ -66,12 +66,6 @@ class Command:
             raise CommandError(f"joint {j + 1} has {what}")
         return cls(np.array(interface), np.array(value, dtype=float))
 
-    def decodes_as_itself(self, n: int) -> bool:
-        """Whether the arrays that encode this command (NaN off each joint's interface)
-        decode as this command: one known interface and a finite value for each of n joints."""
-        return (len(self.value) == n and all(map(math.isfinite, self.value.tolist()))
-                and all(kind in _KINDS for kind in self.interface.tolist()))
-
 
 @dataclass
 class StepReport:

@@ -222,14 +222,18 @@ class PlantSimulator(Node):
             return
         if self.phase == BRAKING:
             return  # out of a brake only through a hold: the controller must drop its old reference first
-        cmd = fields[5] if len(fields) > 5 else None
         try:
-            if cmd is None or not cmd.decodes_as_itself(self.plant.n):
-                cmd = Command.from_arrays(self.plant.n, position, velocity, effort)
+            if len(fields) > 5:
+                try:
+                    report = self.plant.step(fields[5])
+                except CommandError:
+                    # refused before it touched the state: the arrays that encode it name the problem
+                    report = self.plant.step(Command.from_arrays(self.plant.n, position, velocity, effort))
+            else:
+                report = self.plant.step(Command.from_arrays(self.plant.n, position, velocity, effort))
         except CommandError as err:
             self.set_phase(BRAKING, f"rejected command: {err}")
             return
-        report = self.plant.step(cmd)
         if report.collision is not None:
             # the state that touched is published (it happened); nothing integrates past it
             self.set_phase(BRAKING, f"collision: {pair_name(report.collision)}")
