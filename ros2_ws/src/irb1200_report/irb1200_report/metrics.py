@@ -14,6 +14,8 @@ from irb1200_description.kinematics import Kinematics, rotation_error
 from irb1200_description.load import Load
 from irb1200_tasks.tasks import ESTIMATING_TASKS, WHOLE_RUNS
 
+from .context import fkine_all_batch
+
 if TYPE_CHECKING:  # run imports ROS message code; the figures only need its data classes' shape
     from .run import Run, Segment
 
@@ -120,27 +122,26 @@ def polish_series(run: Run, seg: Segment | None = None) -> dict | None:
     from irb1200_description.model import Robot
 
     planner = Planner(Robot())
-    _, normal, u0, w0, along = planner.polish_geometry()
+    _, _, u0, w0, along = planner.polish_geometry()
     p = params_mod.load()
-    kin = Kinematics(p.robot)
     axis = p.cell.pulley.axis
     axis = axis / np.linalg.norm(axis)
     ticks, q = run.states_between(seg.start, seg.end)
-    force, angle, radius = [], [], []
-    for tick, qk in zip(ticks, q, strict=True):
-        T = kin.fkine(qk)
-        rel = T[:3, 3] + T[:3, :3] @ p.payload.com_in_tool - along
-        radial = rel - (rel @ axis) * axis
-        n = radial / np.linalg.norm(radial)
-        f_world = T[:3, :3] @ run.wrench.get(int(tick), np.zeros(6))[:3]
-        force.append(float(f_world @ n))
-        angle.append(float(np.degrees(np.arctan2(radial @ w0, radial @ u0))))
-        radius.append(float(np.linalg.norm(radial)))
+    T = fkine_all_batch(Kinematics(p.robot), q)[:, -1]  # every tick's tool pose at once
+    rotation, origin = T[:, :3, :3], T[:, :3, 3]
+    rel = origin + rotation @ p.payload.com_in_tool - along
+    radial = rel - np.outer(rel @ axis, axis)
+    radius = np.linalg.norm(radial, axis=1)
+    no_reading = np.zeros(6)
+    f_tool = np.array([run.wrench.get(int(tick), no_reading)[:3] for tick in ticks]).reshape(-1, 3)
+    f_world = np.einsum("nij,nj->ni", rotation, f_tool)
+    force = np.einsum("ni,ni->n", f_world, radial / radius[:, None])
+    angle = np.degrees(np.arctan2(radial @ w0, radial @ u0))
     return {
         "t": (ticks - seg.start) * run.dt,
-        "force": np.array(force),
-        "angle_deg": np.array(angle),
-        "radius": np.array(radius),
+        "force": force,
+        "angle_deg": angle,
+        "radius": radius,
         "target_force": p.tasks.polish.force,
         "target_radius": planner.polish_radius(),
         "ramp": Gains().force_ramp,
