@@ -410,7 +410,7 @@ def synthetic_run(failed_after_pick: bool):
 
 
 def test_figures_of_a_short_run(tmp_path):
-    from irb1200_report import figures, page
+    from irb1200_report import figures, labels, page
     from irb1200_report.metrics import metrics
 
     run = synthetic_run(failed_after_pick=True)
@@ -420,7 +420,7 @@ def test_figures_of_a_short_run(tmp_path):
     for path in paths:
         width, height = png_size(path)
         assert width >= 500 and height >= 350
-        title, caption, task = figures.figure_text(path)
+        title, caption, task = labels.figure_text(path)
         assert title and caption and task == ("pick" if "tracking" in path.name else "")
     pages = page.write_page(run, data, paths, tmp_path)
     md = pages[0].read_text(encoding="utf-8")
@@ -431,7 +431,7 @@ def test_figures_of_a_short_run(tmp_path):
 
 
 def test_payload_figure_with_true_mass(tmp_path):
-    from irb1200_report import figures
+    from irb1200_report import figures, labels
     from irb1200_report.context import PlotContext
     from irb1200_report.metrics import payload_estimate
 
@@ -442,7 +442,7 @@ def test_payload_figure_with_true_mass(tmp_path):
     ctx = PlotContext(run, {}, true_mass=2.0)
     (plot,) = figures.fig_payload(ctx)
     path = figures.save(plot, tmp_path)
-    assert "True mass (given): 2.0000 kg" in figures.figure_text(path).caption
+    assert "True mass (given): 2.0000 kg" in labels.figure_text(path).caption
     # the zoomed axes show the estimate's 2-sigma interval and the true mass
     lo, hi = plot.figure.axes[1].get_ylim()
     assert lo < 2.0 < 2.05 + 0.02 < hi

@@ -14,12 +14,6 @@ from .context import IDLE_COLOUR, PlotContext, task_pieces
 
 GIF_FRAMES = 100
 GIF_SECONDS = 8.0  # playing time of the animation
-# file, title, caption of the GIF (which has no metadata to carry them)
-ANIMATION = (
-    "14_mission.gif",
-    "Mission animation",
-    "The whole mission replayed: the arm as a stick figure, the workpiece, and the tool path so far, coloured by task.",
-)
 
 
 def write_animation(ctx: PlotContext, path: Path, frames: int = GIF_FRAMES) -> None:

@@ -3,13 +3,15 @@ from the run is in `context`, the cell and the arm are drawn by `cell`. No ROS h
 
 Matplotlib's object API on the Agg canvas (no pyplot, no global backend switch), so this
 module is safe to import anywhere and its figures to draw from any thread; `write_plots`
-forks its pool from the process that calls it (one call at a time).
+saves them in the pool of `drawing`, forked from the process that calls it (one call at a
+time).
 
 Each figure is a function `f(ctx: PlotContext) -> list[Plot]` listed in FIGURES;
-`write_plots` runs them in order and saves what they return. A figure that has nothing to
-show for a run (no payload estimate, no segment of its task) returns no plot. Adding a
-figure means writing one more such function and appending it to FIGURES. A Plot draws its
-figure only when saved, so that `write_plots` saves them in a pool of processes.
+`write_plots` runs them and saves what they return, the files in FIGURES' order. A figure
+that has nothing to show for a run (no payload estimate, no segment of its task) returns no
+plot. Adding a figure means writing one more such function and appending it to FIGURES (and
+to OF_METRICS if it reads `ctx.metrics`: the others are drawn while the metrics are
+computed). A Plot draws its figure only when saved, in whichever process saves it.
 
 The figures have a fixed layout (margins in inches), not a layout engine: that measures every
 text of a figure before it is drawn, which costs as much as drawing it. Lines of more samples
@@ -18,18 +20,17 @@ same picture.
 
 Every PNG carries its title, caption and task in its own metadata (the PNG text chunks
 "Title", "Description" and "Task"), so `page` captions and places any figure in the directory
-without knowing it; `figure_text()` reads them back.
+without knowing it; `labels.figure_text()` reads them back.
 """
 
 from __future__ import annotations
 
 import math
-import multiprocessing
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
-from typing import TYPE_CHECKING, NamedTuple
+from typing import TYPE_CHECKING
 
 import numpy as np
 from irb1200_description.load import COM_KEYS, INERTIA_KEYS
@@ -39,7 +40,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
-from .animation import ANIMATION, write_animation
+from .animation import write_animation
 from .cell import (
     Cell,
     axes_3d,
@@ -52,6 +53,7 @@ from .cell import (
     view_solids,
 )
 from .context import IDLE_COLOUR, PlotContext, TaskRun, key_poses, task_label, task_pieces
+from .labels import ANIMATION
 from .metrics import last_estimate, payload_estimate, polish_series
 
 if TYPE_CHECKING:  # run imports ROS message code; the figures only need its data classes' shape
@@ -59,7 +61,6 @@ if TYPE_CHECKING:  # run imports ROS message code; the figures only need its dat
 
 JOINTS = (2, 3, 5)  # the joints the report's Fig. 6/10/13 compare (1-based)
 DPI = 110
-WORKERS = 2  # processes saving the figures
 PNG_COMPRESSION = 1  # zlib's fastest: a little larger files, a fraction of the encoding time
 
 
@@ -539,6 +540,7 @@ def fig_animation(ctx: PlotContext) -> list[Plot]:
 
 FIGURES: list[Callable[[PlotContext], list[Plot]]] = [fig_tracking, fig_polish, fig_payload, fig_load, fig_tool_path,
                                                       fig_poses, fig_view_3d, fig_animation]
+OF_METRICS = (fig_polish, fig_load)  # what they show is the metrics': drawn once those are computed
 
 
 def save(plot: Plot, out_dir: Path) -> Path:
@@ -553,60 +555,17 @@ def save(plot: Plot, out_dir: Path) -> Path:
     return path
 
 
-_saving: tuple[list[Plot], Path] = ([], Path())  # what the forked processes of `save_all` save
-
-
-def _save_one(index: int) -> tuple[int, Path]:
-    plots, out_dir = _saving
-    return index, save(plots[index], out_dir)
-
-
-def save_all(plots: list[Plot], out_dir: Path) -> list[Path]:
-    """Save the plots in a pool of WORKERS forked processes (which inherit them: nothing is
-    pickled but their places in the list), the last first: the costliest (3-D, the GIF) come
-    last in report order, and the quick ones then even out the processes' shares. The paths in
-    the plots' order."""
-    global _saving
-    _saving = (plots, out_dir)
-    paths: list[Path | None] = [None] * len(plots)
-    try:
-        with multiprocessing.get_context("fork").Pool(WORKERS) as pool:
-            for index, path in pool.imap_unordered(_save_one, reversed(range(len(plots)))):
-                paths[index] = path
-    finally:
-        _saving = ([], Path())
-    return paths
+def phase_plots(ctx: PlotContext, of_metrics: bool) -> list[tuple[tuple[int, int], Plot]]:
+    """The plots of the figures drawn from the run alone, or of those that show the metrics
+    (OF_METRICS), each with its place in report order."""
+    return [((k, j), plot) for k, make in enumerate(FIGURES) if (make in OF_METRICS) == of_metrics
+            for j, plot in enumerate(make(ctx))]
 
 
 def write_plots(run: Run, metrics: dict, out_dir: Path, true_mass: float | None = None,
                 animate: bool = True) -> list[Path]:
     """Every figure of FIGURES for this run, saved in out_dir; the files in report order."""
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    ctx = PlotContext(run, metrics, true_mass=true_mass, animate=animate)
-    return save_all([plot for make in FIGURES for plot in make(ctx)], out_dir)
+    from .drawing import Drawing
 
-
-class FigureText(NamedTuple):
-    title: str
-    caption: str
-    task: str  # whose section of the page shows it; "": the whole mission's
-
-
-def figure_text(path: Path) -> FigureText:
-    """A figure's title, caption and task: from the PNG's metadata (the GIF's: ANIMATION), else its name."""
-    path = Path(path)
-    if path.suffix.lower() == ".png":
-        try:
-            from PIL import Image
-
-            with Image.open(path) as img:
-                # the text chunks before the image data (where `save` writes them) need no decoding
-                text = img.info if "Title" in img.info else getattr(img, "text", {}) or {}
-            if text.get("Title"):
-                return FigureText(text["Title"], text.get("Description", ""), text.get("Task", ""))
-        except OSError:
-            pass
-    if path.name == ANIMATION[0]:
-        return FigureText(*ANIMATION[1:], task="")
-    return FigureText(path.stem.replace("_", " "), "", "")
+    with Drawing(run, out_dir, true_mass=true_mass, animate=animate) as drawing:
+        return drawing.finish(metrics)

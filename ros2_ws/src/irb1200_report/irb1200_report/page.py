@@ -19,9 +19,8 @@ from pathlib import Path
 from irb1200_description import params as params_mod
 from irb1200_description.load import LOAD_KEYS
 
-from .animation import ANIMATION
 from .context import task_of, task_title
-from .figures import FigureText, figure_text
+from .labels import ANIMATION, FigureText, figure_text
 from .metrics import last_estimate, payload_estimate
 
 TITLE = "IRB 1200 mission report"

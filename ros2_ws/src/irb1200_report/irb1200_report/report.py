@@ -24,6 +24,23 @@ def write_report(bag: Path, out_dir: Path, result=None, truth: Load | None = Non
     under mission.options."""
     out_dir.mkdir(parents=True, exist_ok=True)
     run_data = load_run(bag)
+    if not with_plots:
+        return _write_metrics(run_data, out_dir, result, truth, options)
+    # matplotlib only when there is something to draw (a mission's start and a study's runs,
+    # metrics.json alone, do without its import), and then in the pool's workers, which draw
+    # the figures of the run alone while the metrics are computed here
+    from .drawing import Drawing
+
+    with Drawing(run_data, out_dir, true_mass=None if truth is None else truth.mass) as drawing:
+        data = _write_metrics(run_data, out_dir, result, truth, options)
+        figure_files = drawing.finish(data)
+    from . import page
+
+    page.write_page(run_data, data, figure_files, out_dir, source=bag)
+    return data
+
+
+def _write_metrics(run_data, out_dir: Path, result, truth: Load | None, options: dict | None) -> dict:
     data = metrics(run_data)
     if truth is not None and "load" in data:
         data["load"].update(load_comparison(data["load"]["identified"], truth))
@@ -37,14 +54,6 @@ def write_report(bag: Path, out_dir: Path, result=None, truth: Load | None = Non
     if options is not None:
         data.setdefault("mission", {})["options"] = options
     (out_dir / "metrics.json").write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
-    if not with_plots:
-        return data
-    # matplotlib only when there is something to draw: a mission's start and a study's runs
-    # (metrics.json alone) do without its import
-    from . import figures, page
-
-    figure_files = figures.write_plots(run_data, data, out_dir, true_mass=None if truth is None else truth.mass)
-    page.write_page(run_data, data, figure_files, out_dir, source=bag)
     return data
 
 
