@@ -1,17 +1,20 @@
-"""The report's figures saved by a pool of forked processes that starts as soon as the run is
-read: while the calling process computes the metrics, the workers import matplotlib and save
-the figures drawn from the run alone, then, given the metrics, the figures that show them.
-This module imports no matplotlib: only the workers do (`figures`). No ROS here.
+"""The report's figures saved by a pool of forked processes that starts before the bag is
+read: while the calling process reads the run and computes the metrics, the workers import
+matplotlib, then save the figures drawn from the run alone, then, given the metrics, the
+figures that show them. This module imports no matplotlib: only the workers do (`figures`).
+No ROS here.
 
-The workers inherit the run (nothing is pickled but the metrics), list the plots of a phase
-themselves (the same list in each) and take them one by one through a shared counter, the
-last first: the costliest (3-D, the GIF) come last in report order, and the quick ones then
-even out the workers' shares. One drawing at a time per process.
+The run reaches the workers pickled once (its arrays: a blink), the metrics with each share;
+each worker lists the plots of a phase itself (the same list in each) and takes them one by
+one through a shared counter, the last first: the costliest (3-D, the GIF) come last in
+report order, and the quick ones then even out the workers' shares. One drawing at a time
+per process.
 """
 
 from __future__ import annotations
 
 import multiprocessing
+import pickle
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -25,10 +28,9 @@ RUN_ALONE, OF_METRICS = 0, 1  # the phases: figures drawn from the run alone, fi
 
 @dataclass
 class _Job:
-    """What the forked workers inherit: the run, where and how to draw, and per phase the
-    number of plots taken so far."""
+    """What the forked workers inherit: where and how to draw, and per phase the number of
+    plots taken so far."""
 
-    run: Run
     out_dir: Path
     true_mass: float | None
     animate: bool
@@ -36,19 +38,23 @@ class _Job:
 
 
 _job: _Job | None = None
+_run: Run | None = None  # in a worker: the run, unpickled from its first share
 
 
 def _import_figures() -> None:
-    from . import figures  # noqa: F401  (matplotlib's import, before the first plot)
+    from . import figures  # noqa: F401  (matplotlib's import, while the bag is read)
 
 
-def _save_share(phase: int, metrics: dict) -> list[tuple[tuple[int, int], Path]]:
+def _save_share(phase: int, pickled_run: bytes, metrics: dict) -> list[tuple[tuple[int, int], Path]]:
     """Save the plots of a phase that no worker has taken yet; (place in report order, file) of each."""
     from . import figures
     from .context import PlotContext
 
+    global _run
+    if _run is None:
+        _run = pickle.loads(pickled_run)
     job = _job
-    ctx = PlotContext(job.run, metrics, true_mass=job.true_mass, animate=job.animate)
+    ctx = PlotContext(_run, metrics, true_mass=job.true_mass, animate=job.animate)
     plots = figures.phase_plots(ctx, of_metrics=phase == OF_METRICS)
     taken = job.taken[phase]
     saved = []
@@ -63,20 +69,27 @@ def _save_share(phase: int, metrics: dict) -> list[tuple[tuple[int, int], Path]]
 
 
 class Drawing:
-    """The pool saving a run's figures in out_dir: started here, given the metrics by `finish`
-    (which waits for every figure); a context manager that stops the workers on the way out."""
+    """The pool saving a run's figures in out_dir: started here, given the run by `start` and
+    the metrics by `finish` (which waits for every figure); a context manager that stops the
+    workers on the way out."""
 
-    def __init__(self, run: Run, out_dir: Path, true_mass: float | None = None, animate: bool = True):
+    def __init__(self, out_dir: Path, true_mass: float | None = None, animate: bool = True):
         global _job
         fork = multiprocessing.get_context("fork")
-        _job = _Job(run, Path(out_dir), true_mass, animate, (fork.Value("i", 0), fork.Value("i", 0)))
+        _job = _Job(Path(out_dir), true_mass, animate, (fork.Value("i", 0), fork.Value("i", 0)))
         Path(out_dir).mkdir(parents=True, exist_ok=True)
         self._pool = fork.Pool(WORKERS, initializer=_import_figures)
-        self._shares = [self._pool.apply_async(_save_share, (RUN_ALONE, {})) for _ in range(WORKERS)]
+        self._shares: list = []
+        self._run = b""
+
+    def start(self, run: Run) -> None:
+        """The figures drawn from the run alone, from now on."""
+        self._run = pickle.dumps(run, protocol=pickle.HIGHEST_PROTOCOL)
+        self._shares += [self._pool.apply_async(_save_share, (RUN_ALONE, self._run, {})) for _ in range(WORKERS)]
 
     def finish(self, metrics: dict) -> list[Path]:
         """The figures that show the metrics too; every figure's file, in report order."""
-        self._shares += [self._pool.apply_async(_save_share, (OF_METRICS, metrics)) for _ in range(WORKERS)]
+        self._shares += [self._pool.apply_async(_save_share, (OF_METRICS, self._run, metrics)) for _ in range(WORKERS)]
         saved = [item for share in self._shares for item in share.get()]
         self._pool.close()
         return [path for _, path in sorted(saved)]

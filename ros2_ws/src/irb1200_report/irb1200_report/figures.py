@@ -567,5 +567,6 @@ def write_plots(run: Run, metrics: dict, out_dir: Path, true_mass: float | None 
     """Every figure of FIGURES for this run, saved in out_dir; the files in report order."""
     from .drawing import Drawing
 
-    with Drawing(run, out_dir, true_mass=true_mass, animate=animate) as drawing:
+    with Drawing(out_dir, true_mass=true_mass, animate=animate) as drawing:
+        drawing.start(run)
         return drawing.finish(metrics)

@@ -132,9 +132,7 @@ def polish_series(run: Run, seg: Segment | None = None) -> dict | None:
     rel = origin + rotation @ p.payload.com_in_tool - along
     radial = rel - np.outer(rel @ axis, axis)
     radius = np.linalg.norm(radial, axis=1)
-    no_reading = np.zeros(6)
-    f_tool = np.array([run.wrench.get(int(tick), no_reading)[:3] for tick in ticks]).reshape(-1, 3)
-    f_world = np.einsum("nij,nj->ni", rotation, f_tool)
+    f_world = np.einsum("nij,nj->ni", rotation, run.wrench_at(ticks)[:, :3])
     force = np.einsum("ni,ni->n", f_world, radial / radius[:, None])
     angle = np.degrees(np.arctan2(radial @ w0, radial @ u0))
     return {

@@ -23,15 +23,17 @@ def write_report(bag: Path, out_dir: Path, result=None, truth: Load | None = Non
     the bag does not hold) is set beside the identified load when given, the run's `options`
     under mission.options."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    run_data = load_run(bag)
     if not with_plots:
-        return _write_metrics(run_data, out_dir, result, truth, options)
+        return _write_metrics(load_run(bag), out_dir, result, truth, options)
     # matplotlib only when there is something to draw (a mission's start and a study's runs,
-    # metrics.json alone, do without its import), and then in the pool's workers, which draw
-    # the figures of the run alone while the metrics are computed here
+    # metrics.json alone, do without its import), and then in the pool's workers: they import
+    # it while the bag is read, and draw the figures of the run alone while the metrics are
+    # computed here
     from .drawing import Drawing
 
-    with Drawing(run_data, out_dir, true_mass=None if truth is None else truth.mass) as drawing:
+    with Drawing(out_dir, true_mass=None if truth is None else truth.mass) as drawing:
+        run_data = load_run(bag)
+        drawing.start(run_data)
         data = _write_metrics(run_data, out_dir, result, truth, options)
         figure_files = drawing.finish(data)
     from . import page

@@ -61,11 +61,24 @@ class Run:
     tf_static: list = field(default_factory=list)  # transforms (frames.Transform)
     tf: dict = field(default_factory=dict)  # tick -> that stamp's transforms
     markers: list = field(default_factory=list)  # (log tick, visualization_msgs/MarkerArray)
-    wrench: dict = field(default_factory=dict)  # tick -> F/T reading (6,), tool axes
+    # the F/T readings in tool axes: the ticks (ascending, one reading each) and the (W, 6) readings;
+    # arrays, not a dict of small ones, so that the run pickles in a blink (for the figures' pool)
+    wrench_ticks: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    wrench: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
 
     def states_between(self, start: int, end: int) -> tuple[np.ndarray, np.ndarray]:
         sel = (self.ticks >= start) & (self.ticks <= end)
         return self.ticks[sel], self.q[sel]
+
+    def wrench_at(self, ticks: np.ndarray) -> np.ndarray:
+        """(len(ticks), 6) the F/T reading of each tick, zero where there is none."""
+        ticks = np.asarray(ticks, dtype=int)
+        out = np.zeros((len(ticks), 6))
+        if len(self.wrench_ticks):
+            at = np.minimum(np.searchsorted(self.wrench_ticks, ticks), len(self.wrench_ticks) - 1)
+            there = self.wrench_ticks[at] == ticks
+            out[there] = self.wrench[at[there]]
+        return out
 
 
 def load_run(path: str | Path) -> Run:
@@ -94,8 +107,10 @@ def load_run(path: str | Path) -> Run:
     except cdr.CDRError as err:
         raise BagError(f"{bag.path}: {err}") from None
     ticks = [stamp_ns_tick(stamp, dt_ns) for stamp in stamps.tolist()]
-    wrench = {stamp_ns_tick(stamp, dt_ns): values for stamp, values in zip(wrench_stamps.tolist(), wrench_values,
-                                                                           strict=True)}
+    wrench_ticks = np.array([stamp_ns_tick(stamp, dt_ns) for stamp in wrench_stamps.tolist()], dtype=int)
+    by_tick = np.argsort(wrench_ticks, kind="stable")
+    wrench_ticks, wrench_values = wrench_ticks[by_tick], np.asarray(wrench_values).reshape(-1, 6)[by_tick]
+    last = np.r_[wrench_ticks[1:] != wrench_ticks[:-1], True]  # of a tick's readings, the last one logged
     trajectories = [trajectory(data, types[TRAJECTORY], dt_ns) for data in messages[TRAJECTORY].data]
     statuses, segment_info = [], []
     for _, msg in decoded(TASK_STATUS):
@@ -141,7 +156,8 @@ def load_run(path: str | Path) -> Run:
         holding=holding,
         parts=parts,
         limits=limits,
-        wrench=wrench,
+        wrench_ticks=wrench_ticks[last],
+        wrench=wrench_values[last],
         robot_description=description,
         tf_static=tf_static,
         tf=tf,
