@@ -18,10 +18,13 @@ GIF_SECONDS = 8.0  # playing time of the animation
 
 def write_animation(ctx: PlotContext, path: Path, frames: int = GIF_FRAMES) -> None:
     """Render the mission at `frames` joint states evenly spaced over it, each shown for its
-    share of the mission's sim time: the static cell is drawn once, each frame only redraws
-    the moving artists over it (blitting), then Pillow writes the GIF. The same bag gives the
+    share of the mission's sim time: the static cell is drawn once and the tool path grows on
+    it (each frame adds the stretch since the one before), each frame draws the moving artists
+    over that (blitting) and Pillow its title, then writes the GIF. The same bag gives the
     same GIF on any machine."""
-    from PIL import Image
+    from matplotlib.colors import to_rgb
+    from matplotlib.font_manager import FontProperties, findfont
+    from PIL import Image, ImageDraw, ImageFont
 
     run, cell = ctx.run, Cell.from_params(ctx.params)
     chosen = np.unique(np.linspace(0, len(run.ticks) - 1, frames).round().astype(int))
@@ -39,34 +42,39 @@ def write_animation(ctx: PlotContext, path: Path, frames: int = GIF_FRAMES) -> N
     pieces = task_pieces(ctx)
     traces = {name: ax.plot([], [], [], color=ctx.colours.get(name, IDLE_COLOUR), lw=1.8, animated=True)[0]
               for name in dict.fromkeys(n for n, _ in pieces)}
-    title = fig.text(0.5, 0.965, "", ha="center", va="center", fontsize=10, animated=True)
+    drawn = dict.fromkeys(traces, 0)  # how many samples of each task's path the trail holds
+    # the title by Pillow, in matplotlib's font at 10 pt, centred where fig.text(0.5, 0.965) centres it: one
+    # text a frame, every one different, which would cost matplotlib's text layout most of the frame
+    font = ImageFont.truetype(findfont(FontProperties(size=10)), size=10 * fig.dpi / 72)
+    title_at = (0.5 * fig.bbox.width, (1 - 0.965) * fig.bbox.height)
     canvas.draw()
-    background = canvas.copy_from_bbox(fig.bbox)
+    trail = canvas.copy_from_bbox(fig.bbox)  # the cell and the tool path so far
     images, shown = [], []
     for i in chosen:
         tick = int(run.ticks[i])
-        canvas.restore_region(background)
+        canvas.restore_region(trail)
         for name, line in traces.items():
             sel = np.concatenate([s[s <= i] for n, s in pieces if n == name] or [np.zeros(0, int)])[::4]
-            if len(sel):
-                line.set_data_3d(*xyz[sel].T)
+            if len(sel) > drawn[name]:  # from the last sample drawn on: the path stays joined
+                line.set_data_3d(*xyz[sel[max(drawn[name] - 1, 0):]].T)
                 ax.draw_artist(line)
+                drawn[name] = len(sel)
+        trail = canvas.copy_from_bbox(fig.bbox)
         T = ctx.frames[i, -1]
         piece.set_verts(workpiece_on_tool(T, payload) if ctx.holding(tick) else cell.workpiece.faces)
         piece.do_3d_projection()
         ax.draw_artist(piece)
         arm.set_data_3d(*ctx.arm(i).T)
         ax.draw_artist(arm)
+        image = Image.fromarray(np.asarray(canvas.buffer_rgba())[..., :3].copy())
         k = ctx.task_index[i]
-        title.set_text(f"t = {tick * run.dt:5.2f} s    {ctx.tasks[k].title if k >= 0 else ''}")
-        title.set_color(ctx.colours.get(ctx.tasks[k].name, "black") if k >= 0 else "black")
-        fig.draw_artist(title)
-        images.append(Image.fromarray(np.asarray(canvas.buffer_rgba())[..., :3].copy()))
+        colour = ctx.colours.get(ctx.tasks[k].name, "black") if k >= 0 else "black"
+        ImageDraw.Draw(image).text(title_at, f"t = {tick * run.dt:5.2f} s    {ctx.tasks[k].title if k >= 0 else ''}",
+                                   fill=tuple(round(255 * c) for c in to_rgb(colour)), font=font, anchor="mm")
+        images.append(image)
         shown.append(tick)
     # one palette for every frame (from the last one and swatches of the task colours), no
     # dithering: Pillow then stores only what changed from frame to frame
-    from matplotlib.colors import to_rgb
-
     swatches = np.vstack([np.full((8, images[-1].width, 3), np.round(255 * np.array(to_rgb(c))), np.uint8)
                           for c in ctx.colours.values()] or [np.zeros((0, images[-1].width, 3), np.uint8)])
     palette = Image.fromarray(np.vstack([np.asarray(images[-1]), swatches])).quantize(96)
