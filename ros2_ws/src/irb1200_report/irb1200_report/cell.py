@@ -171,14 +171,43 @@ def setup_3d(ax, lo: np.ndarray, hi: np.ndarray, elev: float = 24.0, azim: float
 
 
 def draw_arm_3d(ax, ctx: PlotContext, i: int, colour: str = "0.15", lw: float = 3.0, workpiece: bool = True,
-                label: str | None = None) -> None:
+                label: str | None = None, **kw) -> None:
     """The arm at joint state i: stick figure, tool z axis, and the workpiece when gripped."""
     pts, T = ctx.arm(i), ctx.frames[i, -1]
-    ax.plot(*pts.T, "-o", color=colour, lw=lw, ms=4, mfc="white", mec=colour, zorder=5, label=label)
-    ax.quiver(*T[:3, 3], *(0.07 * T[:3, 2]), color="tab:orange", lw=1.8, zorder=6)
+    ax.plot(*pts.T, "-o", color=colour, lw=lw, ms=4, mfc="white", mec=colour, zorder=5, label=label, **kw)
+    ax.quiver(*T[:3, 3], *(0.07 * T[:3, 2]), color="tab:orange", lw=1.8, zorder=6, **kw)
     if workpiece and ctx.holding(int(ctx.run.ticks[i])):
         draw_solid_3d(ax, Solid("workpiece", [], "tab:green", 0.85), workpiece_on_tool(T, ctx.params.payload),
-                      zorder=4)
+                      zorder=4, **kw)
+
+
+def draw_alike_panels(fig: Figure, panels: list[tuple[object, object]]):
+    """Draw a figure of 3-D panels alike (the same box, limits, view and size in pixels) on
+    its Agg canvas, the canvas returned: a panel's still part (the box with its ticks and
+    labels, its artists that are not animated) is drawn once for each `key` of the (axes, key)
+    `panels`, and pasted on the panels of that key (to the nearest pixel); then each panel's
+    animated artists go on top, in their drawing order. Most of a 3-D panel's cost is its
+    box's ticks and labels. Whatever else the figure shows (titles, legends) is drawn as usual."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    canvas = FigureCanvasAgg(fig)
+    drawn = {}
+    for ax, key in panels:
+        if drawn.setdefault(key, ax) is not ax:
+            ax.set_axis_off()
+            for artist in [*ax.collections, *ax.lines, *ax.patches]:
+                artist.set_visible(artist.get_animated())
+    canvas.draw()
+    still = {key: canvas.copy_from_bbox(ax.bbox) for key, ax in drawn.items()}
+    for ax, key in panels:
+        if drawn[key] is not ax:
+            x1, y1, x2, y2 = still[key].get_extents()  # pixels from the top left
+            dx, dy = round(ax.bbox.x0 - drawn[key].bbox.x0), round(ax.bbox.y0 - drawn[key].bbox.y0)
+            canvas.restore_region(still[key], bbox=(x1, y1, x2, y2), xy=(x1 + dx, y1 - dy))
+    for ax, _ in panels:
+        for artist in sorted((a for a in ax.get_children() if a.get_animated()), key=lambda a: a.get_zorder()):
+            ax.draw_artist(artist)
+    return canvas
 
 
 def has_view(run: Run) -> bool:

@@ -37,6 +37,7 @@ from irb1200_description.load import COM_KEYS, INERTIA_KEYS
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import LightSource
 from matplotlib.figure import Figure
+from matplotlib.image import imsave
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
@@ -44,6 +45,7 @@ from .animation import write_animation
 from .cell import (
     Cell,
     axes_3d,
+    draw_alike_panels,
     draw_arm_3d,
     draw_cell_2d,
     draw_cell_3d,
@@ -81,6 +83,7 @@ class Plot:
     draw: Callable[[], Figure] | None = None  # a PNG's figure; None when `write` saves the file itself (the GIF)
     write: Callable[[Path], None] | None = None
     task: str = ""
+    drawn: bool = False  # `draw` leaves the picture on the figure's canvas (`draw_alike_panels`): saved as it is
 
     @cached_property
     def figure(self) -> Figure | None:
@@ -445,11 +448,12 @@ def fig_poses(ctx: PlotContext) -> list[Plot]:
         nrow = math.ceil(panels / ncol)
         fig = Figure(figsize=(4.8 * ncol, 4.9 * nrow + 0.7), dpi=DPI)
         grid = fig.add_gridspec(nrow, ncol, **frame(fig, 0.05, 0.05, 0.75, 0.8, hgap=0.7, nrows=nrow, ncols=ncol))
-        handles = []
+        handles, panels = [], []  # panels: (axes, whether the workpiece stands on the desk)
         for k, ((name, tick), i) in enumerate(zip(poses, index, strict=True)):
             ax = axes_3d(fig, grid[k // ncol, k % ncol])
             handles = draw_cell_3d(ax, cell, workpiece=not ctx.holding(tick))
-            draw_arm_3d(ax, ctx, i)
+            panels.append((ax, not ctx.holding(tick)))
+            draw_arm_3d(ax, ctx, i, animated=True)
             setup_3d(ax, lo, hi, zoom=0.92)
             ax.set_title(f"{k + 1}. {name}, t = {tick * ctx.run.dt:.3f} s\nq = [{_degrees_text(ctx.run.q[i])}]°",
                          fontsize=10)
@@ -457,12 +461,13 @@ def fig_poses(ctx: PlotContext) -> list[Plot]:
             k = len(poses)
             ax = axes_3d(fig, grid[k // ncol, k % ncol])
             draw_cell_3d(ax, cell)
+            panels.append((ax, True))
             shades = [matplotlib_colour(k, len(poses)) for k in range(len(poses))]
             arms = []
             for k, ((name, _), i) in enumerate(zip(poses, index, strict=True)):
                 same = next((m for m in range(k) if np.allclose(ctx.run.q[index[m]], ctx.run.q[i], atol=1e-3)), None)
                 label = f"{k + 1}. {name}" + (f" (= {same + 1}.)" if same is not None else "")
-                draw_arm_3d(ax, ctx, i, colour=shades[k], lw=2.2, workpiece=False, label=label)
+                draw_arm_3d(ax, ctx, i, colour=shades[k], lw=2.2, workpiece=False, label=label, animated=True)
                 arms.append(ax.get_lines()[-1])
             setup_3d(ax, lo, hi, zoom=0.92)
             ax.set_title("all key poses", fontsize=10)
@@ -475,6 +480,7 @@ def fig_poses(ctx: PlotContext) -> list[Plot]:
         handles = [h for h in handles if h.get_label() != cell.workpiece.label]
         fig.legend(handles=handles, loc="lower center", ncol=4, fontsize=9)
         fig.suptitle(title, fontsize=12)
+        draw_alike_panels(fig, panels)
         return fig
 
     caption = (
@@ -483,7 +489,7 @@ def fig_poses(ctx: PlotContext) -> list[Plot]:
         + "; the orange arrow is the tool z axis, the green cylinder the workpiece (on the tool from the grip on)."
         + (" The last panel overlays all of them." if len(poses) > 1 else "")
     )
-    return [Plot("12_key_poses.png", title, caption, draw)]
+    return [Plot("12_key_poses.png", title, caption, draw, drawn=True)]
 
 
 def matplotlib_colour(k: int, n: int) -> tuple:
@@ -511,16 +517,19 @@ def fig_view_3d(ctx: PlotContext) -> list[Plot]:
         nrow = math.ceil(len(views) / ncol)
         fig = Figure(figsize=(4.8 * ncol, 4.9 * nrow + 0.4), dpi=DPI)
         grid = fig.add_gridspec(nrow, ncol, **frame(fig, 0.05, 0.05, 0.05, 0.8, hgap=0.7, nrows=nrow, ncols=ncol))
+        panels = []
         for k, (name, tick, (solids, beams, at)) in enumerate(views):
             ax = axes_3d(fig, grid[k // ncol, k % ncol])
+            panels.append((ax, None))  # every panel's bodies are its own: only the box is alike
             for solid in solids:
-                draw_solid_3d(ax, solid, shade=True, lightsource=LIGHT)  # shaded: a white arm on white
+                draw_solid_3d(ax, solid, shade=True, lightsource=LIGHT, animated=True)  # shaded: a white arm on white
             for beam in beams:
-                ax.plot(*beam.T, color="red", lw=2.0)
+                ax.plot(*beam.T, color="red", lw=2.0, animated=True)
             setup_3d(ax, lo, hi, zoom=0.92)
             ax.set_title(f"{k + 1}. {name}, t = {tick * ctx.run.dt:.3f} s\n(/tf of t = {at * ctx.run.dt:.3f} s)",
                          fontsize=10)
         fig.suptitle(title, fontsize=12)
+        draw_alike_panels(fig, panels)
         return fig
 
     caption = (
@@ -528,7 +537,7 @@ def fig_view_3d(ctx: PlotContext) -> list[Plot]:
         "placed by /tf_static and the /tf message at or just before each key pose (50 Hz of sim time and "
         "every stop), and the cell from /cell/markers (the workpiece on the desk, then in tool0)."
     )
-    return [Plot("13_view_3d.png", title, caption, draw)]
+    return [Plot("13_view_3d.png", title, caption, draw, drawn=True)]
 
 
 def fig_animation(ctx: PlotContext) -> list[Plot]:
@@ -546,10 +555,12 @@ OF_METRICS = (fig_polish, fig_load)  # what they show is the metrics': drawn onc
 def save(plot: Plot, out_dir: Path) -> Path:
     path = out_dir / plot.name
     if plot.figure is not None:
-        FigureCanvasAgg(plot.figure)
-        plot.figure.savefig(path, dpi=DPI, metadata={"Title": plot.title, "Description": plot.caption,
-                                                     "Task": plot.task},
-                            pil_kwargs={"compress_level": PNG_COMPRESSION})
+        if not plot.drawn:
+            FigureCanvasAgg(plot.figure).draw()
+        # what savefig writes of the drawn canvas
+        imsave(path, plot.figure.canvas.buffer_rgba(), format="png", origin="upper", dpi=DPI,
+               metadata={"Title": plot.title, "Description": plot.caption, "Task": plot.task},
+               pil_kwargs={"compress_level": PNG_COMPRESSION})
     elif plot.write is not None:
         plot.write(path)
     return path
