@@ -1,8 +1,8 @@
-"""The report's figures saved by a pool of forked processes that starts before the bag is
-read: while the calling process reads the run and computes the metrics, the workers import
-matplotlib, then save the figures drawn from the run alone, then, given the metrics, the
-figures that show them. This module imports no matplotlib: only the workers do (`figures`).
-No ROS here.
+"""The report's figures saved by forked processes that start before the bag is read: while
+the calling process reads the run and computes the metrics, a leader process imports
+matplotlib once and forks a pool of workers (which share that import), and they save the
+figures drawn from the run alone, then, given the metrics, the figures that show them. This
+module imports no matplotlib: only the leader does (`figures`). No ROS here.
 
 The run reaches the workers pickled once (its arrays: a blink), the metrics with each share;
 each worker lists the plots of a phase itself (the same list in each) and takes them one by
@@ -15,6 +15,9 @@ from __future__ import annotations
 
 import multiprocessing
 import pickle
+import signal
+import sys
+import traceback
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -28,8 +31,8 @@ RUN_ALONE, OF_METRICS = 0, 1  # the phases: figures drawn from the run alone, fi
 
 @dataclass
 class _Job:
-    """What the forked workers inherit: where and how to draw, and per phase the number of
-    plots taken so far."""
+    """What the workers inherit: where and how to draw, and per phase the number of plots
+    taken so far."""
 
     out_dir: Path
     true_mass: float | None
@@ -39,10 +42,6 @@ class _Job:
 
 _job: _Job | None = None
 _run: Run | None = None  # in a worker: the run, unpickled from its first share
-
-
-def _import_figures() -> None:
-    from . import figures  # noqa: F401  (matplotlib's import, while the bag is read)
 
 
 def _save_share(phase: int, pickled_run: bytes, metrics: dict) -> list[tuple[tuple[int, int], Path]]:
@@ -68,37 +67,61 @@ def _save_share(phase: int, pickled_run: bytes, metrics: dict) -> list[tuple[tup
         saved.append((place, figures.save(plot, job.out_dir)))
 
 
+def _lead(conn, out_dir: Path, true_mass: float | None, animate: bool) -> None:
+    """The leader: matplotlib's import, the pool, the run and the metrics from `conn`, every
+    file back through it in report order (or the traceback of what failed). A closed `conn`
+    or SIGTERM ends it, and its pool with it."""
+    from . import figures  # noqa: F401  (once, for every worker)
+
+    global _job
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(1))  # leave through `with`: the pool ends too
+    fork = multiprocessing.get_context("fork")
+    _job = _Job(out_dir, true_mass, animate, (fork.Value("i", 0), fork.Value("i", 0)))
+    with fork.Pool(WORKERS) as pool:
+        try:
+            pickled_run = conn.recv_bytes()
+            shares = [pool.apply_async(_save_share, (RUN_ALONE, pickled_run, {})) for _ in range(WORKERS)]
+            metrics = conn.recv()
+            shares += [pool.apply_async(_save_share, (OF_METRICS, pickled_run, metrics)) for _ in range(WORKERS)]
+            saved = [item for share in shares for item in share.get()]
+        except EOFError:  # the caller is gone
+            return
+        except Exception:
+            conn.send(traceback.format_exc())
+            return
+        conn.send([path for _, path in sorted(saved)])
+
+
 class Drawing:
-    """The pool saving a run's figures in out_dir: started here, given the run by `start` and
-    the metrics by `finish` (which waits for every figure); a context manager that stops the
-    workers on the way out."""
+    """The processes saving a run's figures in out_dir: started here, given the run by
+    `start` and the metrics by `finish` (which waits for every figure); a context manager
+    that stops them on the way out."""
 
     def __init__(self, out_dir: Path, true_mass: float | None = None, animate: bool = True):
-        global _job
-        fork = multiprocessing.get_context("fork")
-        _job = _Job(Path(out_dir), true_mass, animate, (fork.Value("i", 0), fork.Value("i", 0)))
         Path(out_dir).mkdir(parents=True, exist_ok=True)
-        self._pool = fork.Pool(WORKERS, initializer=_import_figures)
-        self._shares: list = []
-        self._run = b""
+        fork = multiprocessing.get_context("fork")
+        self._conn, theirs = fork.Pipe()
+        self._leader = fork.Process(target=_lead, args=(theirs, Path(out_dir), true_mass, animate))
+        self._leader.start()
+        theirs.close()
 
     def start(self, run: Run) -> None:
         """The figures drawn from the run alone, from now on."""
-        self._run = pickle.dumps(run, protocol=pickle.HIGHEST_PROTOCOL)
-        self._shares += [self._pool.apply_async(_save_share, (RUN_ALONE, self._run, {})) for _ in range(WORKERS)]
+        self._conn.send_bytes(pickle.dumps(run, protocol=pickle.HIGHEST_PROTOCOL))
 
     def finish(self, metrics: dict) -> list[Path]:
         """The figures that show the metrics too; every figure's file, in report order."""
-        self._shares += [self._pool.apply_async(_save_share, (OF_METRICS, self._run, metrics)) for _ in range(WORKERS)]
-        saved = [item for share in self._shares for item in share.get()]
-        self._pool.close()
-        return [path for _, path in sorted(saved)]
+        self._conn.send(metrics)
+        answer = self._conn.recv()
+        if isinstance(answer, str):
+            raise RuntimeError(f"drawing the report's figures failed:\n{answer}")
+        return answer
 
     def __enter__(self) -> Drawing:
         return self
 
     def __exit__(self, *exc) -> None:
-        global _job
-        self._pool.terminate()
-        self._pool.join()
-        _job = None
+        self._conn.close()
+        if exc[0] is not None:
+            self._leader.terminate()
+        self._leader.join()
