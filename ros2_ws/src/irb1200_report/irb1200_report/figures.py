@@ -154,11 +154,34 @@ def fig_tracking(ctx: PlotContext) -> list[Plot]:
     return plots
 
 
-def _draw_tracking(run: Run, task: TaskRun, title: str) -> Figure:
+# per process and layout (whether the task has several segments): the tracking figure, drawn
+# again for each task, its axes emptied of the last task's artists (its axes, ticks and
+# canvas are the costly part to make; the same picture as a new figure's)
+_tracking_figures: dict[bool, tuple[Figure, np.ndarray]] = {}
+
+
+def _tracking_figure(several: bool) -> tuple[Figure, np.ndarray]:
+    if several in _tracking_figures:
+        fig, axes = _tracking_figures[several]
+        for legend in list(fig.legends):
+            legend.remove()
+        for ax in axes.flat:
+            for artist in [*ax.lines, *ax.texts]:
+                artist.remove()
+            ax.relim()
+            ax.set_autoscaley_on(True)
+            ax.set_title("")
+        return fig, axes
     fig = Figure(figsize=(13, 7.0), dpi=DPI)
-    several = len(task.segments) > 1
     axes = fig.subplots(2, len(JOINTS), sharex=True, gridspec_kw=frame(
         fig, 0.85, 0.12, 0.95, 0.85 if several else 0.7, wgap=1.05, hgap=0.42, nrows=2, ncols=len(JOINTS)))
+    _tracking_figures[several] = fig, axes
+    return fig, axes
+
+
+def _draw_tracking(run: Run, task: TaskRun, title: str) -> Figure:
+    several = len(task.segments) > 1
+    fig, axes = _tracking_figure(several)
     ticks, q = run.states_between(task.start, task.end)
     t = ticks * run.dt
     for col, j in enumerate(JOINTS):
@@ -555,8 +578,9 @@ OF_METRICS = (fig_polish, fig_load)  # what they show is the metrics': drawn onc
 def save(plot: Plot, out_dir: Path) -> Path:
     path = out_dir / plot.name
     if plot.figure is not None:
-        if not plot.drawn:
-            FigureCanvasAgg(plot.figure).draw()
+        if not plot.drawn:  # on the figure's Agg canvas if it has one already (a figure drawn again)
+            canvas = plot.figure.canvas
+            (canvas if isinstance(canvas, FigureCanvasAgg) else FigureCanvasAgg(plot.figure)).draw()
         # what savefig writes of the drawn canvas
         imsave(path, plot.figure.canvas.buffer_rgba(), format="png", origin="upper", dpi=DPI,
                metadata={"Title": plot.title, "Description": plot.caption, "Task": plot.task},
