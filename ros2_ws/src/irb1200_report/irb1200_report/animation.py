@@ -37,7 +37,7 @@ def write_animation(ctx: PlotContext, path: Path, frames: int = GIF_FRAMES) -> N
     setup_3d(ax, lo, hi, zoom=0.95)
     ax.tick_params(labelsize=6)
     payload = ctx.params.payload
-    piece = draw_solid_3d(ax, Solid("workpiece", [], "tab:green", 0.9), cell.workpiece.faces, animated=True)
+    piece = draw_solid_3d(ax, Solid("workpiece", cell.workpiece.faces, "tab:green", 0.9), animated=True)
     (arm,) = ax.plot([], [], [], "-o", color="0.15", lw=2.5, ms=3, mfc="white", animated=True)
     pieces = task_pieces(ctx)
     traces = {name: ax.plot([], [], [], color=ctx.colours.get(name, IDLE_COLOUR), lw=1.8, animated=True)[0]

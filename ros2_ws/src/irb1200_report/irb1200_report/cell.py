@@ -22,16 +22,18 @@ class Solid:
     """A convex body as polygons (3-D) whose projection is the hull of their vertices (2-D)."""
 
     label: str
-    faces: list[np.ndarray]
+    faces: np.ndarray  # (faces, 4, 3) quadrilaterals
     colour: str
     alpha: float = 0.45
 
     @property
     def vertices(self) -> np.ndarray:
-        return np.vstack(self.faces)
+        return self.faces.reshape(-1, 3)
 
 
-def cylinder(base, axis, radius: float, length: float, n: int = 28) -> list[np.ndarray]:
+def cylinder(base, axis, radius: float, length: float, n: int = 28) -> np.ndarray:
+    """(3 n, 4, 3) quadrilaterals only (the caps as fans of degenerate ones: mplot3d pads ragged
+    faces), per step around: the side's, the bottom cap's, the top cap's."""
     base, axis = np.asarray(base, float), np.asarray(axis, float) / np.linalg.norm(axis)
     u = np.cross(axis, [1.0, 0.0, 0.0] if abs(axis[0]) < 0.9 else [0.0, 1.0, 0.0])
     u /= np.linalg.norm(u)
@@ -39,18 +41,17 @@ def cylinder(base, axis, radius: float, length: float, n: int = 28) -> list[np.n
     ang = np.linspace(0.0, 2.0 * math.pi, n, endpoint=False)
     ring = radius * (np.outer(np.cos(ang), u) + np.outer(np.sin(ang), v))
     bottom, top = base + ring, base + length * axis + ring
-    faces = []
-    for i in range(n):  # quadrilaterals only (the caps as fans of degenerate ones): mplot3d pads ragged faces
-        j = (i + 1) % n
-        faces += [np.array([bottom[i], bottom[j], top[j], top[i]]),
-                  np.array([base, bottom[i], bottom[j], bottom[j]]),
-                  np.array([base + length * axis, top[i], top[j], top[j]])]
-    return faces
+    nxt = np.roll(np.arange(n), -1)
+    centre_b, centre_t = np.broadcast_to(base, (n, 3)), np.broadcast_to(base + length * axis, (n, 3))
+    faces = np.stack([np.stack([bottom, bottom[nxt], top[nxt], top], axis=1),
+                      np.stack([centre_b, bottom, bottom[nxt], bottom[nxt]], axis=1),
+                      np.stack([centre_t, top, top[nxt], top[nxt]], axis=1)], axis=1)
+    return faces.reshape(3 * n, 4, 3)
 
 
-def solid_faces(kind: str, T: np.ndarray, size) -> list[np.ndarray]:
+def solid_faces(kind: str, T: np.ndarray, size) -> np.ndarray:
     """A cylinder (radius, length: along the pose's z, centred) or a box (sizes along the pose's
-    axes, centred) at the 4x4 pose T, as polygons."""
+    axes, centred) at the 4x4 pose T, as (faces, 4, 3) polygons."""
     if kind == "cylinder":
         radius, length = size
         return cylinder(T[:3, 3] - 0.5 * length * T[:3, 2], T[:3, 2], radius, length)
@@ -58,10 +59,10 @@ def solid_faces(kind: str, T: np.ndarray, size) -> list[np.ndarray]:
     corners = np.array([[x, y, z] for z in (-1, 1) for y in (-1, 1) for x in (-1, 1)], dtype=float) * half
     c = corners @ T[:3, :3].T + T[:3, 3]
     quads = [(0, 1, 3, 2), (4, 5, 7, 6), (0, 1, 5, 4), (2, 3, 7, 6), (0, 2, 6, 4), (1, 3, 7, 5)]
-    return [c[list(q)] for q in quads]
+    return c[np.array(quads)]
 
 
-def workpiece_on_tool(T: np.ndarray, payload: params_mod.PayloadParams) -> list[np.ndarray]:
+def workpiece_on_tool(T: np.ndarray, payload: params_mod.PayloadParams) -> np.ndarray:
     """The gripped workpiece: its axis on tool z, from the tool origin out to its height."""
     return cylinder(T[:3, 3], T[:3, 2], 0.5 * payload.diameter, payload.height)
 
@@ -123,11 +124,10 @@ def hull(points: np.ndarray) -> np.ndarray:
     return np.array(half(pts) + half(reversed(pts)))
 
 
-def draw_solid_3d(ax, solid: Solid, faces: list[np.ndarray] | None = None, **kw):
+def draw_solid_3d(ax, solid: Solid, **kw):
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-    coll = Poly3DCollection(faces if faces is not None else solid.faces, facecolors=solid.colour, alpha=solid.alpha,
-                            edgecolor="none", **kw)
+    coll = Poly3DCollection(solid.faces, facecolors=solid.colour, alpha=solid.alpha, edgecolor="none", **kw)
     ax.add_collection3d(coll, autolim=False)  # the limits are set from the cell and the data
     return coll
 
@@ -177,8 +177,8 @@ def draw_arm_3d(ax, ctx: PlotContext, i: int, colour: str = "0.15", lw: float = 
     ax.plot(*pts.T, "-o", color=colour, lw=lw, ms=4, mfc="white", mec=colour, zorder=5, label=label, **kw)
     ax.quiver(*T[:3, 3], *(0.07 * T[:3, 2]), color="tab:orange", lw=1.8, zorder=6, **kw)
     if workpiece and ctx.holding(int(ctx.run.ticks[i])):
-        draw_solid_3d(ax, Solid("workpiece", [], "tab:green", 0.85), workpiece_on_tool(T, ctx.params.payload),
-                      zorder=4, **kw)
+        piece = Solid("workpiece", workpiece_on_tool(T, ctx.params.payload), "tab:green", 0.85)
+        draw_solid_3d(ax, piece, zorder=4, **kw)
 
 
 def draw_alike_panels(fig: Figure, panels: list[tuple[object, object]]):
