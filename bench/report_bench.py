@@ -2,9 +2,10 @@
 
 For each tree, in processes of their own (PYTHONPATH: the tree's packages first): the whole
 report (`irb1200 report BAG --out DIR`, wall time of the command) and metrics.json alone
-(`write_report(..., with_plots=False)`, the call's time in its process), the median of --runs
-each; then whether the two trees' metrics.json are identical, value by value (else each
-difference and the largest).
+(`write_report(..., with_plots=False)`, the call's time in its process), --runs of each, the
+two trees' runs taking turns (so that a change in the machine's load falls on both), each run
+and the median; then whether the two trees' metrics.json are identical, value by value (else
+each difference and the largest).
 
 Prints a table and one JSON line. Usage:
   .venv/bin/python bench/report_bench.py --old-src OLD_TREE/ros2_ws/src --bag BAG [--runs 3]
@@ -86,21 +87,23 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=3)
     args = parser.parse_args()
     trees = {"old": args.old_src.resolve(), "new": NEW_SRC}
-    times: dict[str, dict[str, float]] = {}
+    runs: dict[str, dict[str, list[float]]] = {name: {"full_s": [], "metrics_only_s": []} for name in trees}
     with tempfile.TemporaryDirectory(prefix="report_bench_") as tmp:
         tmp = Path(tmp)
-        for name, src in trees.items():
-            full = [full_report(src, args.bag, tmp / f"{name}_full_{k}") for k in range(args.runs)]
-            only = [metrics_only(src, args.bag, tmp / f"{name}_metrics_{k}") for k in range(args.runs)]
-            times[name] = {"full_s": statistics.median(full), "metrics_only_s": statistics.median(only)}
+        for k in range(args.runs):
+            for name, src in trees.items():
+                runs[name]["full_s"].append(full_report(src, args.bag, tmp / f"{name}_full_{k}"))
+                runs[name]["metrics_only_s"].append(metrics_only(src, args.bag, tmp / f"{name}_metrics_{k}"))
         found = {name: json.loads((tmp / f"{name}_full_0" / "metrics.json").read_text()) for name in trees}
+    times = {name: {key: statistics.median(values) for key, values in by_key.items()} for name, by_key in runs.items()}
     diffs = differences(found["old"], found["new"])
     gaps = [g for _, a, b in diffs if (g := gap(a, b)) is not None]
     print(f"irb1200 report of {args.bag} on {os.cpu_count()} cores, median of {args.runs}")
-    print(f"{'':>22} {'old':>8} {'new':>8} {'speed-up':>9}")
+    print(f"{'':>22} {'old':>8} {'new':>8} {'speed-up':>9}   each run: old | new")
     for key, label in (("full_s", "full report (s)"), ("metrics_only_s", "metrics.json only (s)")):
         old, new = times["old"][key], times["new"][key]
-        print(f"{label:>22} {old:>8.2f} {new:>8.2f} {old / new:>8.1f}x")
+        each = " ".join(f"{v:.2f}" for v in runs["old"][key]) + " | " + " ".join(f"{v:.2f}" for v in runs["new"][key])
+        print(f"{label:>22} {old:>8.2f} {new:>8.2f} {old / new:>8.1f}x   {each}")
     print("metrics.json: " + ("identical" if not diffs else f"{len(diffs)} values differ"))
     for where, a, b in diffs:
         print(f"  {where}: old {a!r}, new {b!r}")
@@ -109,6 +112,8 @@ def main() -> None:
         "runs": args.runs,
         "old": {k: round(v, 3) for k, v in times["old"].items()},
         "new": {k: round(v, 3) for k, v in times["new"].items()},
+        "each_run": {name: {k: [round(v, 3) for v in values] for k, values in by_key.items()}
+                     for name, by_key in runs.items()},
         "metrics_identical": not diffs,
         "differences": [{"where": w, "old": a, "new": b} for w, a, b in diffs],
         "largest_difference": max(gaps, default=None),
