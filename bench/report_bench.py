@@ -5,10 +5,12 @@ report (`irb1200 report BAG --out DIR`, wall time of the command) and metrics.js
 (`write_report(..., with_plots=False)`, the call's time in its process), --runs of each, the
 two trees' runs taking turns (so that a change in the machine's load falls on both), each run
 and the median; then whether the two trees' metrics.json are identical, value by value (else
-each difference and the largest).
+each difference and the largest). With --figures, also the CPU time of saving each figure, one
+after the other in one process of each tree (the least of --runs such processes): what the
+pool of the whole report shares out.
 
 Prints a table and one JSON line. Usage:
-  .venv/bin/python bench/report_bench.py --old-src OLD_TREE/ros2_ws/src --bag BAG [--runs 3]
+  .venv/bin/python bench/report_bench.py --old-src OLD_TREE/ros2_ws/src --bag BAG [--runs 3] [--figures]
 """
 
 from __future__ import annotations
@@ -36,6 +38,23 @@ METRICS_ONLY = (
     "write_report(Path(sys.argv[1]), Path(sys.argv[2]), with_plots=False)\n"
     "print(time.perf_counter() - start)\n"
 )
+FIGURE_TIMES = (
+    "import json, sys, time\n"
+    "from pathlib import Path\n"
+    "from irb1200_report import figures\n"
+    "from irb1200_report.context import PlotContext\n"
+    "from irb1200_report.metrics import metrics\n"
+    "from irb1200_report.run import load_run\n"
+    "run = load_run(Path(sys.argv[1]))\n"
+    "ctx = PlotContext(run, metrics(run))\n"
+    "ctx.frames\n"
+    "times = {}\n"
+    "for plot in [plot for make in figures.FIGURES for plot in make(ctx)]:\n"
+    "    start = time.process_time()\n"
+    "    figures.save(plot, Path(sys.argv[2]))\n"
+    "    times[plot.name] = time.process_time() - start\n"
+    "print(json.dumps(times))\n"
+)
 
 
 def tree_env(src: Path) -> dict:
@@ -59,6 +78,11 @@ def full_report(src: Path, bag: Path, out: Path) -> float:
 
 def metrics_only(src: Path, bag: Path, out: Path) -> float:
     return float(run([sys.executable, "-c", METRICS_ONLY, str(bag), str(out)], tree_env(src))[1].split()[-1])
+
+
+def figure_times(src: Path, bag: Path, out: Path) -> dict[str, float]:
+    out.mkdir(parents=True, exist_ok=True)
+    return json.loads(run([sys.executable, "-c", FIGURE_TIMES, str(bag), str(out)], tree_env(src))[1].splitlines()[-1])
 
 
 def differences(old, new, path: str = "") -> list[tuple[str, object, object]]:
@@ -85,6 +109,7 @@ def main() -> None:
     parser.add_argument("--old-src", type=Path, required=True, help="the older tree's ros2_ws/src")
     parser.add_argument("--bag", type=Path, required=True, help="a mission bag")
     parser.add_argument("--runs", type=int, default=3)
+    parser.add_argument("--figures", action="store_true", help="also each figure's CPU time, in one process")
     args = parser.parse_args()
     trees = {"old": args.old_src.resolve(), "new": NEW_SRC}
     runs: dict[str, dict[str, list[float]]] = {name: {"full_s": [], "metrics_only_s": []} for name in trees}
@@ -95,6 +120,11 @@ def main() -> None:
                 runs[name]["full_s"].append(full_report(src, args.bag, tmp / f"{name}_full_{k}"))
                 runs[name]["metrics_only_s"].append(metrics_only(src, args.bag, tmp / f"{name}_metrics_{k}"))
         found = {name: json.loads((tmp / f"{name}_full_0" / "metrics.json").read_text()) for name in trees}
+        per_figure: dict[str, dict[str, float]] = {name: {} for name in trees}
+        for k in range(args.runs if args.figures else 0):
+            for name, src in trees.items():
+                for figure, cpu in figure_times(src, args.bag, tmp / f"{name}_figures_{k}").items():
+                    per_figure[name][figure] = min(cpu, per_figure[name].get(figure, cpu))
     times = {name: {key: statistics.median(values) for key, values in by_key.items()} for name, by_key in runs.items()}
     diffs = differences(found["old"], found["new"])
     gaps = [g for _, a, b in diffs if (g := gap(a, b)) is not None]
@@ -104,6 +134,11 @@ def main() -> None:
         old, new = times["old"][key], times["new"][key]
         each = " ".join(f"{v:.2f}" for v in runs["old"][key]) + " | " + " ".join(f"{v:.2f}" for v in runs["new"][key])
         print(f"{label:>22} {old:>8.2f} {new:>8.2f} {old / new:>8.1f}x   {each}")
+    if args.figures:
+        print(f"{'CPU per figure (s)':>32} {'old':>6} {'new':>6}")
+        for figure in sorted(per_figure["old"].keys() | per_figure["new"].keys()):
+            print(f"{figure:>32} {per_figure['old'].get(figure, 0.0):>6.3f} {per_figure['new'].get(figure, 0.0):>6.3f}")
+        print(f"{'all':>32} {sum(per_figure['old'].values()):>6.3f} {sum(per_figure['new'].values()):>6.3f}")
     print("metrics.json: " + ("identical" if not diffs else f"{len(diffs)} values differ"))
     for where, a, b in diffs:
         print(f"  {where}: old {a!r}, new {b!r}")
@@ -114,6 +149,7 @@ def main() -> None:
         "new": {k: round(v, 3) for k, v in times["new"].items()},
         "each_run": {name: {k: [round(v, 3) for v in values] for k, values in by_key.items()}
                      for name, by_key in runs.items()},
+        "figures_cpu_s": {name: {k: round(v, 3) for k, v in cpu.items()} for name, cpu in per_figure.items()},
         "metrics_identical": not diffs,
         "differences": [{"where": w, "old": a, "new": b} for w, a, b in diffs],
         "largest_difference": max(gaps, default=None),

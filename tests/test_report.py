@@ -410,12 +410,12 @@ def synthetic_run(failed_after_pick: bool):
 
 
 def test_figures_of_a_short_run(tmp_path):
-    from irb1200_report import figures, labels, page
+    from irb1200_report import drawing, labels, page
     from irb1200_report.metrics import metrics
 
     run = synthetic_run(failed_after_pick=True)
     data = metrics(run)
-    paths = figures.write_plots(run, data, tmp_path, animate=False)
+    paths = drawing.write_plots(run, data, tmp_path, animate=False)
     assert [p.name for p in paths] == ["01_tracking_pick.png", "11_tool_path.png", "12_key_poses.png"]
     for path in paths:
         width, height = png_size(path)

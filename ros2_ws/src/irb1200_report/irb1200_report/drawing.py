@@ -125,3 +125,11 @@ class Drawing:
         if exc[0] is not None:
             self._leader.terminate()
         self._leader.join()
+
+
+def write_plots(run: Run, metrics: dict, out_dir: Path, true_mass: float | None = None,
+                animate: bool = True) -> list[Path]:
+    """Every figure of figures.FIGURES for this run, saved in out_dir; the files in report order."""
+    with Drawing(out_dir, true_mass=true_mass, animate=animate) as drawing:
+        drawing.start(run)
+        return drawing.finish(metrics)

@@ -2,12 +2,11 @@
 from the run is in `context`, the cell and the arm are drawn by `cell`. No ROS here.
 
 Matplotlib's object API on the Agg canvas (no pyplot, no global backend switch), so this
-module is safe to import anywhere and its figures to draw from any thread; `write_plots`
-saves them in the pool of `drawing`, forked from the process that calls it (one call at a
-time).
+module is safe to import anywhere and its figures to draw from any thread; `drawing` saves
+them in processes forked from the one that calls it (one call at a time).
 
 Each figure is a function `f(ctx: PlotContext) -> list[Plot]` listed in FIGURES;
-`write_plots` runs them and saves what they return, the files in FIGURES' order. A figure
+`drawing.write_plots` runs them and saves what they return, the files in FIGURES' order. A figure
 that has nothing to show for a run (no payload estimate, no segment of its task) returns no
 plot. Adding a figure means writing one more such function and appending it to FIGURES (and
 to OF_METRICS if it reads `ctx.metrics`: the others are drawn while the metrics are
@@ -595,13 +594,3 @@ def phase_plots(ctx: PlotContext, of_metrics: bool) -> list[tuple[tuple[int, int
     (OF_METRICS), each with its place in report order."""
     return [((k, j), plot) for k, make in enumerate(FIGURES) if (make in OF_METRICS) == of_metrics
             for j, plot in enumerate(make(ctx))]
-
-
-def write_plots(run: Run, metrics: dict, out_dir: Path, true_mass: float | None = None,
-                animate: bool = True) -> list[Path]:
-    """Every figure of FIGURES for this run, saved in out_dir; the files in report order."""
-    from .drawing import Drawing
-
-    with Drawing(out_dir, true_mass=true_mass, animate=animate) as drawing:
-        drawing.start(run)
-        return drawing.finish(metrics)
