@@ -15,8 +15,6 @@ from __future__ import annotations
 
 import multiprocessing
 import pickle
-import signal
-import sys
 import traceback
 from dataclasses import dataclass
 from pathlib import Path
@@ -67,24 +65,25 @@ def _save_share(phase: int, pickled_run: bytes, metrics: dict) -> list[tuple[tup
         saved.append((place, figures.save(plot, job.out_dir)))
 
 
-def _lead(conn, out_dir: Path, true_mass: float | None, animate: bool) -> None:
+def _lead(conn, callers_end, out_dir: Path, true_mass: float | None, animate: bool) -> None:
     """The leader: matplotlib's import, the pool, the run and the metrics from `conn`, every
-    file back through it in report order (or the traceback of what failed). A closed `conn`
-    or SIGTERM ends it, and its pool with it."""
+    file back through it in report order (or the traceback of what failed). Only the caller
+    holds its end of the pipe, only the leader this one, so that either's end is the other's
+    EOFError: the caller gone, the leader leaves and its pool ends with it."""
     from . import figures  # noqa: F401  (once, for every worker)
 
     global _job
-    signal.signal(signal.SIGTERM, lambda *_: sys.exit(1))  # leave through `with`: the pool ends too
+    callers_end.close()
     fork = multiprocessing.get_context("fork")
     _job = _Job(out_dir, true_mass, animate, (fork.Value("i", 0), fork.Value("i", 0)))
-    with fork.Pool(WORKERS) as pool:
+    with fork.Pool(WORKERS, initializer=conn.close) as pool:
         try:
             pickled_run = conn.recv_bytes()
             shares = [pool.apply_async(_save_share, (RUN_ALONE, pickled_run, {})) for _ in range(WORKERS)]
             metrics = conn.recv()
             shares += [pool.apply_async(_save_share, (OF_METRICS, pickled_run, metrics)) for _ in range(WORKERS)]
             saved = [item for share in shares for item in share.get()]
-        except EOFError:  # the caller is gone
+        except EOFError:
             return
         except Exception:
             conn.send(traceback.format_exc())
@@ -101,7 +100,7 @@ class Drawing:
         Path(out_dir).mkdir(parents=True, exist_ok=True)
         fork = multiprocessing.get_context("fork")
         self._conn, theirs = fork.Pipe()
-        self._leader = fork.Process(target=_lead, args=(theirs, Path(out_dir), true_mass, animate))
+        self._leader = fork.Process(target=_lead, args=(theirs, self._conn, Path(out_dir), true_mass, animate))
         self._leader.start()
         theirs.close()
 
@@ -122,7 +121,7 @@ class Drawing:
 
     def __exit__(self, *exc) -> None:
         self._conn.close()
-        if exc[0] is not None:
+        if exc[0] is not None:  # its workers end with it: their queues' other ends are its
             self._leader.terminate()
         self._leader.join()
 
