@@ -2,14 +2,15 @@
 from the run is in `context`, the cell and the arm are drawn by `cell`. No ROS here.
 
 Matplotlib's object API on the Agg canvas (no pyplot, no global backend switch), so this
-module is safe to import anywhere and its figures to draw from any thread; `write_plots`
-forks its pool from the process that calls it (one call at a time).
+module is safe to import anywhere and its figures to draw from any thread; `drawing` saves
+them in processes forked from the one that calls it (one call at a time).
 
 Each figure is a function `f(ctx: PlotContext) -> list[Plot]` listed in FIGURES;
-`write_plots` runs them in order and saves what they return. A figure that has nothing to
-show for a run (no payload estimate, no segment of its task) returns no plot. Adding a
-figure means writing one more such function and appending it to FIGURES. A Plot draws its
-figure only when saved, so that `write_plots` saves them in a pool of processes.
+`drawing.write_plots` runs them and saves what they return, the files in FIGURES' order. A figure
+that has nothing to show for a run (no payload estimate, no segment of its task) returns no
+plot. Adding a figure means writing one more such function and appending it to FIGURES (and
+to OF_METRICS if it reads `ctx.metrics`: the others are drawn while the metrics are
+computed). A Plot draws its figure only when saved, in whichever process saves it.
 
 The figures have a fixed layout (margins in inches), not a layout engine: that measures every
 text of a figure before it is drawn, which costs as much as drawing it. Lines of more samples
@@ -18,31 +19,32 @@ same picture.
 
 Every PNG carries its title, caption and task in its own metadata (the PNG text chunks
 "Title", "Description" and "Task"), so `page` captions and places any figure in the directory
-without knowing it; `figure_text()` reads them back.
+without knowing it; `labels.figure_text()` reads them back.
 """
 
 from __future__ import annotations
 
 import math
-import multiprocessing
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
-from typing import TYPE_CHECKING, NamedTuple
+from typing import TYPE_CHECKING
 
 import numpy as np
 from irb1200_description.load import COM_KEYS, INERTIA_KEYS
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import LightSource
 from matplotlib.figure import Figure
+from matplotlib.image import imsave
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
-from .animation import ANIMATION, write_animation
+from .animation import write_animation
 from .cell import (
     Cell,
     axes_3d,
+    draw_alike_panels,
     draw_arm_3d,
     draw_cell_2d,
     draw_cell_3d,
@@ -52,6 +54,7 @@ from .cell import (
     view_solids,
 )
 from .context import IDLE_COLOUR, PlotContext, TaskRun, key_poses, task_label, task_pieces
+from .labels import ANIMATION
 from .metrics import last_estimate, payload_estimate, polish_series
 
 if TYPE_CHECKING:  # run imports ROS message code; the figures only need its data classes' shape
@@ -59,7 +62,6 @@ if TYPE_CHECKING:  # run imports ROS message code; the figures only need its dat
 
 JOINTS = (2, 3, 5)  # the joints the report's Fig. 6/10/13 compare (1-based)
 DPI = 110
-WORKERS = 2  # processes saving the figures
 PNG_COMPRESSION = 1  # zlib's fastest: a little larger files, a fraction of the encoding time
 
 
@@ -80,6 +82,7 @@ class Plot:
     draw: Callable[[], Figure] | None = None  # a PNG's figure; None when `write` saves the file itself (the GIF)
     write: Callable[[Path], None] | None = None
     task: str = ""
+    drawn: bool = False  # `draw` leaves the picture on the figure's canvas (`draw_alike_panels`): saved as it is
 
     @cached_property
     def figure(self) -> Figure | None:
@@ -150,11 +153,34 @@ def fig_tracking(ctx: PlotContext) -> list[Plot]:
     return plots
 
 
-def _draw_tracking(run: Run, task: TaskRun, title: str) -> Figure:
+# per process and layout (whether the task has several segments): the tracking figure, drawn
+# again for each task, its axes emptied of the last task's artists (its axes, ticks and
+# canvas are the costly part to make; the same picture as a new figure's)
+_tracking_figures: dict[bool, tuple[Figure, np.ndarray]] = {}
+
+
+def _tracking_figure(several: bool) -> tuple[Figure, np.ndarray]:
+    if several in _tracking_figures:
+        fig, axes = _tracking_figures[several]
+        for legend in list(fig.legends):
+            legend.remove()
+        for ax in axes.flat:
+            for artist in [*ax.lines, *ax.texts]:
+                artist.remove()
+            ax.relim()
+            ax.set_autoscaley_on(True)
+            ax.set_title("")
+        return fig, axes
     fig = Figure(figsize=(13, 7.0), dpi=DPI)
-    several = len(task.segments) > 1
     axes = fig.subplots(2, len(JOINTS), sharex=True, gridspec_kw=frame(
         fig, 0.85, 0.12, 0.95, 0.85 if several else 0.7, wgap=1.05, hgap=0.42, nrows=2, ncols=len(JOINTS)))
+    _tracking_figures[several] = fig, axes
+    return fig, axes
+
+
+def _draw_tracking(run: Run, task: TaskRun, title: str) -> Figure:
+    several = len(task.segments) > 1
+    fig, axes = _tracking_figure(several)
     ticks, q = run.states_between(task.start, task.end)
     t = ticks * run.dt
     for col, j in enumerate(JOINTS):
@@ -444,11 +470,12 @@ def fig_poses(ctx: PlotContext) -> list[Plot]:
         nrow = math.ceil(panels / ncol)
         fig = Figure(figsize=(4.8 * ncol, 4.9 * nrow + 0.7), dpi=DPI)
         grid = fig.add_gridspec(nrow, ncol, **frame(fig, 0.05, 0.05, 0.75, 0.8, hgap=0.7, nrows=nrow, ncols=ncol))
-        handles = []
+        handles, panels = [], []  # panels: (axes, whether the workpiece stands on the desk)
         for k, ((name, tick), i) in enumerate(zip(poses, index, strict=True)):
             ax = axes_3d(fig, grid[k // ncol, k % ncol])
             handles = draw_cell_3d(ax, cell, workpiece=not ctx.holding(tick))
-            draw_arm_3d(ax, ctx, i)
+            panels.append((ax, not ctx.holding(tick)))
+            draw_arm_3d(ax, ctx, i, animated=True)
             setup_3d(ax, lo, hi, zoom=0.92)
             ax.set_title(f"{k + 1}. {name}, t = {tick * ctx.run.dt:.3f} s\nq = [{_degrees_text(ctx.run.q[i])}]°",
                          fontsize=10)
@@ -456,12 +483,13 @@ def fig_poses(ctx: PlotContext) -> list[Plot]:
             k = len(poses)
             ax = axes_3d(fig, grid[k // ncol, k % ncol])
             draw_cell_3d(ax, cell)
+            panels.append((ax, True))
             shades = [matplotlib_colour(k, len(poses)) for k in range(len(poses))]
             arms = []
             for k, ((name, _), i) in enumerate(zip(poses, index, strict=True)):
                 same = next((m for m in range(k) if np.allclose(ctx.run.q[index[m]], ctx.run.q[i], atol=1e-3)), None)
                 label = f"{k + 1}. {name}" + (f" (= {same + 1}.)" if same is not None else "")
-                draw_arm_3d(ax, ctx, i, colour=shades[k], lw=2.2, workpiece=False, label=label)
+                draw_arm_3d(ax, ctx, i, colour=shades[k], lw=2.2, workpiece=False, label=label, animated=True)
                 arms.append(ax.get_lines()[-1])
             setup_3d(ax, lo, hi, zoom=0.92)
             ax.set_title("all key poses", fontsize=10)
@@ -474,6 +502,7 @@ def fig_poses(ctx: PlotContext) -> list[Plot]:
         handles = [h for h in handles if h.get_label() != cell.workpiece.label]
         fig.legend(handles=handles, loc="lower center", ncol=4, fontsize=9)
         fig.suptitle(title, fontsize=12)
+        draw_alike_panels(fig, panels)
         return fig
 
     caption = (
@@ -482,7 +511,7 @@ def fig_poses(ctx: PlotContext) -> list[Plot]:
         + "; the orange arrow is the tool z axis, the green cylinder the workpiece (on the tool from the grip on)."
         + (" The last panel overlays all of them." if len(poses) > 1 else "")
     )
-    return [Plot("12_key_poses.png", title, caption, draw)]
+    return [Plot("12_key_poses.png", title, caption, draw, drawn=True)]
 
 
 def matplotlib_colour(k: int, n: int) -> tuple:
@@ -510,16 +539,19 @@ def fig_view_3d(ctx: PlotContext) -> list[Plot]:
         nrow = math.ceil(len(views) / ncol)
         fig = Figure(figsize=(4.8 * ncol, 4.9 * nrow + 0.4), dpi=DPI)
         grid = fig.add_gridspec(nrow, ncol, **frame(fig, 0.05, 0.05, 0.05, 0.8, hgap=0.7, nrows=nrow, ncols=ncol))
+        panels = []
         for k, (name, tick, (solids, beams, at)) in enumerate(views):
             ax = axes_3d(fig, grid[k // ncol, k % ncol])
+            panels.append((ax, None))  # every panel's bodies are its own: only the box is alike
             for solid in solids:
-                draw_solid_3d(ax, solid, shade=True, lightsource=LIGHT)  # shaded: a white arm on white
+                draw_solid_3d(ax, solid, shade=True, lightsource=LIGHT, animated=True)  # shaded: a white arm on white
             for beam in beams:
-                ax.plot(*beam.T, color="red", lw=2.0)
+                ax.plot(*beam.T, color="red", lw=2.0, animated=True)
             setup_3d(ax, lo, hi, zoom=0.92)
             ax.set_title(f"{k + 1}. {name}, t = {tick * ctx.run.dt:.3f} s\n(/tf of t = {at * ctx.run.dt:.3f} s)",
                          fontsize=10)
         fig.suptitle(title, fontsize=12)
+        draw_alike_panels(fig, panels)
         return fig
 
     caption = (
@@ -527,7 +559,7 @@ def fig_view_3d(ctx: PlotContext) -> list[Plot]:
         "placed by /tf_static and the /tf message at or just before each key pose (50 Hz of sim time and "
         "every stop), and the cell from /cell/markers (the workpiece on the desk, then in tool0)."
     )
-    return [Plot("13_view_3d.png", title, caption, draw)]
+    return [Plot("13_view_3d.png", title, caption, draw, drawn=True)]
 
 
 def fig_animation(ctx: PlotContext) -> list[Plot]:
@@ -539,74 +571,26 @@ def fig_animation(ctx: PlotContext) -> list[Plot]:
 
 FIGURES: list[Callable[[PlotContext], list[Plot]]] = [fig_tracking, fig_polish, fig_payload, fig_load, fig_tool_path,
                                                       fig_poses, fig_view_3d, fig_animation]
+OF_METRICS = (fig_polish, fig_load)  # what they show is the metrics': drawn once those are computed
 
 
 def save(plot: Plot, out_dir: Path) -> Path:
     path = out_dir / plot.name
     if plot.figure is not None:
-        FigureCanvasAgg(plot.figure)
-        plot.figure.savefig(path, dpi=DPI, metadata={"Title": plot.title, "Description": plot.caption,
-                                                     "Task": plot.task},
-                            pil_kwargs={"compress_level": PNG_COMPRESSION})
+        if not plot.drawn:  # on the figure's Agg canvas if it has one already (a figure drawn again)
+            canvas = plot.figure.canvas
+            (canvas if isinstance(canvas, FigureCanvasAgg) else FigureCanvasAgg(plot.figure)).draw()
+        # what savefig writes of the drawn canvas
+        imsave(path, plot.figure.canvas.buffer_rgba(), format="png", origin="upper", dpi=DPI,
+               metadata={"Title": plot.title, "Description": plot.caption, "Task": plot.task},
+               pil_kwargs={"compress_level": PNG_COMPRESSION})
     elif plot.write is not None:
         plot.write(path)
     return path
 
 
-_saving: tuple[list[Plot], Path] = ([], Path())  # what the forked processes of `save_all` save
-
-
-def _save_one(index: int) -> tuple[int, Path]:
-    plots, out_dir = _saving
-    return index, save(plots[index], out_dir)
-
-
-def save_all(plots: list[Plot], out_dir: Path) -> list[Path]:
-    """Save the plots in a pool of WORKERS forked processes (which inherit them: nothing is
-    pickled but their places in the list), the last first: the costliest (3-D, the GIF) come
-    last in report order, and the quick ones then even out the processes' shares. The paths in
-    the plots' order."""
-    global _saving
-    _saving = (plots, out_dir)
-    paths: list[Path | None] = [None] * len(plots)
-    try:
-        with multiprocessing.get_context("fork").Pool(WORKERS) as pool:
-            for index, path in pool.imap_unordered(_save_one, reversed(range(len(plots)))):
-                paths[index] = path
-    finally:
-        _saving = ([], Path())
-    return paths
-
-
-def write_plots(run: Run, metrics: dict, out_dir: Path, true_mass: float | None = None,
-                animate: bool = True) -> list[Path]:
-    """Every figure of FIGURES for this run, saved in out_dir; the files in report order."""
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    ctx = PlotContext(run, metrics, true_mass=true_mass, animate=animate)
-    return save_all([plot for make in FIGURES for plot in make(ctx)], out_dir)
-
-
-class FigureText(NamedTuple):
-    title: str
-    caption: str
-    task: str  # whose section of the page shows it; "": the whole mission's
-
-
-def figure_text(path: Path) -> FigureText:
-    """A figure's title, caption and task: from the PNG's metadata (the GIF's: ANIMATION), else its name."""
-    path = Path(path)
-    if path.suffix.lower() == ".png":
-        try:
-            from PIL import Image
-
-            with Image.open(path) as img:
-                # the text chunks before the image data (where `save` writes them) need no decoding
-                text = img.info if "Title" in img.info else getattr(img, "text", {}) or {}
-            if text.get("Title"):
-                return FigureText(text["Title"], text.get("Description", ""), text.get("Task", ""))
-        except OSError:
-            pass
-    if path.name == ANIMATION[0]:
-        return FigureText(*ANIMATION[1:], task="")
-    return FigureText(path.stem.replace("_", " "), "", "")
+def phase_plots(ctx: PlotContext, of_metrics: bool) -> list[tuple[tuple[int, int], Plot]]:
+    """The plots of the figures drawn from the run alone, or of those that show the metrics
+    (OF_METRICS), each with its place in report order."""
+    return [((k, j), plot) for k, make in enumerate(FIGURES) if (make in OF_METRICS) == of_metrics
+            for j, plot in enumerate(make(ctx))]
