@@ -381,7 +381,7 @@ def test_the_controllers_gains_are_its_parameters_and_a_segment_names_its_own_fo
     node = JointControllerNode(context=ros_context,
                                parameter_overrides=[Parameter("kp", value=400.0), Parameter("law", value="torque")])
     sent = []
-    node.cmd_pub = type("Commands", (), {"publish": staticmethod(sent.append)})()
+    node.cmd_pub = type("Commands", (), {"publish": staticmethod(lambda data, fields=None: sent.append(data))})()
 
     def set_(**values):
         return node.set_parameters_atomically([Parameter(k, value=v) for k, v in values.items()])

@@ -94,7 +94,7 @@ def test_every_gain_the_controller_applies_at_once_reaches_the_running_segment(r
                "normal_damping": 35.0, "approach_speed": 0.004, "contact_threshold": 0.3}
     assert set(changed) == set(GAIN_NAMES)
     node = JointControllerNode(context=ros_context)
-    node.cmd_pub = type("Commands", (), {"publish": staticmethod(lambda data: None)})()
+    node.cmd_pub = type("Commands", (), {"publish": staticmethod(lambda data, fields=None: None)})()
     try:
         rest = np.zeros((50, 6))
         node.on_trajectory(write_joint_trajectory(0, node.joint_names, node.dt_ns, rest, rest, rest))
