@@ -6,6 +6,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from importlib.metadata import distribution
 from pathlib import Path
@@ -113,7 +114,7 @@ def test_nodes_start_and_stop_cleanly(ros_env, ros_context):
 
 
 def test_discovery_profile_is_the_projects_unless_the_user_brings_one(monkeypatch):
-    from irb1200_plumbing.common import use_discovery_profile
+    from irb1200_plumbing.environment import use_discovery_profile
 
     for var in ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE", "RMW_IMPLEMENTATION",
                 "ROS_AUTOMATIC_DISCOVERY_RANGE"):
@@ -133,7 +134,7 @@ def test_discovery_profile_is_the_projects_unless_the_user_brings_one(monkeypatc
 def test_discovery_profile_is_udpv4_alone_and_localhost_keeps_it_so():
     """rmw_fastrtps's LOCALHOST adds shared memory to any profile, so the project's LOCALHOST is
     its own localhost profile under SYSTEM_DEFAULT; a child that inherits both keeps them."""
-    from irb1200_plumbing.common import discovery_environment
+    from irb1200_plumbing.environment import discovery_environment
 
     general = discovery_environment({})
     profile = Path(general["FASTRTPS_DEFAULT_PROFILES_FILE"])
@@ -155,3 +156,35 @@ def test_discovery_profile_is_udpv4_alone_and_localhost_keeps_it_so():
     assert discovery_environment({"FASTDDS_DEFAULT_PROFILES_FILE": "/theirs.xml"}) == {}
     cyclone = {"RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp", "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
     assert discovery_environment(cyclone) == {}
+
+
+def test_a_node_process_takes_the_cpus_its_launcher_names_with_every_thread(monkeypatch):
+    """launcher.start_process names a node's CPUs in IRB1200_CPUS; the node moves onto them
+    once made (common.run_node), its threads started before (DDS's) as well."""
+    from irb1200_plumbing.environment import CPUS_VARIABLE, take_cpus
+
+    every = os.sched_getaffinity(0)
+    first = {min(every)}
+    release = threading.Event()
+    started = threading.Event()
+    tids = []
+
+    def worker():
+        tids.append(threading.get_native_id())
+        started.set()
+        release.wait(10)
+
+    thread = threading.Thread(target=worker)
+    thread.start()
+    started.wait(10)
+    try:
+        monkeypatch.delenv(CPUS_VARIABLE, raising=False)
+        take_cpus()
+        assert os.sched_getaffinity(tids[0]) == every  # no variable: where it was
+        monkeypatch.setenv(CPUS_VARIABLE, ",".join(map(str, sorted(first))))
+        take_cpus()
+        assert os.sched_getaffinity(0) == first and os.sched_getaffinity(tids[0]) == first
+    finally:
+        release.set()
+        thread.join()
+        os.sched_setaffinity(0, every)

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from irb1200_description import params as params_mod
 from irb1200_description.load import Load, LoadError
-from irb1200_plumbing.common import TASK_GOAL
+from irb1200_plumbing.topics import TASK_GOAL
 from irb1200_tasks.tasks import DEFAULT_CONTROLLER
 
 from . import launcher

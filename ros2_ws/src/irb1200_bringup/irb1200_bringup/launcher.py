@@ -22,6 +22,8 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from irb1200_plumbing.environment import CPUS_VARIABLE, move_threads, use_discovery_profile
+
 from .registry import BY_NAME, CHAIN, RECORDER, SERVER, TASKS, VIEW, GraphNode, graph
 
 PR_SET_PDEATHSIG = 1
@@ -93,9 +95,11 @@ def child_setup(cpus: set[int] | None, die_with_parent: bool = False) -> Callabl
 
 
 def start_process(name: str, params: dict, log_dir: Path | None, cpus: set[int] | None) -> subprocess.Popen:
+    """The node's executable, on every CPU until it has made its node: then it moves onto
+    `cpus` (common.take_cpus), so that the nodes' start-ups share all the CPUs."""
     out = open(log_dir / f"{name}.log", "w") if log_dir else subprocess.DEVNULL  # noqa: SIM115
-    return subprocess.Popen([executable(name), *ros_args(params[name])], stdout=out, stderr=out,
-                            preexec_fn=child_setup(cpus))
+    env = dict(os.environ, **{CPUS_VARIABLE: ",".join(map(str, sorted(cpus)))}) if cpus else None
+    return subprocess.Popen([executable(name), *ros_args(params[name])], stdout=out, stderr=out, env=env)
 
 
 def stop_processes(procs: dict[str, subprocess.Popen]) -> None:
@@ -118,27 +122,29 @@ def run_separate(nodes: list[GraphNode], params: dict[str, dict], make_client: C
     """Every node its own process, the client node (`make_client()`, made once rclpy is up)
     in this one, until `stop`; a node process that exits calls `on_exit(name, code)` and
     stops the rest."""
-    import rclpy
-    from irb1200_plumbing.common import spin_nodes, use_discovery_profile
-
     use_discovery_profile()  # for this process and the node processes it starts
     pinning = cpu_sets(pin)
     procs: dict[str, subprocess.Popen] = {}
+    rclpy = None
     try:
         for node in nodes:
             cpus = (pinning[0] if node.role == CHAIN else pinning[1]) if pinning else None
             procs[node.name] = start_process(node.name, params, log_dir, cpus)
-        if pinning:
-            os.sched_setaffinity(0, pinning[1])
+        # ROS loaded here only once the node processes are on their way: they start meanwhile
+        import rclpy
+        from irb1200_plumbing.common import spin_nodes
+
         rclpy.init(signal_handler_options=_no_signal_handlers())
         client = make_client()
+        if pinning:  # off the chain's CPU once made, as the node processes
+            move_threads(pinning[1])
         watcher = threading.Thread(target=_watch, args=(procs, on_exit, stop), daemon=True)
         watcher.start()
         spin_nodes([client], stop)
         client.destroy_node()
     finally:
         stop_processes(procs)
-        if rclpy.ok():
+        if rclpy is not None and rclpy.ok():
             rclpy.shutdown()
 
 

@@ -13,7 +13,7 @@ import importlib
 from collections import Counter
 from dataclasses import dataclass
 
-from irb1200_plumbing.common import (
+from irb1200_plumbing.topics import (
     CELL_MARKERS,
     CLOCK,
     ENCODER_STATES,

@@ -3,13 +3,11 @@
 from __future__ import annotations
 
 import faulthandler
-import os
 import signal
 import sys
 import threading
 import time
 from collections.abc import Callable
-from pathlib import Path
 
 import rclpy
 from builtin_interfaces.msg import Time
@@ -21,29 +19,30 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
 from irb1200_plumbing.cdr import leading_stamp_ns
+from irb1200_plumbing.environment import take_cpus, use_discovery_profile
 from irb1200_plumbing.rclpy_internals import events_executor, parameter_overridden, take_all
 
-# Topics (docs/design.md §5)
-CLOCK = "/clock"
-JOINT_STATES = "/joint_states"
-ENCODER_STATES = "/encoder/joint_states"
-JOINT_COMMANDS = "/joint_commands"
-GRIPPER_COMMAND = "/gripper/command"
-FT_WRENCH = "/ft_sensor/wrench"
-PLANT_STATUS = "/plant/status"
-TRAJECTORY = "/joint_controller/joint_trajectory"
-REFERENCE = "/joint_controller/reference"
-FORCE_REFERENCE = "/joint_controller/force_reference"
-PAYLOAD_ESTIMATE = "/payload/estimate"
-PAYLOAD_MASS = "/payload/mass"
-PAYLOAD_STATUS = "/payload/status"
-PAYLOAD_INERTIA = "/payload/inertia"
-TASK_GOAL = "/task_goal"
-TASK_STATUS = "/task_status"
-ROBOT_DESCRIPTION = "/robot_description"
-TF = "/tf"
-TF_STATIC = "/tf_static"
-CELL_MARKERS = "/cell/markers"
+# the topic names (topics.py), found here as well, with the rest the nodes share
+from irb1200_plumbing.topics import CELL_MARKERS as CELL_MARKERS
+from irb1200_plumbing.topics import CLOCK as CLOCK
+from irb1200_plumbing.topics import ENCODER_STATES as ENCODER_STATES
+from irb1200_plumbing.topics import FORCE_REFERENCE as FORCE_REFERENCE
+from irb1200_plumbing.topics import FT_WRENCH as FT_WRENCH
+from irb1200_plumbing.topics import GRIPPER_COMMAND as GRIPPER_COMMAND
+from irb1200_plumbing.topics import JOINT_COMMANDS as JOINT_COMMANDS
+from irb1200_plumbing.topics import JOINT_STATES as JOINT_STATES
+from irb1200_plumbing.topics import PAYLOAD_ESTIMATE as PAYLOAD_ESTIMATE
+from irb1200_plumbing.topics import PAYLOAD_INERTIA as PAYLOAD_INERTIA
+from irb1200_plumbing.topics import PAYLOAD_MASS as PAYLOAD_MASS
+from irb1200_plumbing.topics import PAYLOAD_STATUS as PAYLOAD_STATUS
+from irb1200_plumbing.topics import PLANT_STATUS as PLANT_STATUS
+from irb1200_plumbing.topics import REFERENCE as REFERENCE
+from irb1200_plumbing.topics import ROBOT_DESCRIPTION as ROBOT_DESCRIPTION
+from irb1200_plumbing.topics import TASK_GOAL as TASK_GOAL
+from irb1200_plumbing.topics import TASK_STATUS as TASK_STATUS
+from irb1200_plumbing.topics import TF as TF
+from irb1200_plumbing.topics import TF_STATIC as TF_STATIC
+from irb1200_plumbing.topics import TRAJECTORY as TRAJECTORY
 
 # The 1 kHz streams, written and read as CDR bytes (irb1200_plumbing/cdr.py); in one process
 # they travel on the intra-process bus (irb1200_plumbing/intra.py)
@@ -197,41 +196,6 @@ def run_queued(executor) -> None:
     executor.spin_until_future_complete(marker)
 
 
-# Fast DDS participant profiles beside this module (discovery_environment)
-PROFILE = "fastdds.xml"
-LOCALHOST_PROFILE = "fastdds_localhost.xml"
-
-
-def discovery_environment(env) -> dict[str, str]:
-    """The variables use_discovery_profile sets, given the environment `env`: Fast DDS's
-    default profile, the project's (fastdds.xml: its announcements, UDPv4 alone), unless the
-    user has a profile of their own or another RMW. rmw_fastrtps's LOCALHOST discovery range
-    adds shared memory to any profile's transports, so under LOCALHOST it is
-    fastdds_localhost.xml, the same localhost-only discovery on UDPv4, with the range
-    SYSTEM_DEFAULT (which rmw_fastrtps leaves to the profile); a process that inherits both
-    keeps them."""
-    rmw = env.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
-    if rmw != "rmw_fastrtps_cpp" or "FASTDDS_DEFAULT_PROFILES_FILE" in env:
-        return {}
-    general, localhost = (str(Path(__file__).with_name(name)) for name in (PROFILE, LOCALHOST_PROFILE))
-    current = env.get("FASTRTPS_DEFAULT_PROFILES_FILE")
-    if current not in (None, general, localhost):
-        return {}
-    scope = env.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "")
-    if scope == "LOCALHOST" or (scope == "SYSTEM_DEFAULT" and current == localhost):
-        chosen = {"FASTRTPS_DEFAULT_PROFILES_FILE": localhost, "ROS_AUTOMATIC_DISCOVERY_RANGE": "SYSTEM_DEFAULT"}
-    else:
-        chosen = {"FASTRTPS_DEFAULT_PROFILES_FILE": general}
-    return chosen if Path(chosen["FASTRTPS_DEFAULT_PROFILES_FILE"]).is_file() else {}
-
-
-def use_discovery_profile() -> None:
-    """Fast DDS with the project's participant profile (discovery_environment: announce for 3
-    s, so that nodes started together find each other at once; UDPv4 alone, so that a
-    restarted node hears its writers). Call before rclpy.init; child processes inherit it."""
-    os.environ.update(discovery_environment(os.environ))
-
-
 def init_ros(args=None) -> threading.Event:
     """rclpy.init without rclpy's signal handlers (they would stop the context mid-callback):
     SIGINT and SIGTERM set the returned event, and the node finishes cleanly."""
@@ -259,6 +223,7 @@ def run_node(node_class, args=None) -> int:
         except (ValueError, ParameterException) as err:
             print(f"{node_class.__name__}: error: {err}", file=sys.stderr)
             return 1
+        take_cpus()
         spin_nodes([node], stop)
     finally:
         if node is not None:

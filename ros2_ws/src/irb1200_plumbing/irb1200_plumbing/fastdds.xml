@@ -2,7 +2,7 @@
 <!--
   Fast DDS participant defaults for the cell's nodes (used unless you set your own
   FASTRTPS_DEFAULT_PROFILES_FILE / FASTDDS_DEFAULT_PROFILES_FILE, or another RMW);
-  common.use_discovery_profile takes fastdds_localhost.xml instead under
+  environment.use_discovery_profile takes fastdds_localhost.xml instead under
   ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST.
 
   Announcements: Fast DDS announces a new participant 5 times in 0.5 s and then every 3 s. A

@@ -1,6 +1,6 @@
 <?xml version="1.0" encoding="UTF-8" ?>
 <!--
-  fastdds.xml for ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (common.use_discovery_profile sets
+  fastdds.xml for ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (environment.use_discovery_profile sets
   this file and SYSTEM_DEFAULT instead): rmw_fastrtps's own LOCALHOST adds a shared-memory
   transport to whatever a profile says, so this file does its localhost discovery itself, on
   UDPv4 alone: the loopback interface only, no multicast, 127.0.0.1 as initial peer for
