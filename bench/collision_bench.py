@@ -33,7 +33,8 @@ def planning_seconds(planner) -> tuple[float, float]:
     """A mission's dry run (every segment planned and checked): its wall time, and the time
     spent in the collision check."""
     from irb1200_description import scene as scene_mod
-    from irb1200_tasks.tasks import Context, Observation, dry_run, parse_goal
+    from irb1200_tasks.goals import parse_goal
+    from irb1200_tasks.tasks import Context, Observation, dry_run
 
     real = scene_mod.Scene.check_path
     spent = [0.0]
@@ -114,8 +115,9 @@ def closed_loop_mission(actions, guarded: bool, payload_mass: float) -> dict:
 def main() -> int:
     logging.disable(logging.WARNING)
     from irb1200_description.model import Robot
+    from irb1200_tasks.goals import parse_goal
     from irb1200_tasks.planning import Planner
-    from irb1200_tasks.tasks import Context, Observation, dry_run, parse_goal
+    from irb1200_tasks.tasks import Context, Observation, dry_run
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3)

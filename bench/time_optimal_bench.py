@@ -48,8 +48,9 @@ def main() -> int:
     logging.disable(logging.WARNING)  # the config's inertia notes; toppra's chatter
     from irb1200_description.model import Robot
     from irb1200_description.time_optimal import Toppra
+    from irb1200_tasks.goals import parse_goal
     from irb1200_tasks.planning import Planner
-    from irb1200_tasks.tasks import Context, Move, Observation, dry_run, parse_goal
+    from irb1200_tasks.tasks import Context, Move, Observation, dry_run
 
     robot = Robot()
     planner = Planner(robot)

@@ -16,8 +16,9 @@ from irb1200_description import params as params_mod
 from irb1200_description.model import Robot
 from irb1200_description.scene import Collision, Guard, Scene
 from irb1200_description.urdf import generate
+from irb1200_tasks.goals import parse_goal
 from irb1200_tasks.planning import PlanError, Planner
-from irb1200_tasks.tasks import Context, Move, Observation, dry_run, parse_goal
+from irb1200_tasks.tasks import Context, Move, Observation, dry_run
 
 
 @pytest.fixture(scope="module")

@@ -513,8 +513,9 @@ def test_the_heaviest_load_polishes_within_the_band_from_the_missions_own_approa
     averaged over the damping's 25 ms, the last kick an encoder step gave the distance
     feedback went on pressing it in (5.8 N here)."""
     from irb1200_control.laws import default_gains
+    from irb1200_tasks.goals import parse_goal
     from irb1200_tasks.planning import Planner
-    from irb1200_tasks.tasks import Context, Move, Observation, dry_run, parse_goal
+    from irb1200_tasks.tasks import Context, Move, Observation, dry_run
 
     planner = Planner(Robot())
     moves = [a for a in dry_run(Context(planner, parse_goal("mission"), np.zeros(6)), Observation(0, np.zeros(6)))

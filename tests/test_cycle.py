@@ -13,8 +13,9 @@ from irb1200_description import params as params_mod
 from irb1200_description.model import Robot
 from irb1200_description.scene import Scene, parse_parts_text, parts_text
 from irb1200_report.run import load_run as read_run
+from irb1200_tasks.goals import GoalError, parse_goal
 from irb1200_tasks.planning import PlanError, Planner
-from irb1200_tasks.tasks import AwaitEstimate, Context, GoalError, Grip, Move, Observation, Report, parse_goal, run_task
+from irb1200_tasks.tasks import AwaitEstimate, Context, Grip, Move, Observation, Report, run_task
 
 P = params_mod.load()
 TRAYS = P.cell.trays

@@ -7,8 +7,8 @@ import json
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from irb1200_tasks import tasks
-from irb1200_tasks.tasks import TASKS, Goal, GoalError, parse_goal
+from irb1200_tasks import goals
+from irb1200_tasks.goals import TASKS, Goal, GoalError, parse_goal
 
 
 @pytest.mark.parametrize(
@@ -93,27 +93,27 @@ def test_any_text_is_a_goal_or_a_goal_error(text):
 
 @pytest.mark.parametrize("key", ["duration", "rate_gain", "kp", "kd"])
 def test_number_options_take_their_bounds_and_nothing_beyond(key):
-    lo, hi = tasks.NUMBER_OPTIONS[key]
+    lo, hi = goals.NUMBER_OPTIONS[key]
     for value in (lo, hi):
-        assert tasks.parse_goal(json.dumps({"task": "home", key: value})).options[key] == value
+        assert goals.parse_goal(json.dumps({"task": "home", key: value})).options[key] == value
     for value in (lo * (1 - 1e-6), hi * (1 + 1e-6)):
-        with pytest.raises(tasks.GoalError, match="outside"):
-            tasks.parse_goal(json.dumps({"task": "home", key: value}))
+        with pytest.raises(goals.GoalError, match="outside"):
+            goals.parse_goal(json.dumps({"task": "home", key: value}))
 
 
 def test_a_payload_mass_goes_up_to_the_maximum_and_no_further():
-    for mass in (0.0, tasks.MAX_PAYLOAD):
-        assert tasks.parse_goal(json.dumps({"task": "pick", "payload": mass})).options["payload"] == mass
-    for mass in (tasks.MAX_PAYLOAD + 0.01, -0.01):
-        with pytest.raises(tasks.GoalError, match="outside"):
-            tasks.parse_goal(json.dumps({"task": "pick", "payload": mass}))
+    for mass in (0.0, goals.MAX_PAYLOAD):
+        assert goals.parse_goal(json.dumps({"task": "pick", "payload": mass})).options["payload"] == mass
+    for mass in (goals.MAX_PAYLOAD + 0.01, -0.01):
+        with pytest.raises(goals.GoalError, match="outside"):
+            goals.parse_goal(json.dumps({"task": "pick", "payload": mass}))
 
 
 def test_a_pose_goal_needs_a_unit_quaternion_to_a_thousandth():
     def goal(norm: float) -> str:
         return json.dumps({"task": "move", "pose": {"position": [0.4, 0.0, 0.5], "orientation": [0.0, norm, 0.0, 0.0]}})
 
-    assert tasks.parse_goal(goal(1.0009)).options["pose"][1] == (0.0, 1.0, 0.0, 0.0)  # normalized
+    assert goals.parse_goal(goal(1.0009)).options["pose"][1] == (0.0, 1.0, 0.0, 0.0)  # normalized
     for norm in (1.002, 0.998):
-        with pytest.raises(tasks.GoalError, match="unit quaternion"):
-            tasks.parse_goal(goal(norm))
+        with pytest.raises(goals.GoalError, match="unit quaternion"):
+            goals.parse_goal(goal(norm))

@@ -108,8 +108,8 @@ def test_the_laws_the_command_line_and_the_launch_files_offer_are_the_sequencers
     """The command line's and the launch files' default law is the sequencer's, and every law
     they offer is one."""
     from irb1200_bringup.cli import build_parser
-    from irb1200_control.laws import LAWS
-    from irb1200_tasks.tasks import DEFAULT_CONTROLLER
+    from irb1200_control.law_names import LAWS
+    from irb1200_tasks.goals import DEFAULT_CONTROLLER
 
     for command in ("up", "mission"):
         assert build_parser().parse_args([command]).controller == DEFAULT_CONTROLLER

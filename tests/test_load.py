@@ -282,7 +282,8 @@ def test_the_gripped_workpiece_is_the_plants_load(robot):
 # -- the task ------------------------------------------------------------------------------
 @pytest.mark.parametrize("choice", ["estimate", "none", 3.0])
 def test_identify_load_measures_the_mass_first_then_drives_all_six_joints_carrying_it(robot, choice):
-    from irb1200_tasks.tasks import Context, Move, Observation, parse_goal, run_task
+    from irb1200_tasks.goals import parse_goal
+    from irb1200_tasks.tasks import Context, Move, Observation, run_task
 
     planner = Planner(robot)
     q_lift = planner.lift(robot.ikine(planner.poses["pick"])).q[-1]

@@ -13,6 +13,7 @@ from conftest import DT
 from irb1200_description import trajectory as tr
 from irb1200_description.model import Robot
 from irb1200_tasks import tasks
+from irb1200_tasks.goals import Goal
 from irb1200_tasks.planning import PlanError, Planner
 from irb1200_tasks.poses import TASK_POSES, report
 
@@ -87,7 +88,8 @@ def test_a_segment_names_its_law_and_what_its_goal_or_task_names_and_nothing_els
     goal's controller, hybrid for the sweep), torque_joints where the task needs it, the
     gains the goal names, and under the rate law the task's configured rate gain; nothing
     else, so a gain set on the controller is the one its segments run with."""
-    from irb1200_tasks.tasks import Context, Move, Observation, dry_run, parse_goal
+    from irb1200_tasks.goals import parse_goal
+    from irb1200_tasks.tasks import Context, Move, Observation, dry_run
 
     def named(goal: str) -> dict[str, dict]:
         actions = dry_run(Context(planner, parse_goal(goal), np.zeros(6)), Observation(0, np.zeros(6)))
@@ -160,7 +162,7 @@ def test_the_identification_motion_is_the_best_conditioned_of_the_candidates_it_
 def test_the_gripper_stays_open_when_either_grip_tolerance_is_broken(planner, position_error, angle_error):
     """pick: the tool must be within grip_tolerance of g_pick in position and in orientation
     before the gripper closes; twice either tolerance (the other one met) fails the task."""
-    ctx = tasks.Context(planner, tasks.Goal("pick"), np.zeros(6))
+    ctx = tasks.Context(planner, Goal("pick"), np.zeros(6))
     ctx.plan = lambda *args: None  # only the decision to close is tested here
     ctx.move = lambda *args, **kwargs: "move"
     q_pick = planner.robot.ikine(planner.poses["pick"], np.zeros(6))

@@ -23,7 +23,7 @@ from hypothesis import strategies as st
 from irb1200_bringup.launcher import executable
 from irb1200_bringup.registry import CLIENT, GraphNode, graph, start_gate
 from irb1200_plumbing.common import JOINT_STATES, PLANT_STATUS, TASK_GOAL, TASK_STATUS, TRAJECTORY
-from irb1200_tasks.tasks import COMMANDS, TASKS, goal_label
+from irb1200_tasks.goals import COMMANDS, TASKS, goal_label
 
 pytestmark = pytest.mark.ros
 NODES = graph(view=False, recorder=False)

@@ -544,8 +544,9 @@ def test_the_clearance_skips_samples_yet_finds_every_samples_minimum_and_pair():
     same pair, from a fraction of the samples; with `below` only a clearance under it counts."""
     from irb1200_description.model import Robot
     from irb1200_description.scene import Scene
+    from irb1200_tasks.goals import parse_goal
     from irb1200_tasks.planning import Planner
-    from irb1200_tasks.tasks import Context, Move, Observation, dry_run, parse_goal
+    from irb1200_tasks.tasks import Context, Move, Observation, dry_run
 
     planner = Planner(Robot())
     actions = dry_run(Context(planner, parse_goal("mission"), np.zeros(6)), Observation(0, np.zeros(6)))

@@ -172,7 +172,7 @@ def test_the_foxglove_layout_shows_what_a_mission_bag_records(missions):
                 value = 0.0  # an array element: its type is the array's
     assert {p.split(".")[0] for p in plotted} >= {"/joint_states", "/joint_controller/reference", "/ft_sensor/wrench"}
     # the Publish panels' goals: what the task parser takes, on the topic it reads
-    from irb1200_tasks.tasks import parse_goal
+    from irb1200_tasks.goals import parse_goal
 
     presets = [v for k, v in panels.items() if k.startswith("Publish!")]
     assert {p["topicName"] for p in presets} == {"/task_goal"} and len(presets) == 2

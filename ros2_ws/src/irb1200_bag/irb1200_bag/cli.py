@@ -9,8 +9,6 @@ import sys
 
 from . import BagError
 from .metadata import METADATA_FILE, STORAGE_ID, BagInfo
-from .reader import Bag
-from .recovery import recover
 
 
 def _size(n: int) -> str:
@@ -50,6 +48,8 @@ def format_info(info: BagInfo) -> str:
 
 
 def run_info(args) -> int:
+    from .reader import Bag  # the MCAP reader only for this sub-command: `irb1200` loads this module for every one
+
     try:
         print(format_info(Bag(args.bag).info))
     except BagError as err:
@@ -59,6 +59,8 @@ def run_info(args) -> int:
 
 
 def run_recover(args) -> int:
+    from .recovery import recover  # as run_info's reader
+
     try:
         info = recover(args.bag)
     except BagError as err:

@@ -12,7 +12,7 @@ from pathlib import Path
 from irb1200_description import params as params_mod
 from irb1200_description.load import Load, LoadError
 from irb1200_plumbing.topics import TASK_GOAL
-from irb1200_tasks.tasks import DEFAULT_CONTROLLER
+from irb1200_tasks.goals import DEFAULT_CONTROLLER
 
 from . import launcher
 from .client import Progress, make_client_node

@@ -21,7 +21,7 @@ EXIT_TIMEOUT = 3
 def run(args) -> int:
     import rclpy
     from irb1200_plumbing.common import EVENT_QOS, TASK_GOAL, TASK_STATUS, spin_nodes, use_discovery_profile
-    from irb1200_tasks.tasks import goal_label
+    from irb1200_tasks.goals import goal_label
     from rclpy.node import Node
     from std_msgs.msg import String
 

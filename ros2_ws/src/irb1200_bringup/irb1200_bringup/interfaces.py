@@ -120,29 +120,29 @@ def describe(spec: GraphNode, context) -> dict:
 
 
 def goals_section() -> list[str]:
-    from irb1200_control.laws import LAWS
-    from irb1200_tasks import tasks
+    from irb1200_control.law_names import LAWS
+    from irb1200_tasks import goals
 
     lines = ["## Goals (`/task_goal`, std_msgs/msg/String)", "",
              "A task name, or a JSON object `{\"task\": NAME, option: value, ...}`. Tasks: "
-             + ", ".join(f"`{t}`" for t in tasks.TASKS) + "; commands: " + ", ".join(f"`{c}`" for c in tasks.COMMANDS)
+             + ", ".join(f"`{t}`" for t in goals.TASKS) + "; commands: " + ", ".join(f"`{c}`" for c in goals.COMMANDS)
              + ". Every goal gets `accepted`/`running` statuses and one final `succeeded`, `failed` or `rejected` "
              "on `/task_status` (JSON: `task`, `state`, `reason`, `stamp` in sim seconds).", "",
              "| option | values |", "|---|---|",
-             f"| `controller` | {', '.join(f'`{law}`' for law in LAWS)} (default `{tasks.DEFAULT_CONTROLLER}`) |"]
-    for key, (lo, hi) in tasks.NUMBER_OPTIONS.items():
+             f"| `controller` | {', '.join(f'`{law}`' for law in LAWS)} (default `{goals.DEFAULT_CONTROLLER}`) |"]
+    for key, (lo, hi) in goals.NUMBER_OPTIONS.items():
         lines.append(f"| `{key}` | a number in [{lo:g}, {hi:g}] |")
-    for key in tasks.BOOL_OPTIONS:
+    for key in goals.BOOL_OPTIONS:
         lines.append(f"| `{key}` | true or false |")
-    lines.append(f"| `payload` | {', '.join(f'`{c}`' for c in tasks.PAYLOAD_CHOICES)}, or a known mass in "
-                 f"[0, {tasks.MAX_PAYLOAD:g}] kg |")
+    lines.append(f"| `payload` | {', '.join(f'`{c}`' for c in goals.PAYLOAD_CHOICES)}, or a known mass in "
+                 f"[0, {goals.MAX_PAYLOAD:g}] kg |")
     lines.append("| `joints` (move) | six joint angles, rad |")
     lines.append("| `pose` (move) | `{\"position\": [x, y, z], \"orientation\": [qx, qy, qz, qw]}`: tool0 in the base "
                  "frame, m |")
-    lines.append(f"| `path` (move, with `pose`) | {', '.join(f'`{p}`' for p in tasks.MOVE_PATHS)} |")
-    lines.append(f"| `parts` (cycle) | how many parts of the input tray, 1 to {tasks.MAX_PARTS} (default 1; the tray "
+    lines.append(f"| `path` (move, with `pose`) | {', '.join(f'`{p}`' for p in goals.MOVE_PATHS)} |")
+    lines.append(f"| `parts` (cycle) | how many parts of the input tray, 1 to {goals.MAX_PARTS} (default 1; the tray "
                  "must hold them) |")
-    lines.append(f"| `timing` (cycle) | {', '.join(f'`{t}`' for t in tasks.TIMINGS)}: the free-space segments "
+    lines.append(f"| `timing` (cycle) | {', '.join(f'`{t}`' for t in goals.TIMINGS)}: the free-space segments "
                  "time-optimal, or at the config's durations |")
     lines.append("| `speed_scale` (cycle) | the time-optimal segments' speed override, in (0, 1] (default "
                  "`tasks.time_optimal.speed_scale`) |")

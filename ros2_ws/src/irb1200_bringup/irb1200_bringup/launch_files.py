@@ -19,7 +19,7 @@ from pathlib import Path
 
 import yaml
 from irb1200_description import params as params_mod
-from irb1200_tasks.tasks import DEFAULT_CONTROLLER
+from irb1200_tasks.goals import DEFAULT_CONTROLLER
 
 from . import cell
 from .registry import NODES, RECORDER, SERVER, graph, start_gate

@@ -20,7 +20,7 @@ from pathlib import Path
 
 from irb1200_description import params as params_mod
 from irb1200_description.load import LoadError
-from irb1200_tasks.tasks import TIMINGS, GoalError, parse_goal
+from irb1200_tasks.goals import TIMINGS, GoalError, parse_goal
 
 from . import cell, overrides
 from .client import Progress

@@ -55,8 +55,6 @@ def declared(nodes) -> dict[str, dict[str, int]]:
 def check(texts, nodes, reserved: dict[tuple[str, str], str]) -> dict[str, dict[str, object]]:
     """{node: {parameter: value}} from NODE.PARAM=VALUE texts, for the `nodes` (names) a run
     starts; `reserved` maps (node, parameter) to the option that sets it instead."""
-    from irb1200_plumbing.common import typed_parameter_value
-
     parsed = [parse(text) for text in texts]
     for node, name, _ in parsed:
         if node not in nodes:
@@ -64,7 +62,11 @@ def check(texts, nodes, reserved: dict[tuple[str, str], str]) -> dict[str, dict[
                                 f"(nodes: {', '.join(nodes)})")
         if (node, name) in reserved:
             raise OverrideError(f"--set {node}.{name}: use {reserved[node, name]} for it")
-    kinds = declared(dict.fromkeys(node for node, _, _ in parsed)) if parsed else {}
+    if not parsed:
+        return {}  # and ROS not loaded: a run without --set starts its nodes sooner
+    from irb1200_plumbing.common import typed_parameter_value
+
+    kinds = declared(dict.fromkeys(node for node, _, _ in parsed))
     out: dict[str, dict[str, object]] = {}
     for node, name, value in parsed:
         if name not in kinds[node]:

@@ -8,7 +8,7 @@ from argparse import Namespace
 
 from irb1200_bringup.cell import CONTROLLERS
 from irb1200_bringup.mission import goal_text
-from irb1200_tasks.tasks import DEFAULT_CONTROLLER
+from irb1200_tasks.goals import DEFAULT_CONTROLLER
 from launch import LaunchDescription
 from launch.actions import (
     DeclareLaunchArgument,

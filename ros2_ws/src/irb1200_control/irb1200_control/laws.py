@@ -33,10 +33,9 @@ import pinocchio as pin
 from irb1200_description import trajectory as tr
 from irb1200_description.model import Robot
 
+from .law_names import LAWS
 from .plant import EFFORT, POSITION, VELOCITY, Command, pulley_offset
 from .state_estimation import make_estimator
-
-LAWS = ("angle", "rate", "torque", "hybrid")
 
 
 @dataclass(frozen=True)

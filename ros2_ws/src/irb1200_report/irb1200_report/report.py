@@ -13,15 +13,17 @@ from pathlib import Path
 from irb1200_bag import BagError
 from irb1200_description.load import Load
 
-from .metrics import load_comparison, metrics
-from .run import load_run
-
 
 def write_report(bag: Path, out_dir: Path, result=None, truth: Load | None = None, options: dict | None = None,
                  with_plots: bool = True) -> dict:
     """metrics.json, and with `with_plots` the figures and the page; `truth` (the plant's load, which
     the bag does not hold) is set beside the identified load when given, the run's `options`
     under mission.options."""
+    # the metrics' models and the run's ROS messages only when a report is written: every
+    # `irb1200` command loads this module for its sub-command
+    from .metrics import load_comparison, metrics
+    from .run import load_run
+
     out_dir.mkdir(parents=True, exist_ok=True)
     run_data = load_run(bag)
     data = metrics(run_data)

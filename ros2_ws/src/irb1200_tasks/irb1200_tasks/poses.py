@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 from irb1200_description.kinematics import rotation_error
-from irb1200_description.model import Robot
+
+if TYPE_CHECKING:
+    from irb1200_description.model import Robot
 
 TASK_POSES = ("pick_pose", "laser_pose", "polish_pose")
 
@@ -35,6 +39,9 @@ def report(robot: Robot) -> str:
 
 
 def run(args) -> int:
+    # the model (Pinocchio) only for this sub-command: `irb1200` loads this module for every one
+    from irb1200_description.model import Robot
+
     print(report(Robot()))
     return 0
 

@@ -59,22 +59,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, String
 from trajectory_msgs.msg import JointTrajectory
 
+from irb1200_tasks.goals import DEFAULT_CONTROLLER, GoalError, goal_label, parse_goal
 from irb1200_tasks.planning import PlanError, Planner
-from irb1200_tasks.tasks import (
-    DEFAULT_CONTROLLER,
-    AwaitEstimate,
-    Context,
-    GoalError,
-    Grip,
-    Move,
-    Observation,
-    Report,
-    TaskFailed,
-    dry_run,
-    goal_label,
-    parse_goal,
-    run_task,
-)
+from irb1200_tasks.tasks import AwaitEstimate, Context, Grip, Move, Observation, Report, TaskFailed, dry_run, run_task
 
 # the estimate's values the task reports: load data and their standard errors
 LOAD_VALUE_KEYS = LOAD_KEYS + tuple(f"{k}_std" for k in LOAD_KEYS)
