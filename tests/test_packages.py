@@ -28,7 +28,7 @@ ROSDEP_KEYS = {
 }
 ROS_PACKAGES = {"rclpy", "rcl_interfaces", "builtin_interfaces", "ament_index_python", "std_msgs", "sensor_msgs",
                 "geometry_msgs", "trajectory_msgs", "rosgraph_msgs", "diagnostic_msgs", "tf2_msgs",
-                "visualization_msgs", "launch", "launch_ros", "launch_yaml", *PACKAGES}
+                "visualization_msgs", "rosidl_generator_py", "launch", "launch_ros", "launch_yaml", *PACKAGES}
 # what `ros2 launch` needs for a YAML launch file's tags (arg, let, node): no import says it
 YAML_LAUNCH = {"launch", "launch_ros", "launch_yaml"}
 # no rosdep key: requirements-pip.txt (what pip adds to a ROS 2 install) and the README name them

@@ -4,6 +4,8 @@ call that changed."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
 import time
 
 import pytest
@@ -97,3 +99,17 @@ def test_the_time_sources_own_clock_reader_is_found_and_dropped(ros_context):
         assert not [s for s in node.subscriptions if s.topic_name == internals.CLOCK_TOPIC]
     finally:
         node.destroy_node()
+
+
+def test_type_support_loads_without_the_message_code_generator():
+    """rosidl_generator_py's __init__ imports its code generator (rosidl_parser, lark); a
+    process that has loaded the project's plumbing loads the messages' type support without it."""
+    code = ("import sys, rclpy\n"
+            "from irb1200_plumbing import rclpy_internals\n"
+            "from sensor_msgs.msg import JointState\n"
+            "rclpy.init()\n"
+            "node = rclpy.create_node('internals_type_support')\n"
+            "node.create_publisher(JointState, '/internals_type_support', 10).publish(JointState())\n"
+            "print('lark' in sys.modules)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=True)
+    assert out.stdout.split() == ["False"], out.stderr

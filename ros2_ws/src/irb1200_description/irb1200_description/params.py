@@ -16,6 +16,9 @@ import numpy as np
 import yaml
 
 PACKAGE = "irb1200_description"
+# libyaml's safe loader where PyYAML was built with it: the same data, parsed in C (every node
+# process reads the config at start)
+_YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 
 
 def share_dir(package: str = PACKAGE, source_file: str | None = None) -> Path:
@@ -414,7 +417,7 @@ def _robot(raw: dict) -> RobotParams:
 @functools.lru_cache(maxsize=8)
 def _load_cached(path: str) -> Params:
     with open(path, encoding="utf-8") as f:
-        raw = yaml.safe_load(f)
+        raw = yaml.load(f, Loader=_YAML_LOADER)
     pl = raw["payload"]
     payload = PayloadParams(
         height=float(pl["height"]),

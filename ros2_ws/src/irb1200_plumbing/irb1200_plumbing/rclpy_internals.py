@@ -8,8 +8,29 @@ this module alone, and tests/test_rclpy_internals.py names the call that changed
 
 from __future__ import annotations
 
+import importlib.util
+import sys
+
 from rclpy.experimental import EventsExecutor as _EventsExecutor
 from rclpy.time_source import CLOCK_TOPIC, TimeSource
+
+
+def type_support_without_generator() -> None:
+    """rosidl_generator_py without its package __init__: every message loads its type
+    support through the package's import_type_support, and the __init__ also imports the
+    message code generator (rosidl_parser, lark), which only a build uses and which costs
+    each node process much of its start-up CPU. The package is made from its spec, with
+    import_type_support alone; a process that has imported it already keeps it."""
+    if "rosidl_generator_py" in sys.modules or (spec := importlib.util.find_spec("rosidl_generator_py")) is None:
+        return
+    package = importlib.util.module_from_spec(spec)
+    sys.modules["rosidl_generator_py"] = package
+    from rosidl_generator_py.import_type_support_impl import import_type_support
+
+    package.import_type_support = import_type_support
+
+
+type_support_without_generator()  # before any node of this process loads a message's type support
 
 
 def events_executor(context=None):
