@@ -96,9 +96,11 @@ def child_setup(cpus: set[int] | None, die_with_parent: bool = False) -> Callabl
 
 def start_process(name: str, params: dict, log_dir: Path | None, cpus: set[int] | None) -> subprocess.Popen:
     """The node's executable, on every CPU until it has made its node: then it moves onto
-    `cpus` (common.take_cpus), so that the nodes' start-ups share all the CPUs."""
+    `cpus` (environment.take_cpus), so that the nodes' start-ups share all the CPUs."""
     out = open(log_dir / f"{name}.log", "w") if log_dir else subprocess.DEVNULL  # noqa: SIM115
-    env = dict(os.environ, **{CPUS_VARIABLE: ",".join(map(str, sorted(cpus)))}) if cpus else None
+    env = {key: value for key, value in os.environ.items() if key != CPUS_VARIABLE}  # none inherited
+    if cpus:
+        env[CPUS_VARIABLE] = ",".join(map(str, sorted(cpus)))
     return subprocess.Popen([executable(name), *ros_args(params[name])], stdout=out, stderr=out, env=env)
 
 

@@ -29,7 +29,8 @@ from dataclasses import dataclass, field
 
 import rclpy
 from irb1200_plumbing.cdr import leading_stamp_ns
-from irb1200_plumbing.common import init_ros, take_cpus, wall_timer
+from irb1200_plumbing.common import init_ros, wall_timer
+from irb1200_plumbing.environment import take_cpus
 from irb1200_plumbing.intra import BusInbox, IntraProcess
 from irb1200_plumbing.rclpy_internals import take_all
 from rcl_interfaces.msg import ParameterDescriptor
