@@ -19,9 +19,8 @@ def write_report(bag: Path, out_dir: Path, result=None, truth: Load | None = Non
     """metrics.json, and with `with_plots` the figures and the page; `truth` (the plant's load, which
     the bag does not hold) is set beside the identified load when given, the run's `options`
     under mission.options."""
-    # the metrics' models and the run's ROS messages only when a report is written: every
+    # the run's ROS messages and the metrics' models only when a report is written: every
     # `irb1200` command loads this module for its sub-command
-    from .metrics import load_comparison, metrics
     from .run import load_run
 
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -45,6 +44,8 @@ def write_report(bag: Path, out_dir: Path, result=None, truth: Load | None = Non
 
 
 def _write_metrics(run_data, out_dir: Path, result, truth: Load | None, options: dict | None) -> dict:
+    from .metrics import load_comparison, metrics
+
     data = metrics(run_data)
     if truth is not None and "load" in data:
         data["load"].update(load_comparison(data["load"]["identified"], truth))
