@@ -430,6 +430,50 @@ def test_figures_of_a_short_run(tmp_path):
         "## Outcome", "## Pick", "## The whole mission in the cell"]
 
 
+def test_the_figures_processes_do_not_keep_a_callers_signal_handlers(tmp_path):
+    """irb1200 mission draws its report with its SIGINT/SIGTERM handlers set (they stop its
+    graph). The drawing processes inherit them through the fork: a worker that caught the
+    pool's SIGTERM would outlive the pool's close (a worker waiting for the queue's lock when
+    the pool closes ends only by that signal), and the caller would wait for it for ever. So
+    the leader and its workers let SIGTERM end them and leave SIGINT to the caller."""
+    import os
+    import signal
+
+    from irb1200_report import drawing
+    from irb1200_report.metrics import metrics
+
+    def children(pid):
+        return [int(c) for c in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
+
+    def mask(pid, field):
+        line = next(ln for ln in Path(f"/proc/{pid}/status").read_text().splitlines() if ln.startswith(field))
+        return int(line.split()[1], 16)
+
+    run = synthetic_run(failed_after_pick=True)
+    data = metrics(run)
+    previous = {sig: signal.signal(sig, lambda *args: None) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        with drawing.Drawing(tmp_path, animate=False) as drawn:
+            drawn.start(run)
+            (leader,) = children(os.getpid())
+            deadline = time.monotonic() + 60
+            while len(children(leader)) < drawing.WORKERS:
+                assert time.monotonic() < deadline, "the pool's workers never started"
+                time.sleep(0.05)
+            processes = [leader, *children(leader)]
+            catches_sigterm = [pid for pid in processes if mask(pid, "SigCgt:") >> (signal.SIGTERM - 1) & 1]
+            takes_sigint = [pid for pid in processes if not mask(pid, "SigIgn:") >> (signal.SIGINT - 1) & 1]
+            if catches_sigterm:  # this test's exit would wait for them
+                for pid in processes:
+                    os.kill(pid, signal.SIGKILL)
+            else:
+                assert len(drawn.finish(data)) == 3
+        assert catches_sigterm == [] and takes_sigint == []
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
 def test_payload_figure_with_true_mass(tmp_path):
     from irb1200_report import figures, labels
     from irb1200_report.context import PlotContext

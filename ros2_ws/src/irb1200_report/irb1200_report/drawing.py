@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import multiprocessing
 import pickle
+import signal
 import traceback
 from dataclasses import dataclass
 from pathlib import Path
@@ -73,6 +74,11 @@ def _lead(conn, callers_end, out_dir: Path, true_mass: float | None, animate: bo
     from . import figures  # noqa: F401  (once, for every worker)
 
     global _job
+    # the caller's handlers come through the fork (a mission's stop its graph): the pool's
+    # SIGTERM must end its workers, and a Ctrl-C is the caller's to act on (its end of the
+    # pipe closing ends this), for the leader and the workers it forks alike
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     callers_end.close()
     fork = multiprocessing.get_context("fork")
     _job = _Job(out_dir, true_mass, animate, (fork.Value("i", 0), fork.Value("i", 0)))
