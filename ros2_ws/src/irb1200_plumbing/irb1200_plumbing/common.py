@@ -76,7 +76,8 @@ CLOCK_QOS = QoSProfile(
 
 
 class StreamPublisher:
-    """A stream's rclpy publisher with the bus's `publish(bytes, fields)`: DDS carries the bytes."""
+    """A stream's rclpy publisher with the bus's `publish(bytes, fields)`: DDS carries the
+    bytes; the rest is the rclpy publisher's (topic_name, wait_for_all_acked, ...)."""
 
     def __init__(self, publisher):
         self.publisher = publisher
@@ -84,8 +85,8 @@ class StreamPublisher:
     def publish(self, msg: bytes, fields: tuple | None = None) -> None:
         self.publisher.publish(msg)
 
-    def get_subscription_count(self) -> int:
-        return self.publisher.get_subscription_count()
+    def __getattr__(self, name: str):
+        return getattr(self.publisher, name)
 
 
 class DDS:
