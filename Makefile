@@ -10,6 +10,10 @@ PKGS := irb1200_plumbing irb1200_description irb1200_control irb1200_tasks irb12
 MSGS := $(wildcard ros2_ws/src/tf2_msgs/msg/*.msg) ros2_ws/src/tf2_msgs/CMakeLists.txt ros2_ws/src/tf2_msgs/package.xml
 SRC := $(shell find ros2_ws/src -path ros2_ws/src/tf2_msgs -prune -o -type f \( -name '*.py' -o -name '*.yaml' -o -name '*.xml' -o -name '*.urdf' -o -name 'setup.cfg' -o -path '*/resource/*' \) -print 2>/dev/null)
 PYTEST_ARGS ?=
+# two pytest-xdist workers, handed the tests in the order conftest sorts them in (the slowest
+# first, the missions' readers last), a group that shares a dear fixture (conftest.SHARED) to
+# one of them; `make test XDIST=` runs the suite in one process
+XDIST ?= -n 2 --dist loadgroup --no-loadscope-reorder
 
 .PHONY: all setup test test-unit lint demo clean
 
@@ -46,11 +50,11 @@ lint: $(VENV)/.deps
 	$(VENV)/bin/ruff check ros2_ws/src tests bench tools
 
 test: setup lint
-	$(PY) -m pytest tests $(PYTEST_ARGS)
+	$(PY) -m pytest tests $(XDIST) $(PYTEST_ARGS)
 
 # the ROS-free unit tests of the cores: no node, no DDS, no subprocess
 test-unit: setup lint
-	$(PY) -m pytest tests -m "not ros and not mission and not cli" $(PYTEST_ARGS)
+	$(PY) -m pytest tests -m "not ros and not mission and not cli" $(XDIST) $(PYTEST_ARGS)
 
 demo: setup
 	$(VENV)/bin/irb1200 mission

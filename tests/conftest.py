@@ -17,33 +17,74 @@ from irb1200_description import params as params_mod
 DT = 1.0 / params_mod.load().tasks.rate  # the lockstep tick, s
 STEP = math.radians(0.1)  # encoder_quantizer's default resolution_deg (docs/design.md §5)
 
-# Domains 0-99 are the graph tests'; 100-149 are test_bag.py's; 150-232 for the rest. A session
-# takes them in turn from a start of its own, so a domain comes back only after 100 others (a
-# session of `make test` uses fewer) and two sessions at once start far apart.
-_domains = (d % 100 for d in itertools.count((os.getpid() % 10) * 10))
+# `make test` runs the suite on pytest-xdist's workers (gw0, gw1, ...; none without -n): worker
+# WORKER of WORKERS, all of one run sharing SEED (the run's id; a session's pid without xdist).
+WORKER_ID = os.environ.get("PYTEST_XDIST_WORKER", "")
+WORKER = int(WORKER_ID[2:]) if WORKER_ID else 0
+WORKERS = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+SEED = int(os.environ["PYTEST_XDIST_TESTRUNUID"], 16) if WORKER_ID else os.getpid()
+
+# Domains 0-99 are the graph tests'; 100-232 are leased host-wide (sweep.DomainLease: a sweep's
+# runs, test_bag.py's for as long as its worker lives); test_report.py's is of 150-159. A run
+# takes 0-99 in turn from a start of its own, each worker every WORKERS-th of them (so no two
+# workers ever share one), and a domain comes back to a worker only after 100 // WORKERS others;
+# two runs at once start far apart.
+_domains = ((SEED % 10) * 10 + WORKER + WORKERS * (k % (100 // WORKERS)) for k in itertools.count())
 
 
 def next_domain() -> int:
-    return next(_domains)
+    return next(_domains) % 100
+
+
+def worker_domain(low: int, count: int) -> int:
+    """A module's own domain of low..low+count-1: the worker's, no other worker's of this run."""
+    return low + (SEED * WORKERS + WORKER) % count
+
+
+_leases = []
+
+
+def leased_domain() -> int:
+    """A domain of 100-232 that no sweep's run (nor anything else that leases one) on this host
+    takes while this worker lives: a sweep of another worker runs beside the module's tests."""
+    from irb1200_bringup.sweep import DomainLease
+
+    _leases.append(DomainLease().__enter__())  # the kernel ends the lease with this process
+    return _leases[-1].domain
+
+
+_ports = itertools.count()
 
 
 def free_port() -> int:
-    """A TCP port nothing listens on now, on 127.0.0.1."""
+    """A TCP port nothing listens on now, on 127.0.0.1, of the ones this worker alone is handed
+    (port % WORKERS == WORKER: two workers never get the same one before either listens), below
+    the kernel's ephemeral ports and none Fast DDS takes on any domain (it takes 7400 + 250 *
+    domain + 0, 1, 10 and up, two a participant)."""
     import socket
 
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+    while True:
+        port = 10000 + WORKERS * ((SEED + next(_ports)) % (22000 // WORKERS)) + WORKER
+        if (port - 7400) % 250 < 150:
+            continue
+        with socket.socket() as s:
+            try:
+                s.bind(("127.0.0.1", port))
+            except OSError:
+                continue
+        return port
 
 
-# every process this session starts inherits the marker, orphans included
+# every process this session (this worker) starts inherits the marker, orphans included; a
+# worker's own environment holds the controller's, not its own (the missions' recorder below:
+# a session's of its own)
 SESSION_MARKER = f"IRB1200_TEST_SESSION={os.getpid()}"
 os.environ["IRB1200_TEST_SESSION"] = str(os.getpid())
 
 
-def session_processes() -> list[tuple[int, str]]:
+def session_processes(marker: str = SESSION_MARKER) -> list[tuple[int, str]]:
     """(pid, command line) of the live processes this test session started, at any depth."""
-    marker, found = SESSION_MARKER.encode(), []
+    marker, found = marker.encode(), []
     for proc in Path("/proc").glob("[0-9]*"):
         try:
             if int(proc.name) == os.getpid() or marker not in (proc / "environ").read_bytes().split(b"\0"):
@@ -70,14 +111,40 @@ def no_process_outlives_its_test():
     assert not left, f"processes left running by this test (killed now): {left}"
 
 
+# module fixtures too dear to make twice in a run: on xdist's workers the tests that take one
+# run on one worker, one after the other (the session's missions are shared otherwise: below)
+SHARED = {"report": "report", "raw": "report", "recorded": "bag_recorded"}  # fixture -> xdist group
+
+
 def pytest_collection_modifyitems(items):
-    """What a test needs, from the fixtures it takes: the missions (and so ROS), or a ROS domain."""
+    """What a test needs, from the fixtures it takes: the missions (and so ROS), or a ROS domain;
+    on xdist's workers, the group of the dear fixture it shares, and its place in the queue."""
     for item in items:
         names = getattr(item, "fixturenames", ())
         if "missions" in names:
             item.add_marker(pytest.mark.mission)
         if "missions" in names or "ros_env" in names or item.get_closest_marker("mission"):
             item.add_marker(pytest.mark.ros)
+        for fixture, group in SHARED.items():
+            if fixture in names:
+                item.add_marker(pytest.mark.xdist_group(group))
+                break
+    if WORKER_ID:
+        # xdist hands the tests out in this order, to whichever worker has room: the slow ones,
+        # the groups, those that start processes or talk DDS, the pure ones, and last the ones
+        # that read the missions (the report's group first), which gw0 records meanwhile; each
+        # kind in the order of collection
+        def weight(item) -> tuple[int, int]:
+            grouped = item.get_closest_marker("xdist_group") is not None
+            if "missions" in getattr(item, "fixturenames", ()):
+                return (4, 0 if grouped else 1)
+            if item.get_closest_marker("slow"):
+                return (0, 0)
+            if grouped:
+                return (1, 0)
+            return (2, 0) if item.get_closest_marker("ros") or item.get_closest_marker("cli") else (3, 0)
+
+        items.sort(key=weight)
 
 
 @pytest.fixture(scope="module")
@@ -234,17 +301,18 @@ ROUNDS = [["torque"], ["torque_inprocess", "torque_twin"], ["angle", "rate"], ["
           ["off_axis", "heavy"], ["no_friction", "products"], ["soft_gains", "soft_force"], ["cycle"]]
 
 
-@pytest.fixture(scope="session")
-def missions(tmp_path_factory) -> dict[str, Path]:
-    """Every mission's bag (logs beside it), recorded once per test session."""
-    assert sorted(sum(ROUNDS, [])) == sorted(MISSIONS)
-    bags = {}
+def record_missions(root: Path, domains: list[int]) -> dict[str, Path]:
+    """Every mission's bag (logs beside it) in root/<name>/, recorded round by round, each on a
+    domain of `domains`."""
+    assert sorted(sum(ROUNDS, [])) == sorted(MISSIONS) and len(domains) >= len(MISSIONS)
+    bags, domains = {}, iter(domains)
     cpus = sorted(os.sched_getaffinity(0))
     for names in ROUNDS:
         procs = {}
         for k, name in enumerate(names):
-            out = tmp_path_factory.mktemp(name)
-            env = dict(os.environ, ROS_DOMAIN_ID=str(next_domain()), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+            out = root / name
+            out.mkdir(parents=True)
+            env = dict(os.environ, ROS_DOMAIN_ID=str(next(domains)), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
             cmd = [IRB1200, "mission", "--bag", str(out / "bag"), "--log-dir", str(out / "logs"), *MISSIONS[name]]
             # missions run together get a CPU each (alone on one, a mission pins nothing); else
             # each would pin its executor to the first CPU, and both would share it
@@ -255,4 +323,96 @@ def missions(tmp_path_factory) -> dict[str, Path]:
         for name, proc in procs.items():
             out, _ = proc.communicate(timeout=300)
             assert proc.returncode == 0, f"mission {name} exited {proc.returncode}:\n{out[-4000:]}"
+    left = session_processes()
+    assert not left, f"processes left running by the missions: {left}"
     return bags
+
+
+def recorder_main(root: str, done: str, *domains: str) -> int:
+    """`python conftest.py ROOT DONE DOMAIN...`: the recorder process that `Recording` starts.
+    DONE gets the bags' paths, or why they could not be recorded, at once (a rename)."""
+    import json
+
+    try:
+        made = {"bags": {name: str(bag) for name, bag in record_missions(Path(root), list(map(int, domains))).items()}}
+    except BaseException as e:
+        made = {"error": f"{type(e).__name__}: {e}"}
+        for pid, _ in session_processes():
+            os.kill(pid, signal.SIGKILL)
+    partial = Path(done).with_suffix(".part")
+    partial.write_text(json.dumps({"recorded by": WORKER_ID or "the session", **made}))
+    partial.rename(done)
+    return 0
+
+
+class Recording:
+    """The session's missions, recorded beside the tests by a process of their own that the
+    session (on xdist, worker gw0, for all the run's workers) starts at its first test; it
+    writes `done` in the run's shared directory at its end. It and its missions are no test's
+    processes: their marker is not the session's, and the recorder checks that none of its
+    missions outlives it."""
+
+    def __init__(self, shared: Path):
+        self.done = shared / "missions.json"
+        domains = [next_domain() for _ in MISSIONS]  # the session's, so no test takes them
+        env = dict(os.environ, IRB1200_TEST_SESSION=f"{os.getpid()}-recorder")  # its missions: its own pid
+        with open(shared / "missions.log", "w") as log:
+            self.proc = subprocess.Popen([sys.executable, __file__, str(shared / "missions"), str(self.done),
+                                          *map(str, domains)], env=env, stdout=log, stderr=subprocess.STDOUT)
+        (shared / "missions.pid").write_text(str(self.proc.pid))
+
+    def stop(self) -> None:
+        """At the session's end: a recording no test waited for is ended, its missions killed."""
+        if self.proc.poll() is None:
+            self.proc.kill()
+            for pid, _ in session_processes(f"IRB1200_TEST_SESSION={self.proc.pid}"):
+                os.kill(pid, signal.SIGKILL)
+        self.proc.wait()
+
+
+def alive(pid: int) -> bool:
+    """Whether a process runs (not exited, nor exited and not yet reaped)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def shared_dir(factory) -> Path:
+    """The directory all of this run's workers share (each one's basetemp is in it)."""
+    return factory.getbasetemp().parent if WORKER_ID else factory.getbasetemp()
+
+
+@pytest.fixture(scope="session", autouse=True)
+def missions_recording(request, tmp_path_factory):
+    """Starts the missions' recording at the session's first test, if a test of the session
+    reads them: the tests go on meanwhile; those that read them are queued last."""
+    wanted = any("missions" in getattr(item, "fixturenames", ()) for item in request.session.items)
+    recording = Recording(shared_dir(tmp_path_factory)) if wanted and WORKER == 0 else None
+    yield
+    if recording:
+        recording.stop()
+
+
+@pytest.fixture(scope="session")
+def missions(tmp_path_factory) -> dict[str, Path]:
+    """Every mission's bag (logs beside it), recorded once per test session (on xdist, per run),
+    beside the tests that do not read them: waits for the recording to end."""
+    import json
+    import time
+
+    shared = shared_dir(tmp_path_factory)
+    done, pid = shared / "missions.json", shared / "missions.pid"
+    deadline = time.monotonic() + 3600  # the recording's own time-outs end it long before
+    while not done.is_file():  # written at once (a rename) by the recorder
+        assert time.monotonic() < deadline, "the missions' recording never ended"
+        if pid.is_file() and not alive(int(pid.read_text())) and not done.is_file():
+            pytest.fail(f"the missions' recorder died:\n{(shared / 'missions.log').read_text()[-4000:]}")
+        time.sleep(0.2)
+    made = json.loads(done.read_text())
+    assert "error" not in made, f"the missions, recorded by {made['recorded by']}, failed:\n{made['error']}"
+    return {name: Path(bag) for name, bag in made["bags"].items()}
+
+
+if __name__ == "__main__":
+    sys.exit(recorder_main(*sys.argv[1:]))

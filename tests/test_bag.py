@@ -2,7 +2,7 @@
 
 The bag modules (irb1200_bag.*) are tested on their own; the nodes run as separate processes (their
 console scripts) next to a separate publisher process (tools/bag_publisher.py, every message
-numbered per topic), all on this test process's own ROS_DOMAIN_ID (100-149). The bags are
+numbered per topic), all on this test process's own ROS_DOMAIN_ID (a lease of 100-232). The bags are
 read back with three independent readers: rosbags (Jazzy typestore), mcap (CRCs validated)
 and mcap_ros2's decoder.
 """
@@ -59,7 +59,7 @@ from std_msgs.msg import Float64, Header, String
 
 BIN = Path(sys.executable).parent
 PUBLISHER = Path(__file__).resolve().parents[1] / "tools" / "bag_publisher.py"
-DOMAIN = 100 + os.getpid() % 50
+DOMAIN = conftest.leased_domain()
 ENV = {**os.environ, "ROS_DOMAIN_ID": str(DOMAIN), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # for the in-process listener
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
