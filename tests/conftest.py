@@ -25,7 +25,8 @@ WORKERS = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
 SEED = int(os.environ["PYTEST_XDIST_TESTRUNUID"], 16) if WORKER_ID else os.getpid()
 
 # Domains 0-99 are the graph tests'; 100-232 are leased host-wide (sweep.DomainLease: a sweep's
-# runs, test_bag.py's for as long as its worker lives); test_report.py's is of 150-159. A run
+# runs, the missions' recorder's, test_bag.py's and test_report.py's for as long as their process
+# lives), so what runs for long beside the tests never shares a domain with them. A run
 # takes 0-99 in turn from a start of its own, each worker every WORKERS-th of them (so no two
 # workers ever share one), and a domain comes back to a worker only after 100 // WORKERS others;
 # two runs at once start far apart.
@@ -36,17 +37,12 @@ def next_domain() -> int:
     return next(_domains) % 100
 
 
-def worker_domain(low: int, count: int) -> int:
-    """A module's own domain of low..low+count-1: the worker's, no other worker's of this run."""
-    return low + (SEED * WORKERS + WORKER) % count
-
-
 _leases = []
 
 
 def leased_domain() -> int:
     """A domain of 100-232 that no sweep's run (nor anything else that leases one) on this host
-    takes while this worker lives: a sweep of another worker runs beside the module's tests."""
+    takes while this process lives: a sweep of another worker may run beside the module's tests."""
     from irb1200_bringup.sweep import DomainLease
 
     _leases.append(DomainLease().__enter__())  # the kernel ends the lease with this process
@@ -328,13 +324,15 @@ def record_missions(root: Path, domains: list[int]) -> dict[str, Path]:
     return bags
 
 
-def recorder_main(root: str, done: str, *domains: str) -> int:
-    """`python conftest.py ROOT DONE DOMAIN...`: the recorder process that `Recording` starts.
+def recorder_main(root: str, done: str) -> int:
+    """`python conftest.py ROOT DONE`: the recorder process that `Recording` starts. Its missions'
+    domains are leased for as long as it lives (a session's own come back to it while it runs).
     DONE gets the bags' paths, or why they could not be recorded, at once (a rename)."""
     import json
 
     try:
-        made = {"bags": {name: str(bag) for name, bag in record_missions(Path(root), list(map(int, domains))).items()}}
+        domains = [leased_domain() for _ in MISSIONS]
+        made = {"bags": {name: str(bag) for name, bag in record_missions(Path(root), domains).items()}}
     except BaseException as e:
         made = {"error": f"{type(e).__name__}: {e}"}
         for pid, _ in session_processes():
@@ -354,11 +352,10 @@ class Recording:
 
     def __init__(self, shared: Path):
         self.done = shared / "missions.json"
-        domains = [next_domain() for _ in MISSIONS]  # the session's, so no test takes them
         env = dict(os.environ, IRB1200_TEST_SESSION=f"{os.getpid()}-recorder")  # its missions: its own pid
         with open(shared / "missions.log", "w") as log:
-            self.proc = subprocess.Popen([sys.executable, __file__, str(shared / "missions"), str(self.done),
-                                          *map(str, domains)], env=env, stdout=log, stderr=subprocess.STDOUT)
+            self.proc = subprocess.Popen([sys.executable, __file__, str(shared / "missions"), str(self.done)],
+                                         env=env, stdout=log, stderr=subprocess.STDOUT)
         (shared / "missions.pid").write_text(str(self.proc.pid))
 
     def stop(self) -> None:

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from conftest import DT, worker_domain
+from conftest import DT, leased_domain
 from irb1200_description.load import LOAD_KEYS, Load
 from irb1200_report import metrics
 from irb1200_report.page import Table, estimate_table, html_table, load_table, tracking_table
@@ -33,7 +33,7 @@ from PIL import Image
 
 BIN = Path(sys.executable).parent
 IRB1200 = str(BIN / "irb1200")
-DOMAIN = worker_domain(150, 10)  # conftest: 0-99 the graph tests', 100-232 leased, sweeps first
+DOMAIN = leased_domain()  # conftest: 0-99 the graph tests', 100-232 leased
 ENV = {**os.environ, "ROS_DOMAIN_ID": str(DOMAIN), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
 CONFIG = yaml.safe_load(
     (Path(__file__).resolve().parents[1] / "ros2_ws/src/irb1200_description/config/irb1200.yaml").read_text()
