@@ -58,9 +58,11 @@ FIGURE_TIMES = (
 
 
 def tree_env(src: Path) -> dict:
-    """The environment that runs a source tree's packages (each package directory under src)."""
+    """The environment that runs a source tree's packages (each package directory under src)
+    and its own parameter file."""
     packages = sorted(str(setup.parent) for setup in src.glob("*/setup.py"))
-    return {**ENV, "PYTHONPATH": os.pathsep.join(packages)}
+    return {**ENV, "PYTHONPATH": os.pathsep.join(packages),
+            "IRB1200_CONFIG": str(src / "irb1200_description" / "config" / "irb1200.yaml")}
 
 
 def run(command: list[str], env: dict) -> tuple[float, str]:
