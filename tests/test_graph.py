@@ -333,7 +333,8 @@ def test_every_example_load_polishes_within_the_band_and_leaves_the_belt_for_goo
     print(f"\n{name}: peak {polish['force_peak_n']} N, RMS error {polish['force_rms_error_n']} N")
     assert polish["force_rms_error_n"] <= band / 5
     retract = next(seg for seg in run.segments if seg.label == "polish/retract")
-    touching = [t for t in range(retract.start, retract.end + 1) if np.any(run.wrench.get(t, np.zeros(6))[:3])]
+    retract_ticks = np.arange(retract.start, retract.end + 1)
+    touching = retract_ticks[np.any(run.wrench_at(retract_ticks)[:, :3] != 0.0, axis=1)].tolist()
     assert not touching, f"touches the belt on the retract at ticks {touching[:5]}"
     assert polish["force_peak_n"] <= target + band
 
@@ -526,12 +527,12 @@ def test_the_polish_leaves_the_belt_and_never_touches_it_again(missions, name):
     run = load_run(missions[name])
     sweep = next(s for s in run.segments if s.label == "polish/sweep")
     retract = next(s for s in run.segments if s.label == "polish/retract")
-    after = [tick for tick in run.wrench if sweep.end <= tick <= retract.end]
+    after = run.wrench_ticks[(run.wrench_ticks >= sweep.end) & (run.wrench_ticks <= retract.end)]
     assert len(after) == retract.end - sweep.end + 1
-    touching = [tick for tick in after if np.any(run.wrench[tick] != 0.0)]
+    touching = after[np.any(run.wrench_at(after) != 0.0, axis=1)].tolist()
     assert not touching, f"in contact after the release at {len(touching)} ticks from {touching[0]}"
     # while the sweep pressed, it did touch
-    assert any(np.any(run.wrench[tick] != 0.0) for tick in range(sweep.start, sweep.end))
+    assert np.any(run.wrench_at(np.arange(sweep.start, sweep.end)) != 0.0)
 
 
 @pytest.mark.parametrize("name", list(MISSIONS))

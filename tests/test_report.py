@@ -455,7 +455,7 @@ def test_the_figures_processes_do_not_keep_a_callers_signal_handlers(tmp_path):
     try:
         with drawing.Drawing(tmp_path, animate=False) as drawn:
             drawn.start(run)
-            (leader,) = children(os.getpid())
+            leader = drawn._leader.pid
             deadline = time.monotonic() + 60
             while len(children(leader)) < drawing.WORKERS:
                 assert time.monotonic() < deadline, "the pool's workers never started"
