@@ -36,6 +36,7 @@ from irb1200_bringup.registry import graph
 
 sys.path.insert(0, str(Path(__file__).parent))
 import bare_chain  # noqa: E402
+from source_tree import tree_environment  # noqa: E402
 
 BIN = Path(sys.executable).parent
 ROOT_SRC = Path(__file__).resolve().parents[1] / "ros2_ws" / "src"
@@ -45,10 +46,7 @@ NODES = {node.name for node in graph(server=True)}  # the processes whose CPU a 
 def env(domain: int, src: Path | None = None) -> dict:
     """The runs' environment; with `src`, running that source tree's packages and config."""
     out = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    if src is not None:
-        out["PYTHONPATH"] = os.pathsep.join(sorted(str(setup.parent) for setup in src.glob("*/setup.py")))
-        out["IRB1200_CONFIG"] = str(src / "irb1200_description" / "config" / "irb1200.yaml")
-    return out
+    return out if src is None else tree_environment(src, out)
 
 
 def median_run(runs: list[dict], key: str) -> dict:
@@ -276,7 +274,7 @@ def main() -> int:
     parser.add_argument("--old-src", type=Path,
                         help="also every mission on this source tree (an older checkout's ros2_ws/src), interleaved")
     args = parser.parse_args()
-    trees = {"": ROOT_SRC if args.old_src else None, "_old": args.old_src} if args.old_src else {"": None}
+    trees = {"": ROOT_SRC, "_old": args.old_src} if args.old_src else {"": None}
     base = args.domain
     cpus = sorted(os.sched_getaffinity(0))
     pin_cpu = cpus[0] if args.pin and len(cpus) > 1 else None
@@ -308,7 +306,7 @@ def main() -> int:
     for key, runs in missions.items():
         if runs:
             result[key] = median_run(runs, "rtf_after_start")
-            # the mission's tick after start-up (ms: 1 / real-time factor) against the bare chain's
+            # the mission's tick after start-up (ms: 1 / real-time factor) against the project chain's
             result[key]["tick_vs_chain"] = round(1.0 / result[key]["rtf_after_start"] / result["chain"]["tick_ms"], 3)
     for mode in ("separate", "inprocess"):
         with_view, without = result.get(f"mission_{mode}"), result.get(f"mission_{mode}_no_view")

@@ -25,6 +25,9 @@ import tempfile
 import time
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).parent))
+from source_tree import tree_environment  # noqa: E402
+
 ROOT = Path(__file__).resolve().parents[1]
 NEW_SRC = ROOT / "ros2_ws" / "src"
 ENV = {**os.environ, "ROS_DOMAIN_ID": os.environ.get("ROS_DOMAIN_ID", str(150 + os.getpid() % 50)),
@@ -58,11 +61,8 @@ FIGURE_TIMES = (
 
 
 def tree_env(src: Path) -> dict:
-    """The environment that runs a source tree's packages (each package directory under src)
-    and its own parameter file."""
-    packages = sorted(str(setup.parent) for setup in src.glob("*/setup.py"))
-    return {**ENV, "PYTHONPATH": os.pathsep.join(packages),
-            "IRB1200_CONFIG": str(src / "irb1200_description" / "config" / "irb1200.yaml")}
+    """The environment that runs a source tree's packages and its own parameter file."""
+    return tree_environment(src, ENV)
 
 
 def run(command: list[str], env: dict) -> tuple[float, str]:

@@ -24,6 +24,9 @@ import tempfile
 import time
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).parent))
+from source_tree import tree_environment  # noqa: E402
+
 BIN = Path(sys.executable).parent
 ROOT = Path(__file__).resolve().parents[1]
 FIRST_TICK_LOG = r"\[INFO\] \[([\d.]+)\] \[plant_simulator\]: every reader is there"
@@ -32,12 +35,9 @@ TIMEOUT_S = 120.0
 
 
 def tree_env(tree: Path, domain: int) -> dict:
-    src = tree / "ros2_ws" / "src"
-    packages = sorted(str(p.parent) for p in src.glob("irb1200_*/setup.py"))
     env = {key: value for key, value in os.environ.items() if key not in BOOTSTRAP}
-    return env | {"PYTHONPATH": os.pathsep.join(packages), "ROS_DOMAIN_ID": str(domain),
-                  "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
-                  "IRB1200_CONFIG": str(src / "irb1200_description" / "config" / "irb1200.yaml")}
+    return tree_environment(tree / "ros2_ws" / "src", env | {"ROS_DOMAIN_ID": str(domain),
+                                                               "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
 
 
 def startup(tree: Path, inprocess: bool, domain: int) -> float | None:
