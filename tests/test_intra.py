@@ -246,3 +246,41 @@ def test_the_nodes_clocks_follow_the_bus_clock_without_readers_of_their_own(grap
     assert readers() == [sim[1]]  # its own time source reads /clock again
     pub.publish(write_clock(3_000_000_000))
     assert spin_until(executor, at(3_000_000_000))
+
+
+def test_a_command_on_the_bus_is_stepped_as_it_came_and_a_bad_one_named_as_its_bytes_would_be(ros_context):
+    """The controller hands the plant the Command its arrays encode: a good one integrates
+    as its bytes would, a bad one (a NaN torque) is refused, the state untouched, with the
+    reason the arrays' decoding gives, and the plant brakes."""
+    import numpy as np
+    from irb1200_control.nodes.plant_simulator import BRAKING, RUNNING, PlantSimulator
+    from irb1200_control.plant import EFFORT, POSITION, Command
+    from irb1200_plumbing.cdr import read_joint_state
+
+    nan = float("nan")
+
+    def fields_of(node, cmd):
+        kinds, values = cmd.interface.tolist(), cmd.value.tolist()
+        arrays = [[x if k == row else nan for k, x in zip(kinds, values, strict=True)] for row in range(3)]
+        data = write_joint_state(node.plant.tick * node.dt_ns, node.state_head, *arrays)
+        return data, (*read_joint_state(data, node.state_head), cmd)
+
+    interface = np.array([EFFORT] * 3 + [POSITION] * 3)
+    good = Command(interface, np.array([1.0, -2.0, 3.0, 0.001, 0.002, 0.003]))
+    plants = [PlantSimulator(intra_process=IntraProcess(), context=ros_context) for _ in range(3)]
+    try:
+        for plant in plants:
+            plant.phase = RUNNING
+        by_fields, by_bytes, refused = plants
+        by_fields.on_command_fields(fields_of(by_fields, good)[1])
+        by_bytes.on_command(fields_of(by_bytes, good)[0])
+        assert by_fields.plant.tick == by_bytes.plant.tick == 1
+        assert by_fields.plant.q.tolist() == by_bytes.plant.q.tolist()
+        assert by_fields.plant.tau.tolist() == by_bytes.plant.tau.tolist()
+        before = (refused.plant.q.tolist(), refused.plant.tick)
+        refused.on_command_fields(fields_of(refused, Command(interface, np.array([nan, -2.0, 3.0, 0.0, 0.0, 0.0])))[1])
+        assert (refused.plant.q.tolist(), refused.plant.tick) == before
+        assert refused.phase == BRAKING and refused.problem == "rejected command: joint 1 has no finite value"
+    finally:
+        for plant in plants:
+            plant.destroy_node()

@@ -222,14 +222,14 @@ class PlantSimulator(Node):
             return
         if self.phase == BRAKING:
             return  # out of a brake only through a hold: the controller must drop its old reference first
+        report = None
+        if len(fields) > 5:
+            try:
+                report = self.plant.step(fields[5])
+            except CommandError:
+                pass  # refused before it touched the state: the arrays that encode it name the problem
         try:
-            if len(fields) > 5:
-                try:
-                    report = self.plant.step(fields[5])
-                except CommandError:
-                    # refused before it touched the state: the arrays that encode it name the problem
-                    report = self.plant.step(Command.from_arrays(self.plant.n, position, velocity, effort))
-            else:
+            if report is None:
                 report = self.plant.step(Command.from_arrays(self.plant.n, position, velocity, effort))
         except CommandError as err:
             self.set_phase(BRAKING, f"rejected command: {err}")
