@@ -34,6 +34,9 @@ def test_command_decoding():
     cmd = Command.from_arrays(n, [1, 2, 3, nan, nan, nan], [], [nan, nan, nan, 4, 5, 6])
     assert cmd.interface.tolist() == [POSITION] * 3 + [EFFORT] * 3
     assert cmd.value.tolist() == [1, 2, 3, 4, 5, 6]  # bad commands: test_command_decoding_names_the_problem
+    position, velocity, effort = cmd.to_arrays()  # what decodes as it: NaN off each joint's interface
+    assert position[:3] == [1, 2, 3] and effort[3:] == [4, 5, 6]
+    assert all(math.isnan(x) for x in position[3:] + velocity + effort[:3])
 
 
 def test_plant_position_and_velocity_interfaces(robot):
@@ -326,15 +329,10 @@ def test_the_plant_refuses_a_command_exactly_when_the_arrays_that_encode_it_do_n
     decoding those arrays fails (which then names the problem), and a command it takes
     integrates as its decoding does."""
     nan = float("nan")
-
-    def encoded(cmd):
-        kinds, values = cmd.interface.tolist(), cmd.value.tolist()
-        return [[x if k == row else nan for k, x in zip(kinds, values, strict=True)] for row in range(3)]
-
     good = Command(np.array([EFFORT] * 3 + [POSITION] * 3), np.array([1.0, -2.0, 3.0, 0.001, 0.002, 0.003]))
     direct, decoded = Plant(robot, DT), Plant(robot, DT)
     direct.step(good)
-    decoded.step(Command.from_arrays(6, *encoded(good)))
+    decoded.step(Command.from_arrays(6, *good.to_arrays()))
     assert direct.q.tolist() == decoded.q.tolist() and direct.tau.tolist() == decoded.tau.tolist()
     for bad in (Command(good.interface, np.array([nan, -2.0, 3.0, 0.1, 0.2, 0.3])),
                 Command(good.interface, np.array([float("inf"), -2.0, 3.0, 0.1, 0.2, 0.3])),
@@ -345,7 +343,7 @@ def test_the_plant_refuses_a_command_exactly_when_the_arrays_that_encode_it_do_n
             direct.step(bad)
         assert (direct.q.tolist(), direct.v.tolist(), direct.tick) == before
         with pytest.raises(CommandError):
-            Command.from_arrays(6, *encoded(bad))
+            Command.from_arrays(6, *bad.to_arrays())
 
 
 def test_plant_saturates_at_exactly_the_limits(robot):

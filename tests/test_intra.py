@@ -260,9 +260,7 @@ def test_a_command_on_the_bus_is_stepped_as_it_came_and_a_bad_one_named_as_its_b
     nan = float("nan")
 
     def fields_of(node, cmd):
-        kinds, values = cmd.interface.tolist(), cmd.value.tolist()
-        arrays = [[x if k == row else nan for k, x in zip(kinds, values, strict=True)] for row in range(3)]
-        data = write_joint_state(node.plant.tick * node.dt_ns, node.state_head, *arrays)
+        data = write_joint_state(node.plant.tick * node.dt_ns, node.state_head, *cmd.to_arrays())
         return data, (*read_joint_state(data, node.state_head), cmd)
 
     interface = np.array([EFFORT] * 3 + [POSITION] * 3)

@@ -66,6 +66,12 @@ class Command:
             raise CommandError(f"joint {j + 1} has {what}")
         return cls(np.array(interface), np.array(value, dtype=float))
 
+    def to_arrays(self) -> tuple[list[float], list[float], list[float]]:
+        """The JointState arrays (position, velocity, effort) that from_arrays decodes as this
+        command: per joint its interface's array holds the value, the others NaN."""
+        pairs = list(zip(self.interface.tolist(), self.value.tolist(), strict=True))
+        return tuple([x if kind == row else math.nan for kind, x in pairs] for row in _KINDS)
+
 
 @dataclass
 class StepReport:

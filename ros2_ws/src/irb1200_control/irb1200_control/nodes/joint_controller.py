@@ -16,8 +16,6 @@ the sequencer, and by the estimator's latched /payload/inertia).
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from geometry_msgs.msg import InertiaStamped, WrenchStamped
 from irb1200_description import params as params_mod
@@ -69,10 +67,8 @@ from irb1200_control.laws import (
     default_gains,
     named_gains,
 )
-from irb1200_control.plant import EFFORT, POSITION, VELOCITY
 
 WRENCH_TICKS = 128  # F/T readings kept (the answer waits for its tick's reading: one or two ticks)
-NAN = math.nan
 
 GAIN_DESCRIPTIONS = {
     "law": "control law: angle | rate | torque | hybrid",
@@ -311,10 +307,7 @@ class JointControllerNode(Node):
         if cmd is None:
             self.cmd_pub.publish(write_joint_state(stamp_ns, self.head), (stamp_ns, self.head, (), (), ()))
         else:
-            # per joint, its interface's array holds the value and the others NaN
-            pairs = list(zip(cmd.interface.tolist(), cmd.value.tolist(), strict=True))
-            arrays = ([x if i == POSITION else NAN for i, x in pairs], [x if i == VELOCITY else NAN for i, x in pairs],
-                      [x if i == EFFORT else NAN for i, x in pairs])
+            arrays = cmd.to_arrays()
             # on the bus the plant gets the command these arrays encode as well, not to decode them again
             self.cmd_pub.publish(write_joint_state(stamp_ns, self.head, *arrays), (stamp_ns, self.head, *arrays, cmd))
         if cmd is not None and self.reference_period and self.latest_tick % self.reference_period == 0:
