@@ -180,9 +180,9 @@ FAULTS = [
     (T + "tasks.py", 'law="torque", torque_joints=6)', 'law="torque")'),
     (T + "tasks.py", 'if law == "rate" and "rate_gain" not in named and task in self.rate_gains:', "if False:"),
     (T + "tasks.py", "named.update((k, v) for k, v in self.goal.options.items() if k in GOAL_GAINS)", "pass"),
-    (T + "tasks.py", "if not lo <= value <= hi:", "if not lo < value < hi:"),
-    (T + "tasks.py", "if not 0.0 <= value <= MAX_PAYLOAD:", "if not 0.0 <= value <= 10 * MAX_PAYLOAD:"),
-    (T + "tasks.py", "if abs(norm - 1.0) > 1e-3:", "if abs(norm - 1.0) > 0.1:"),
+    (T + "goals.py", "if not lo <= value <= hi:", "if not lo < value < hi:"),
+    (T + "goals.py", "if not 0.0 <= value <= MAX_PAYLOAD:", "if not 0.0 <= value <= 10 * MAX_PAYLOAD:"),
+    (T + "goals.py", "if abs(norm - 1.0) > 1e-3:", "if abs(norm - 1.0) > 0.1:"),
     (T + "tasks.py", "if dp > self.grip_position or da > self.grip_angle:",
      "if dp > self.grip_position and da > self.grip_angle:"),
     # poses.py
